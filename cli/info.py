@@ -1,0 +1,26 @@
+"""``nid info FILE``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from cli.common import setup_logging
+from nidtools.info import describe, stored_config
+
+
+@click.command()
+@click.argument("path", type=click.Path(path_type=Path))
+@click.option(
+    "--config",
+    "show_config",
+    is_flag=True,
+    help="Print the resolved config stored in the artifact.",
+)
+def info(path: Path, show_config: bool) -> None:
+    """Summarise an artifact: frames.h5, a trajectory, a mesh."""
+    setup_logging(quiet=False)
+    lines = stored_config(path).rstrip().splitlines() if show_config else describe(path)
+    for line in lines:
+        click.echo(line)

@@ -1,0 +1,55 @@
+"""``nid``: the launcher. Known errors become one ``error:`` line and exit code 1."""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from nidtools import __version__
+from nidtools.errors import NidError
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
+@click.version_option(__version__, "--version", prog_name="nid")
+def nid() -> None:
+    """Dense RGB-D SLAM in dynamic scenes with a neural implicit map (NID-SLAM).
+
+    Stages talk through versioned files: preprocess writes frames.h5, slam reads it.
+    Run `nid COMMAND --help` for each command's options.
+    """
+
+
+def _register() -> None:
+    from cli.info import info
+    from cli.preprocess import preprocess
+
+    nid.add_command(preprocess)
+    nid.add_command(info)
+
+
+_register()
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point; exits with 0, 1 (error), 2 (usage) or 130 (Ctrl-C)."""
+    try:
+        nid.main(args=argv, prog_name="nid", standalone_mode=False)
+    except click.exceptions.Exit as exc:
+        sys.exit(exc.exit_code)
+    except click.ClickException as exc:
+        exc.show()
+        sys.exit(exc.exit_code)
+    except click.exceptions.Abort:
+        click.echo("interrupted", err=True)
+        sys.exit(130)
+    except KeyboardInterrupt:
+        click.echo("interrupted; nothing partial was left behind", err=True)
+        sys.exit(130)
+    except NidError as exc:
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(1)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,81 @@
+"""``nid preprocess DATASET_DIR -o OUT_DIR``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from cli.common import common_options, report, with_logging
+from nidtools.config import resolve_config
+from nidtools.datasets import detect_layout, preset_for
+from nidtools.preprocess import run_preprocess
+
+
+@click.command()
+@click.argument("dataset_dir", type=click.Path(path_type=Path))
+@click.option(
+    "-o",
+    "--out",
+    "out_dir",
+    required=True,
+    type=click.Path(path_type=Path),
+    help="Output folder; frames.h5 is written there.",
+)
+@click.option(
+    "--model",
+    type=click.Path(path_type=Path),
+    help="YOLO-seg ONNX export (Ultralytics) for --segmenter yolo.",
+)
+@click.option(
+    "--segmenter",
+    type=click.Choice(["yolo", "masks", "none"]),
+    help="What marks dynamic objects [default: yolo; replica preset: none].",
+)
+@click.option(
+    "--masks-dir",
+    type=click.Path(path_type=Path),
+    help="Folder of per-frame mask PNGs for --segmenter masks.",
+)
+@click.option("--start", type=int, help="First frame.")
+@click.option("--end", type=int, help="One past the last frame.")
+@click.option("--stride", type=int, help="Take every n-th frame.")
+@common_options
+@with_logging
+def preprocess(
+    dataset_dir: Path,
+    out_dir: Path,
+    model,
+    segmenter,
+    masks_dir,
+    start,
+    end,
+    stride,
+    configs,
+    overrides,
+    quiet,
+) -> None:
+    """Revise depth, segment movable objects and refine their masks into OUT/frames.h5.
+
+    DATASET_DIR is a TUM RGB-D / Bonn folder, a Replica scene in the NICE-SLAM
+    layout, or a plain folder (rgb/, depth/, intrinsics.yaml). Without --config the
+    preset that fits the layout is used.
+    """
+    if not configs:
+        preset = preset_for(dataset_dir, detect_layout(dataset_dir))
+        configs = (preset,) if preset else ()
+    flags = {
+        "preprocess.yolo.model": str(model) if model else None,
+        "preprocess.segmenter": segmenter,
+        "preprocess.masks.dir": str(masks_dir) if masks_dir else None,
+        "dataset.start": start,
+        "dataset.end": end,
+        "dataset.stride": stride,
+    }
+    if model and not segmenter:
+        flags["preprocess.segmenter"] = "yolo"
+    if masks_dir and not segmenter:
+        flags["preprocess.segmenter"] = "masks"
+    config = resolve_config(configs, flags, overrides)
+    summary = run_preprocess(dataset_dir, out_dir, config, progress=not quiet)
+    report([f"config: {', '.join(config.presets) or 'defaults'}", *summary.lines()], quiet)

@@ -1,0 +1,1 @@
+"""YAML presets, shipped inside the package as ``nidtools.presets`` (see pyproject.toml)."""

@@ -1,0 +1,115 @@
+"""What every artifact shares: atomic writes, format/version checks, provenance."""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import os
+import tempfile
+from collections.abc import Iterator
+from importlib import metadata
+from pathlib import Path
+
+from nidtools.errors import ArtifactError
+
+#: Distributions whose versions each artifact records.
+_TRACKED_PACKAGES = (
+    "nidtools",
+    "numpy",
+    "torch",
+    "opencv-python-headless",
+    "onnxruntime",
+    "onnx",
+    "h5py",
+    "scipy",
+    "scikit-image",
+    "trimesh",
+)
+
+
+class AtomicFile:
+    """A temporary file beside ``final_path`` that becomes ``final_path`` on :meth:`commit`.
+
+    :meth:`discard` (or never committing) removes it, so an interrupted run never
+    leaves a file that looks complete and never clobbers an earlier good one.
+
+    Raises:
+        ArtifactError: the output folder cannot be created or written.
+    """
+
+    def __init__(self, final_path: Path):
+        self.final_path = Path(final_path)
+        try:
+            self.final_path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp_name = tempfile.mkstemp(
+                prefix=f".{self.final_path.name}.", suffix=".tmp", dir=self.final_path.parent
+            )
+        except OSError as exc:
+            raise ArtifactError(
+                f"cannot write to {self.final_path.parent}: {exc.strerror or exc}"
+            ) from None
+        os.close(fd)
+        self.tmp_path = Path(tmp_name)
+
+    def commit(self) -> None:
+        os.replace(self.tmp_path, self.final_path)
+
+    def discard(self) -> None:
+        self.tmp_path.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def atomic_output(final_path: Path) -> Iterator[Path]:
+    """Yield a temporary path beside ``final_path``; rename it into place on success.
+
+    On any exception (or Ctrl-C) the temporary file is removed and ``final_path`` is
+    left as it was.
+    """
+    atomic = AtomicFile(final_path)
+    try:
+        yield atomic.tmp_path
+        atomic.commit()
+    except BaseException:
+        atomic.discard()
+        raise
+
+
+def check_format(
+    path: Path, found_name: object, found_version: object, expected_name: str, supported: int
+) -> int:
+    """Refuse a foreign artifact or one newer than this nidtools reads; return its version."""
+    if found_name != expected_name:
+        what = f"format {found_name!r}" if found_name else "no nidtools format tag"
+        raise ArtifactError(f"{path} is not a {expected_name} artifact ({what})")
+    try:
+        version = int(found_version)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ArtifactError(f"{path} has no valid format version ({found_version!r})") from None
+    if version > supported:
+        raise ArtifactError(
+            f"{path} is {expected_name} version {version}, newer than this nidtools reads "
+            f"(up to {supported}); upgrade nidtools"
+        )
+    if version < 1:
+        raise ArtifactError(f"{path} has an invalid format version {version}")
+    return version
+
+
+def package_versions() -> dict[str, str]:
+    """Installed versions of the packages that shape an artifact's content."""
+    out = {}
+    for name in _TRACKED_PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            continue
+    return out
+
+
+def sha256_file(path: Path, chunk_bytes: int = 1 << 20) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while chunk := fh.read(chunk_bytes):
+            digest.update(chunk)
+    return digest.hexdigest()

@@ -1,0 +1,418 @@
+"""``frames.h5``: the preprocess stage's output and the slam stage's input.
+
+Layout (HDF5; every per-frame dataset is chunked one frame per chunk and gzip
+compressed, so a reader streams frames without loading the file):
+
+======================  ==================  ============================================
+dataset                 shape, dtype        meaning
+======================  ==================  ============================================
+``color``               (N, H, W, 3) u8     RGB, undistorted when the camera had distortion
+``depth_raw``           (N, H, W) f32       depth in metres as read (0 = invalid)
+``depth``               (N, H, W) f32       revised depth (paper, Method A), metres
+``mask_raw``            (N, H, W) u8        1 where the segmenter marked a dynamic object
+``mask``                (N, H, W) u8        the depth-refined dynamic mask
+``timestamp_s``         (N,) f64            seconds
+``T_world_cam``         (N, 4, 4) f64       ground-truth camera-to-world; NaN where none
+``name``                (N,) str            colour file stem (keys external masks)
+``detections``          (M,) compound       every detection: frame, class, confidence, box
+======================  ==================  ============================================
+
+Root attributes: ``format`` (= ``nidtools.frames``), ``format_version``,
+``nidtools_version``, ``created_utc``, ``config_yaml`` (the resolved config),
+``package_versions`` (JSON), ``model_sha256`` / ``model_path`` (empty without a
+network), ``class_names`` (JSON list, the segmenter's classes),
+``dataset_dir``, ``layout``, ``num_frames``. Group ``camera`` holds the intrinsics of
+the stored images as attributes (``width height fx fy cx cy``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import json
+import zlib
+from collections import deque
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+import yaml
+
+from nidtools import __version__
+from nidtools.artifacts.base import AtomicFile, check_format, package_versions
+from nidtools.camera import PinholeCamera
+from nidtools.errors import ArtifactError
+from nidtools.geometry import check_shape
+
+FRAMES_FORMAT = "nidtools.frames"
+FRAMES_VERSION = 1
+
+#: One row per detection; ``box_xyxy`` in pixels of the stored (undistorted) image.
+DETECTION_DTYPE = np.dtype(
+    [
+        ("frame", "<i4"),
+        ("class_id", "<i2"),
+        ("confidence", "<f4"),
+        ("box_xyxy", "<f4", (4,)),
+        ("dynamic", "u1"),
+    ]
+)
+
+_PER_FRAME = ("color", "depth_raw", "depth", "mask_raw", "mask")
+
+
+@dataclass
+class PreprocessedFrame:
+    """One frame as the slam stage sees it.
+
+    Attributes:
+        index: position in the artifact (0-based).
+        timestamp_s: seconds.
+        name: colour file stem of the source frame.
+        color_rgb: (H, W, 3) uint8 RGB.
+        depth_raw_m: (H, W) float32 metres as read, 0 = invalid.
+        depth_m: (H, W) float32 revised depth, metres, 0 = invalid.
+        mask_raw: (H, W) bool, the segmenter's dynamic mask.
+        mask: (H, W) bool, the refined dynamic mask (True = dynamic).
+        T_world_cam: (4, 4) float64 ground-truth camera-to-world, or None.
+        detections: (K,) structured array of :data:`DETECTION_DTYPE`.
+    """
+
+    index: int
+    timestamp_s: float
+    name: str
+    color_rgb: np.ndarray
+    depth_raw_m: np.ndarray
+    depth_m: np.ndarray
+    mask_raw: np.ndarray
+    mask: np.ndarray
+    T_world_cam: np.ndarray | None
+    detections: np.ndarray
+
+
+def _utc_now() -> str:
+    return _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+class FramesWriter:
+    """Streams frames into a new ``frames.h5``; the file appears only on :meth:`commit`.
+
+    Use as a context manager: leaving the block normally commits (atomic rename),
+    an exception discards the temporary file and leaves any earlier file untouched.
+
+    Per-frame images are deflate-compressed on worker threads (``zlib`` releases the
+    GIL, so this overlaps the caller's work) and stored with HDF5 direct chunk
+    writes; the file is an ordinary gzip-filtered HDF5 that any reader decodes.
+    At most ``_MAX_PENDING`` frames wait for their compression, so memory stays flat.
+    """
+
+    _MAX_PENDING = 3
+
+    def __init__(
+        self,
+        path: Path,
+        camera: PinholeCamera,
+        attrs: dict[str, Any],
+        compression: int = 1,
+        expected_frames: int = 0,
+    ):
+        self.path = Path(path)
+        self.camera = camera
+        self.compression = int(compression)
+        if not 0 <= self.compression <= 9:
+            raise ArtifactError(f"compression level must be 0-9, got {compression}")
+        self._atomic = AtomicFile(self.path)
+        try:
+            self._h5 = h5py.File(self._atomic.tmp_path, "w")
+        except OSError as exc:
+            self._atomic.discard()
+            raise ArtifactError(f"cannot create {self.path}: {exc}") from None
+        self._n = 0
+        self._n_det = 0
+        self._closed = False
+        self._pending: deque = deque()
+        self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="nid-deflate")
+        try:
+            self._create_layout(attrs, expected_frames)
+        except BaseException:
+            self.discard()
+            raise
+
+    def _create_layout(self, attrs: dict[str, Any], expected_frames: int) -> None:
+        camera = self.camera
+        H, W = camera.height, camera.width
+        gz = (
+            {"compression": "gzip", "compression_opts": self.compression}
+            if self.compression
+            else {}
+        )
+        n0 = max(int(expected_frames), 0)
+        for name, shape, dtype in (
+            ("color", (H, W, 3), np.uint8),
+            # No shuffle filter: on quantised sensor depth plain deflate is both
+            # smaller (~10% of raw) and faster than shuffle + deflate (~20%).
+            ("depth_raw", (H, W), np.float32),
+            ("depth", (H, W), np.float32),
+            ("mask_raw", (H, W), np.uint8),
+            ("mask", (H, W), np.uint8),
+        ):
+            self._h5.create_dataset(
+                name,
+                shape=(n0, *shape),
+                maxshape=(None, *shape),
+                dtype=dtype,
+                chunks=(1, *shape),
+                **gz,
+            )
+        self._h5.create_dataset(
+            "timestamp_s", shape=(n0,), maxshape=(None,), dtype=np.float64, chunks=(1024,)
+        )
+        self._h5.create_dataset(
+            "T_world_cam",
+            shape=(n0, 4, 4),
+            maxshape=(None, 4, 4),
+            dtype=np.float64,
+            chunks=(256, 4, 4),
+        )
+        self._h5.create_dataset(
+            "name", shape=(n0,), maxshape=(None,), dtype=h5py.string_dtype(), chunks=(1024,)
+        )
+        self._h5.create_dataset(
+            "detections", shape=(0,), maxshape=(None,), dtype=DETECTION_DTYPE, chunks=(1024,)
+        )
+        cam = self._h5.create_group("camera")
+        for key, value in camera.to_dict().items():
+            cam.attrs[key] = value if key != "distortion" else np.asarray(value, dtype=np.float64)
+        root = self._h5.attrs
+        root["format"] = FRAMES_FORMAT
+        root["format_version"] = FRAMES_VERSION
+        root["nidtools_version"] = __version__
+        root["created_utc"] = _utc_now()
+        root["package_versions"] = json.dumps(package_versions())
+        for key, value in attrs.items():
+            root[key] = value
+
+    def append(self, frame: PreprocessedFrame) -> None:
+        """Queue one frame (its ``index`` is ignored; frames are numbered in order)."""
+        if self._closed:
+            raise ArtifactError(f"{self.path} is already closed")
+        H, W = self.camera.height, self.camera.width
+        check_shape(frame.color_rgb, (H, W, 3), "color_rgb")
+        check_shape(frame.depth_m, (H, W), "depth_m")
+        check_shape(frame.depth_raw_m, (H, W), "depth_raw_m")
+        check_shape(frame.mask, (H, W), "mask")
+        check_shape(frame.mask_raw, (H, W), "mask_raw")
+        i = self._n
+        h5 = self._h5
+        if h5["color"].shape[0] <= i:
+            grow = max(64, i // 4)
+            for name in (*_PER_FRAME, "timestamp_s", "T_world_cam", "name"):
+                h5[name].resize(i + grow, axis=0)
+        images = {
+            "color": np.ascontiguousarray(frame.color_rgb, dtype=np.uint8),
+            "depth_raw": np.ascontiguousarray(frame.depth_raw_m, dtype=np.float32),
+            "depth": np.ascontiguousarray(frame.depth_m, dtype=np.float32),
+            "mask_raw": np.ascontiguousarray(frame.mask_raw, dtype=np.uint8),
+            "mask": np.ascontiguousarray(frame.mask, dtype=np.uint8),
+        }
+        if self.compression:
+            level = self.compression
+            jobs = {
+                k: self._pool.submit(zlib.compress, v.tobytes(), level) for k, v in images.items()
+            }
+            self._pending.append((i, jobs))
+        else:
+            for name, value in images.items():
+                h5[name][i] = value
+        h5["timestamp_s"][i] = frame.timestamp_s
+        h5["T_world_cam"][i] = (
+            np.full((4, 4), np.nan) if frame.T_world_cam is None else frame.T_world_cam
+        )
+        h5["name"][i] = frame.name
+        det = np.asarray(frame.detections, dtype=DETECTION_DTYPE).copy()
+        if len(det):
+            det["frame"] = i
+            ds = h5["detections"]
+            ds.resize(self._n_det + len(det), axis=0)
+            ds[self._n_det :] = det
+            self._n_det += len(det)
+        self._n += 1
+        while len(self._pending) > self._MAX_PENDING:
+            self._flush_one()
+
+    def _flush_one(self) -> None:
+        i, jobs = self._pending.popleft()
+        for name, job in jobs.items():
+            ds = self._h5[name]
+            ds.id.write_direct_chunk((i,) + (0,) * (ds.ndim - 1), job.result())
+
+    def __len__(self) -> int:
+        return self._n
+
+    def commit(self) -> None:
+        """Finish the file and move it into place (once; later calls do nothing)."""
+        if self._closed:
+            return
+        while self._pending:
+            self._flush_one()
+        self._pool.shutdown()
+        self._closed = True
+        for name in (*_PER_FRAME, "timestamp_s", "T_world_cam", "name"):
+            self._h5[name].resize(self._n, axis=0)
+        self._h5.attrs["num_frames"] = self._n
+        self._h5.close()
+        self._atomic.commit()
+
+    def discard(self) -> None:
+        """Drop everything written so far."""
+        if self._closed:
+            return
+        self._closed = True
+        self._pool.shutdown(cancel_futures=True)
+        self._pending.clear()
+        with contextlib.suppress(Exception):
+            self._h5.close()
+        self._atomic.discard()
+
+    def __enter__(self) -> FramesWriter:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.commit()
+        else:
+            self.discard()
+
+
+def open_h5(path: Path, what: str) -> h5py.File:
+    """Open an HDF5 file for reading with a clear error; small chunk cache for streaming."""
+    path = Path(path)
+    if not path.is_file():
+        raise ArtifactError(f"{what} {path} does not exist")
+    if not h5py.is_hdf5(path):
+        raise ArtifactError(f"{path} is not an HDF5 file, so not a {what}")
+    try:
+        return h5py.File(path, "r", rdcc_nbytes=4 << 20)
+    except OSError as exc:
+        raise ArtifactError(f"cannot open {what} {path}: {exc}") from None
+
+
+def _attr_str(value: Any) -> Any:
+    return value.decode() if isinstance(value, bytes) else value
+
+
+class FramesReader:
+    """Reads a ``frames.h5`` lazily: one frame per access, nothing else kept in memory.
+
+    Raises:
+        ArtifactError: the file is missing, not HDF5, of another format, or of a
+            newer format version than this nidtools reads.
+    """
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self._h5 = open_h5(self.path, "frames artifact")
+        try:
+            attrs = self._h5.attrs
+            self.format_version = check_format(
+                self.path,
+                _attr_str(attrs.get("format")),
+                attrs.get("format_version"),
+                FRAMES_FORMAT,
+                FRAMES_VERSION,
+            )
+            missing = [
+                n
+                for n in (*_PER_FRAME, "timestamp_s", "T_world_cam", "name", "detections", "camera")
+                if n not in self._h5
+            ]
+            if missing:
+                raise ArtifactError(
+                    f"{self.path} lacks dataset(s) {', '.join(missing)}; it is incomplete"
+                )
+            self.camera = PinholeCamera.from_dict(
+                {k: _attr_str(v) for k, v in self._h5["camera"].attrs.items()}
+            )
+            self.timestamps_s: np.ndarray = self._h5["timestamp_s"][:]
+            self.T_world_cam_gt: np.ndarray = self._h5["T_world_cam"][:]
+            self._names = self._h5["name"]
+            self._det = self._h5["detections"][:]
+            self._det_frames = self._det["frame"]
+        except BaseException:
+            self._h5.close()
+            raise
+
+    @property
+    def attrs(self) -> dict[str, Any]:
+        """Root attributes (provenance), strings decoded."""
+        return {k: _attr_str(v) for k, v in self._h5.attrs.items()}
+
+    @property
+    def config_dict(self) -> dict:
+        """The resolved config that produced the file, as plain data."""
+        return yaml.safe_load(self.attrs.get("config_yaml", "")) or {}
+
+    @property
+    def class_names(self) -> list[str]:
+        return json.loads(self.attrs.get("class_names", "[]"))
+
+    @property
+    def has_gt(self) -> np.ndarray:
+        """(N,) bool: frames with a ground-truth pose."""
+        return np.isfinite(self.T_world_cam_gt).all(axis=(1, 2))
+
+    def __len__(self) -> int:
+        return len(self.timestamps_s)
+
+    def detections(self, index: int | None = None) -> np.ndarray:
+        """All detections, or those of one frame; :data:`DETECTION_DTYPE` rows."""
+        return self._det if index is None else self._det[self._det_frames == index]
+
+    def __getitem__(self, index: int) -> PreprocessedFrame:
+        n = len(self)
+        if not -n <= index < n:
+            raise IndexError(f"frame {index} out of range for {n} frames")
+        i = index % n
+        h5 = self._h5
+        pose = self.T_world_cam_gt[i]
+        return PreprocessedFrame(
+            index=i,
+            timestamp_s=float(self.timestamps_s[i]),
+            name=_attr_str(self._names[i]),
+            color_rgb=h5["color"][i],
+            depth_raw_m=h5["depth_raw"][i],
+            depth_m=h5["depth"][i],
+            mask_raw=h5["mask_raw"][i].astype(bool),
+            mask=h5["mask"][i].astype(bool),
+            T_world_cam=pose.copy() if np.isfinite(pose).all() else None,
+            detections=self.detections(i),
+        )
+
+    def read_field(self, field: str, index: int) -> np.ndarray:
+        """One per-frame dataset (``color``, ``depth``, ``mask``, ...) of one frame."""
+        if field not in _PER_FRAME:
+            raise KeyError(f"{field!r} is not a per-frame field ({', '.join(_PER_FRAME)})")
+        return self._h5[field][index]
+
+    def __iter__(self) -> Iterator[PreprocessedFrame]:
+        return self.iter_frames()
+
+    def iter_frames(
+        self, start: int = 0, stop: int | None = None, step: int = 1
+    ) -> Iterator[PreprocessedFrame]:
+        """Stream frames ``start:stop:step``, one read per frame."""
+        for i in range(*slice(start, stop, step).indices(len(self))):
+            yield self[i]
+
+    def close(self) -> None:
+        self._h5.close()
+
+    def __enter__(self) -> FramesReader:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,136 @@
+"""Pinhole cameras, the known presets, and undistortion.
+
+Intrinsics follow OpenCV: ``K = [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]`` in pixels,
+with the centre of the top-left pixel at (0, 0); distortion is OpenCV's
+``(k1, k2, p1, p2, k3)`` radial-tangential model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import cv2
+import numpy as np
+
+from nidtools.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class PinholeCamera:
+    """Intrinsics of a pinhole camera with optional OpenCV distortion."""
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    distortion: tuple[float, ...] = field(default=())
+    """OpenCV (k1, k2, p1, p2, k3); empty when the images are undistorted."""
+
+    @property
+    def K(self) -> np.ndarray:
+        """(3, 3) float64 intrinsic matrix."""
+        return np.array(
+            [[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]], dtype=np.float64
+        )
+
+    @property
+    def is_distorted(self) -> bool:
+        return any(abs(c) > 0 for c in self.distortion)
+
+    def undistorted(self) -> PinholeCamera:
+        """The same camera with distortion removed (what :class:`Undistorter` outputs)."""
+        return replace(self, distortion=())
+
+    def to_dict(self) -> dict:
+        return {
+            "width": self.width,
+            "height": self.height,
+            "fx": self.fx,
+            "fy": self.fy,
+            "cx": self.cx,
+            "cy": self.cy,
+            "distortion": list(self.distortion),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> PinholeCamera:
+        try:
+            return cls(
+                width=int(d["width"]),
+                height=int(d["height"]),
+                fx=float(d["fx"]),
+                fy=float(d["fy"]),
+                cx=float(d["cx"]),
+                cy=float(d["cy"]),
+                distortion=tuple(float(c) for c in np.ravel(d.get("distortion", ()))),
+            )
+        except KeyError as exc:
+            raise ConfigError(f"camera intrinsics lack {exc.args[0]!r}") from None
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"camera intrinsics are malformed: {exc}") from None
+
+
+#: Calibrations of the public datasets (TUM: ROS default calibration, as used by
+#: NICE-SLAM and the TUM site; Bonn: the dataset's published calibration; Replica:
+#: NICE-SLAM's rendering camera).
+CAMERA_PRESETS: dict[str, PinholeCamera] = {
+    "freiburg1": PinholeCamera(
+        640, 480, 517.3, 516.5, 318.6, 255.3, (0.2624, -0.9531, -0.0054, 0.0026, 1.1633)
+    ),
+    "freiburg2": PinholeCamera(
+        640, 480, 520.9, 521.0, 325.1, 249.7, (0.2312, -0.7849, -0.0033, -0.0001, 0.9172)
+    ),
+    # fr3 images are already undistorted by the dataset.
+    "freiburg3": PinholeCamera(640, 480, 535.4, 539.2, 320.1, 247.6),
+    # Bonn RGB-D Dynamic: depth registered to colour; the small distortion is
+    # not applied by the dataset.
+    "bonn": PinholeCamera(
+        640,
+        480,
+        542.822841,
+        542.576870,
+        315.593520,
+        237.756098,
+        (0.039903, -0.099343, -0.000730, -0.000144, 0.0),
+    ),
+    "replica": PinholeCamera(1200, 680, 600.0, 600.0, 599.5, 339.5),
+}
+
+
+class Undistorter:
+    """Removes lens distortion from colour and depth, keeping the same ``K``.
+
+    Colour is resampled bilinearly. Depth is resampled with nearest neighbour, so
+    no depth value is invented by blending a foreground and a background pixel;
+    pixels that map outside the source image get depth 0 (invalid).
+    """
+
+    def __init__(self, camera: PinholeCamera):
+        self.camera = camera
+        self._map_x, self._map_y = cv2.initUndistortRectifyMap(
+            camera.K,
+            np.asarray(camera.distortion, dtype=np.float64),
+            None,
+            camera.K,
+            (camera.width, camera.height),
+            cv2.CV_32FC1,
+        )
+
+    def color(self, color_rgb: np.ndarray) -> np.ndarray:
+        """(H, W, 3) uint8 -> (H, W, 3) uint8, undistorted."""
+        return cv2.remap(
+            color_rgb, self._map_x, self._map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+        )
+
+    def depth(self, depth_m: np.ndarray) -> np.ndarray:
+        """(H, W) float32 metres -> (H, W) float32 metres, undistorted (0 outside)."""
+        return cv2.remap(
+            depth_m,
+            self._map_x,
+            self._map_y,
+            cv2.INTER_NEAREST,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=0.0,
+        )

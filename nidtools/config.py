@@ -1,0 +1,412 @@
+"""Typed configuration: dataclasses per stage, YAML presets, ``key=value`` overrides.
+
+A resolved :class:`Config` is built in layers, later ones winning:
+
+1. the dataclass defaults below,
+2. the YAML presets or files given with ``--config`` (a preset is named by its
+   file stem in ``configs/``: ``tum``, ``bonn``, ``replica``), in order; when none
+   is given, the stage may pick the preset that fits the dataset layout,
+3. the command's own flags (``--model``, ``--start``, ...),
+4. ``--set section.key=value`` overrides, values parsed as YAML scalars or lists.
+
+Every artifact stores ``config_to_yaml(config)``, the fully resolved result, so any
+output says how it was made. Configs are stored as plain data with a schema
+version, never pickled.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import types
+import typing
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+from nidtools.errors import ConfigError
+
+CONFIG_SCHEMA_VERSION = 1
+
+#: COCO class names that count as dynamic by default: people, animals, vehicles.
+DEFAULT_DYNAMIC_CLASSES: tuple[str, ...] = (
+    "person",
+    "bicycle",
+    "car",
+    "motorcycle",
+    "airplane",
+    "bus",
+    "train",
+    "truck",
+    "boat",
+    "bird",
+    "cat",
+    "dog",
+    "horse",
+    "sheep",
+    "cow",
+    "elephant",
+    "bear",
+    "zebra",
+    "giraffe",
+)
+
+
+# --------------------------------------------------------------------------- dataset
+@dataclass
+class IntrinsicsConfig:
+    """Explicit pinhole intrinsics, overriding any preset."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+    distortion: list[float] = field(default_factory=list)
+    """OpenCV (k1, k2, p1, p2, k3); empty for undistorted images."""
+
+
+@dataclass
+class DatasetConfig:
+    """How a dataset folder is read."""
+
+    layout: Literal["auto", "tum", "replica", "folder"] = "auto"
+    """Folder layout; ``auto`` detects it from the files present."""
+    start: int = 0
+    """First frame (index into the associated frame list)."""
+    end: int | None = None
+    """One past the last frame; ``None`` reads to the end."""
+    stride: int = 1
+    """Take every ``stride``-th frame."""
+    association_tolerance_s: float = 0.02
+    """Largest colour-depth timestamp difference (TUM tools use 0.02 s)."""
+    gt_tolerance_s: float = 0.02
+    """Ground truth is interpolated between samples at most this far from a frame."""
+    depth_scale: float | None = None
+    """Depth PNG units per metre; ``None`` takes the layout's default (TUM 5000,
+    Replica from ``cam_params.json``, a folder from its ``intrinsics.yaml``)."""
+    camera: Literal["auto", "freiburg1", "freiburg2", "freiburg3", "bonn", "replica"] = "auto"
+    """Intrinsics preset; ``auto`` reads ``freiburg1/2/3`` or ``bonn`` from the folder name."""
+    intrinsics: IntrinsicsConfig | None = None
+    """Explicit intrinsics; win over ``camera``."""
+    undistort: bool = True
+    """Undistort frames of cameras with lens distortion (TUM fr1/fr2). ``false`` ignores
+    the distortion and uses the images as they are."""
+    max_depth_scale_check_m: float = 20.0
+    """A first frame whose median depth is outside [0.05 m, this] is refused as a wrong
+    depth scale."""
+
+
+# ------------------------------------------------------------------------ preprocess
+@dataclass
+class DepthRevisionConfig:
+    """Paper, Method A: remove depth at discontinuities and outside the sensor's range."""
+
+    enabled: bool = True
+    tau1_m: float = 0.1
+    """Gradient threshold tau_1 (metres per pixel): where the depth jumps by more, the
+    farther pixel of the pair (the next one in the gradient direction) is zeroed."""
+    min_depth_m: float = 0.1
+    max_depth_m: float = 8.0
+
+
+@dataclass
+class YoloConfig:
+    """The YOLO instance-segmentation network (an Ultralytics ONNX export)."""
+
+    model: str | None = None
+    """Path of the ``.onnx`` file; required when ``segmenter: yolo``."""
+    conf_threshold: float = 0.25
+    iou_threshold: float = 0.7
+    """NMS IoU threshold (per class), the Ultralytics default."""
+    max_detections: int = 300
+    mask_threshold: float = 0.5
+    dynamic_classes: list[str] = field(default_factory=lambda: list(DEFAULT_DYNAMIC_CLASSES))
+    """Class names (from the model's metadata) whose masks count as dynamic."""
+    dequantize: bool = True
+    """Rewrite dynamically quantised convolutions (ConvInteger) to float Conv at load
+    time, in memory: the same masks at several times the speed on a CPU."""
+    threads: int = 0
+    """onnxruntime intra-op threads; 0 = one per core."""
+
+
+@dataclass
+class MaskFilesConfig:
+    """Per-frame dynamic masks written by another tool, one PNG per colour frame."""
+
+    dir: str | None = None
+    """Folder of mask PNGs named like the colour frames (relative to the dataset folder
+    unless absolute)."""
+    dynamic: Literal["nonzero", "zero"] = "nonzero"
+    """Which pixels are dynamic: ``nonzero`` (e.g. 255 = object) or ``zero`` (e.g. the
+    Mask R-CNN masks of DynaSLAM, where 0 marks people)."""
+
+
+@dataclass
+class RefineConfig:
+    """Paper, Method A: depth-guided refinement of the mask edges."""
+
+    enabled: bool = True
+    radius_px: int = 5
+    """Half-size of the square window around each boundary pixel."""
+    min_valid_share: float = 0.5
+    """Refine a connected mask part only if this share of its pixels has valid depth
+    (0 = always, as the paper states it); see :mod:`nidtools.preprocess.refine`."""
+
+
+@dataclass
+class PreprocessConfig:
+    segmenter: Literal["yolo", "masks", "none"] = "yolo"
+    depth_revision: DepthRevisionConfig = field(default_factory=DepthRevisionConfig)
+    yolo: YoloConfig = field(default_factory=YoloConfig)
+    masks: MaskFilesConfig = field(default_factory=MaskFilesConfig)
+    refine: RefineConfig = field(default_factory=RefineConfig)
+    compression: int = 1
+    """gzip level of the frames artifact (0-9); 1 is fast and already compact."""
+
+
+# ----------------------------------------------------------------------------- root
+@dataclass
+class Config:
+    """The whole resolved configuration; each stage reads its own section."""
+
+    schema_version: int = CONFIG_SCHEMA_VERSION
+    presets: list[str] = field(default_factory=list)
+    """The presets and files this config was built from, in order (informational)."""
+    dataset: DatasetConfig = field(default_factory=DatasetConfig)
+    preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
+
+
+# ------------------------------------------------------------------ typed conversion
+def _type_name(tp: Any) -> str:
+    origin = typing.get_origin(tp)
+    if origin is Literal:
+        return " | ".join(repr(a) for a in typing.get_args(tp))
+    if origin in (typing.Union, types.UnionType):
+        return " | ".join(_type_name(a) for a in typing.get_args(tp))
+    if origin is list:
+        return f"list of {_type_name(typing.get_args(tp)[0])}"
+    return getattr(tp, "__name__", str(tp))
+
+
+def _convert(value: Any, tp: Any, where: str) -> Any:
+    """Check ``value`` against the annotation ``tp`` and convert it (ints to floats...)."""
+    origin = typing.get_origin(tp)
+    if tp is Any:
+        return value
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _convert(value, arg, where)
+            except ConfigError as exc:
+                errors.append(str(exc))
+        raise ConfigError(f"{where}: expected {_type_name(tp)}, got {value!r}")
+    if origin is Literal:
+        choices = typing.get_args(tp)
+        if value not in choices:
+            raise ConfigError(
+                f"{where}: {value!r} is not one of {', '.join(repr(c) for c in choices)}"
+            )
+        return value
+    if origin is list:
+        (item_tp,) = typing.get_args(tp)
+        if isinstance(value, tuple):
+            value = list(value)
+        if not isinstance(value, list):
+            raise ConfigError(f"{where}: expected a list, got {value!r}")
+        return [_convert(v, item_tp, f"{where}[{i}]") for i, v in enumerate(value)]
+    if dataclasses.is_dataclass(tp):
+        if isinstance(value, tp):
+            return value
+        if not isinstance(value, dict):
+            raise ConfigError(f"{where}: expected a mapping, got {value!r}")
+        return from_dict(tp, value, where)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true or false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: expected an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where}: expected a number, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected a string, got {value!r}")
+        return value
+    raise TypeError(f"unsupported config annotation {tp!r} at {where}")  # a bug, not input
+
+
+def from_dict(cls: type, data: dict, where: str = "") -> Any:
+    """Build dataclass ``cls`` from nested plain data, refusing unknown keys."""
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    kwargs = {}
+    for key, value in data.items():
+        path = f"{where}.{key}" if where else str(key)
+        if key not in fields:
+            close = difflib.get_close_matches(str(key), fields, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ConfigError(
+                f"unknown config key {path!r}{hint}; known here: {', '.join(sorted(fields))}"
+            )
+        kwargs[key] = _convert(value, hints[key], path)
+    missing = [
+        n
+        for n, f in fields.items()
+        if n not in kwargs
+        and f.default is dataclasses.MISSING
+        and f.default_factory is dataclasses.MISSING
+    ]
+    if missing:
+        raise ConfigError(f"{where or 'config'}: missing required key(s) {', '.join(missing)}")
+    return cls(**kwargs)
+
+
+def to_dict(config: Any) -> dict:
+    """Plain nested data of a config dataclass (lists, dicts, scalars)."""
+    return dataclasses.asdict(config)
+
+
+def config_to_yaml(config: Config) -> str:
+    return yaml.safe_dump(to_dict(config), sort_keys=False)
+
+
+def config_from_yaml(text: str) -> Config:
+    """Parse a stored resolved config (the inverse of :func:`config_to_yaml`)."""
+    data = yaml.safe_load(text) or {}
+    version = data.get("schema_version", CONFIG_SCHEMA_VERSION)
+    if version > CONFIG_SCHEMA_VERSION:
+        raise ConfigError(
+            f"config schema version {version} is newer than this nidtools supports "
+            f"({CONFIG_SCHEMA_VERSION}); upgrade nidtools"
+        )
+    return from_dict(Config, data)
+
+
+# --------------------------------------------------------------------------- layers
+def _presets_dir():
+    """The shipped presets: package data ``nidtools.presets`` when installed, else the
+    source checkout's ``configs/`` (running from a clone without installing)."""
+    try:
+        return resources.files("nidtools.presets")
+    except ModuleNotFoundError:
+        return Path(__file__).resolve().parents[1] / "configs"
+
+
+def preset_names() -> list[str]:
+    """Names of the presets shipped in ``configs/``."""
+    return sorted(
+        p.name[: -len(".yaml")] for p in _presets_dir().iterdir() if p.name.endswith(".yaml")
+    )
+
+
+def _read_layer(spec: str) -> dict:
+    """YAML mapping of a preset name or a file path."""
+    path = Path(spec)
+    if path.suffix in (".yaml", ".yml") or path.exists():
+        if not path.is_file():
+            raise ConfigError(f"config file {spec} does not exist")
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise ConfigError(f"cannot read config file {spec}: {exc.strerror}") from None
+    else:
+        res = _presets_dir() / f"{spec}.yaml"
+        if not res.is_file():
+            raise ConfigError(
+                f"{spec!r} is neither a config file nor a preset "
+                f"(presets: {', '.join(preset_names())})"
+            )
+        text = res.read_text()
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        line = getattr(getattr(exc, "problem_mark", None), "line", None)
+        at = f" at line {line + 1}" if line is not None else ""
+        raise ConfigError(f"config {spec} is not valid YAML{at}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"config {spec} must be a mapping of sections, got {type(data).__name__}")
+    data.pop("schema_version", None)
+    data.pop("presets", None)
+    return data
+
+
+def parse_override(item: str) -> tuple[list[str], Any]:
+    """``'a.b.c=value'`` -> (['a', 'b', 'c'], parsed value)."""
+    if "=" not in item:
+        raise ConfigError(f"override {item!r} is not of the form section.key=value")
+    key, raw = item.split("=", 1)
+    keys = [k for k in key.strip().split(".") if k]
+    if not keys:
+        raise ConfigError(f"override {item!r} has an empty key")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError:
+        value = raw
+    return keys, value
+
+
+def _merge(base: dict, layer: dict) -> dict:
+    out = dict(base)
+    for key, value in layer.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def _set_path(data: dict, keys: list[str], value: Any) -> dict:
+    layer: dict = {}
+    node = layer
+    for k in keys[:-1]:
+        node = node.setdefault(k, {})
+    node[keys[-1]] = value
+    return _merge(data, layer)
+
+
+def resolve_config(
+    config_specs: list[str] | tuple[str, ...] = (),
+    flags: dict[str, Any] | None = None,
+    overrides: list[str] | tuple[str, ...] = (),
+) -> Config:
+    """Resolve defaults <- presets/files <- command flags <- ``--set`` overrides.
+
+    Args:
+        config_specs: preset names or YAML paths, applied in order.
+        flags: ``{"section.key": value}`` from the command's own options; ``None``
+            values (option not given) are skipped.
+        overrides: ``"section.key=value"`` strings.
+
+    Raises:
+        ConfigError: a file is missing or malformed, a key is unknown, a value has
+            the wrong type.
+    """
+    data = to_dict(Config())
+    for spec in config_specs:
+        data = _merge(data, _read_layer(spec))
+    for key, value in (flags or {}).items():
+        if value is not None:
+            data = _set_path(data, key.split("."), value)
+    for item in overrides:
+        keys, value = parse_override(item)
+        data = _set_path(data, keys, value)
+    data["presets"] = list(config_specs)
+    data["schema_version"] = CONFIG_SCHEMA_VERSION
+    return from_dict(Config, data)

@@ -1,0 +1,144 @@
+"""TUM RGB-D and Bonn RGB-D Dynamic (same layout).
+
+``rgb.txt`` and ``depth.txt`` list ``timestamp path`` lines; colour and depth are
+associated one-to-one by nearest timestamp within a tolerance, as the benchmark's
+``associate.py`` does. ``groundtruth.txt`` (optional) is interpolated at each
+colour timestamp. Intrinsics: see :func:`resolve_camera`. A colour frame without
+depth is skipped, with one warning that counts them.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+from pathlib import Path
+
+import numpy as np
+
+from nidtools.association import associate_greedy
+from nidtools.camera import CAMERA_PRESETS, PinholeCamera
+from nidtools.config import DatasetConfig
+from nidtools.datasets.base import FrameRecord, RGBDSequence, select
+from nidtools.errors import DatasetError
+from nidtools.geometry import interpolate_poses
+from nidtools.trajectory import read_tum_trajectory
+
+log = logging.getLogger("nidtools")
+
+TUM_DEPTH_SCALE = 5000.0
+
+
+def read_file_list(path: Path) -> tuple[np.ndarray, list[str]]:
+    """Timestamps (N,) and relative paths of a TUM ``rgb.txt`` / ``depth.txt``."""
+    stamps, files = [], []
+    try:
+        lines = Path(path).read_text().splitlines()
+    except OSError as exc:
+        raise DatasetError(f"cannot read {path}: {exc.strerror}") from None
+    for lineno, line in enumerate(lines, 1):
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        parts = line.split()
+        try:
+            stamps.append(float(parts[0]))
+        except ValueError:
+            raise DatasetError(f"{path}, line {lineno}: {parts[0]!r} is not a timestamp") from None
+        if len(parts) < 2:
+            raise DatasetError(f"{path}, line {lineno}: no file name after the timestamp")
+        files.append(parts[1])
+    return np.asarray(stamps, dtype=np.float64), files
+
+
+def camera_from_name(root: Path) -> str | None:
+    """``freiburg1/2/3`` or ``bonn`` from the folder's name (or its parents')."""
+    for part in (root.resolve().name, *[p.name for p in root.resolve().parents][:2]):
+        name = part.lower()
+        if m := re.search(r"freiburg([123])|(?:^|[^a-z0-9])fr([123])(?:[^0-9]|$)", name):
+            return f"freiburg{m.group(1) or m.group(2)}"
+        if "bonn" in name:
+            return "bonn"
+    return None
+
+
+def resolve_camera(root: Path, cfg: DatasetConfig) -> PinholeCamera:
+    """Intrinsics, first found of: ``dataset.intrinsics``; the preset ``dataset.camera``;
+    an ``intrinsics.yaml`` in the folder (as in the folder layout); the preset named by
+    the folder (``freiburg1/2/3``, ``bonn``)."""
+    if cfg.intrinsics is not None:
+        i = cfg.intrinsics
+        return PinholeCamera(i.width, i.height, i.fx, i.fy, i.cx, i.cy, tuple(i.distortion))
+    if cfg.camera != "auto":
+        return CAMERA_PRESETS[cfg.camera]
+    if (root / "intrinsics.yaml").is_file():
+        from nidtools.datasets.folder import read_intrinsics_yaml
+
+        return read_intrinsics_yaml(root / "intrinsics.yaml")[0]
+    name = camera_from_name(root)
+    if name is None:
+        raise DatasetError(
+            f"cannot tell the camera from the folder name {root.name!r}: set dataset.camera "
+            f"({', '.join(CAMERA_PRESETS)}), dataset.intrinsics, or add an intrinsics.yaml"
+        )
+    return CAMERA_PRESETS[name]
+
+
+def open_tum(root: Path, cfg: DatasetConfig) -> RGBDSequence:
+    root = Path(root)
+    rgb_list, depth_list = root / "rgb.txt", root / "depth.txt"
+    if not depth_list.is_file():
+        raise DatasetError(f"{root} has rgb.txt but no depth.txt: the sequence has no depth frames")
+    rgb_s, rgb_files = read_file_list(rgb_list)
+    depth_s, depth_files = read_file_list(depth_list)
+    if len(rgb_s) == 0:
+        raise DatasetError(f"{rgb_list} lists no colour frames")
+    ia, ib = associate_greedy(rgb_s, depth_s, cfg.association_tolerance_s)
+    skipped = len(rgb_s) - len(ia)
+    if skipped:
+        log.warning(
+            "skipped %d of %d colour frames with no depth frame within %.3g s",
+            skipped,
+            len(rgb_s),
+            cfg.association_tolerance_s,
+        )
+    if len(ia) == 0:
+        raise DatasetError(
+            f"no colour frame in {root} has a depth frame within {cfg.association_tolerance_s} s"
+        )
+    poses: np.ndarray | None = None
+    gt_path = root / "groundtruth.txt"
+    if gt_path.is_file() and gt_path.stat().st_size > 0:
+        try:
+            gt = read_tum_trajectory(gt_path, "ground truth")
+        except DatasetError as exc:
+            if "holds no poses" not in str(exc):
+                raise
+            gt = None
+        if gt is not None:
+            poses, valid = interpolate_poses(
+                gt.timestamps_s, gt.T_world_cam, rgb_s[ia], cfg.gt_tolerance_s
+            )
+            if not valid.all():
+                log.info(
+                    "%d of %d frames lie outside the ground truth", int((~valid).sum()), len(ia)
+                )
+    records = [
+        FrameRecord(
+            timestamp_s=float(rgb_s[a]),
+            color_path=root / rgb_files[a],
+            depth_path=root / depth_files[b],
+            T_world_cam=None if poses is None or not np.isfinite(poses[k]).all() else poses[k],
+            name=Path(rgb_files[a]).stem,
+        )
+        for k, (a, b) in enumerate(zip(ia, ib, strict=True))
+    ]
+    records = select(records, cfg.start, cfg.end, cfg.stride)
+    return RGBDSequence(
+        root,
+        "tum",
+        records,
+        resolve_camera(root, cfg),
+        cfg.depth_scale or TUM_DEPTH_SCALE,
+        cfg.undistort,
+        skipped,
+    )

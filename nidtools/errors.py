@@ -1,0 +1,32 @@
+"""One error root for everything a user can cause.
+
+Library code raises these with a message that carries the failing values; the
+``nid`` launcher turns them into a single ``error: ...`` line and exit code 1. Any
+other exception is a bug and keeps its traceback.
+"""
+
+from __future__ import annotations
+
+
+class NidError(Exception):
+    """Base class of all errors caused by input, configuration or environment."""
+
+
+class ConfigError(NidError):
+    """A config file or ``--set`` override is malformed or names an unknown key."""
+
+
+class DatasetError(NidError):
+    """A dataset folder is missing, of unknown layout, or holds unreadable frames."""
+
+
+class ArtifactError(NidError):
+    """An artifact is missing, foreign, of an unsupported version, or cannot be written."""
+
+
+class ModelError(NidError):
+    """A model file is not ONNX or does not have the outputs the segmenter needs."""
+
+
+class ShapeError(NidError, ValueError):
+    """An array has the wrong shape; the message names the actual and expected shape."""

@@ -1,0 +1,228 @@
+"""Shared geometry, and the one place where nidtools' conventions are written down.
+
+Conventions (every module, artifact and file follows them):
+
+* **Poses** are 4x4 homogeneous matrices ``T_world_cam`` that map points from the
+  camera frame to the world frame: ``p_world = T_world_cam @ p_cam``. A name
+  ``T_a_b`` always maps frame ``b`` into frame ``a``, so chains read
+  ``T_a_c = T_a_b @ T_b_c``.
+* **Camera axes** are OpenCV's: x right, y down, z forward (the viewing direction).
+  This is also the TUM RGB-D and Replica (NICE-SLAM layout) convention; OpenGL/NeRF
+  axes (y up, z backward) are never used.
+* **Units**: metres and seconds. Depth images are float32 metres along the optical
+  axis (z, not ray length); ``0`` marks an invalid measurement.
+* **Quaternions** are Hamilton, scalar last, ``quat_xyzw``, as in TUM files and
+  scipy. evo's Python API uses ``wxyz``; converters live at that edge only.
+* **Precision**: float64 at I/O and for metrics, float32 on the hot path (images,
+  rays, the map).
+* **Pixels**: ``(u, v)`` = (column, row); pixel centres sit at integer coordinates,
+  as in OpenCV's intrinsics.
+
+Shapes in docstrings use ``N`` for a batch of points or poses and ``H, W`` for image
+height and width.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from nidtools.errors import ShapeError
+
+__all__ = [
+    "check_shape",
+    "interpolate_poses",
+    "invert_pose",
+    "pose_from_quat_xyzw",
+    "quat_xyzw_from_rotmat",
+    "quat_xyzw_to_rotmat",
+    "transform_points",
+]
+
+
+def check_shape(array: np.ndarray, expected: Sequence[int | None], name: str) -> None:
+    """Raise :class:`ShapeError` unless ``array.shape`` matches ``expected``.
+
+    ``None`` in ``expected`` matches any size; a leading ``...`` is not supported on
+    purpose, so that every public entry point states its full shape.
+    """
+    shape = tuple(np.shape(array))
+    ok = len(shape) == len(expected) and all(
+        e is None or s == e for s, e in zip(shape, expected, strict=True)
+    )
+    if not ok:
+        want = "(" + ", ".join("*" if e is None else str(e) for e in expected) + ")"
+        raise ShapeError(f"{name} has shape {shape}, expected {want}")
+
+
+def quat_xyzw_to_rotmat(quat_xyzw: np.ndarray) -> np.ndarray:
+    """Rotation matrices from unit quaternions.
+
+    Args:
+        quat_xyzw: (N, 4) or (4,) Hamilton quaternions, scalar last. They are
+            normalised here; a zero quaternion raises.
+
+    Returns:
+        (N, 3, 3) or (3, 3) float64 rotation matrices.
+    """
+    q = np.asarray(quat_xyzw, dtype=np.float64)
+    single = q.ndim == 1
+    q = np.atleast_2d(q)
+    check_shape(q, (None, 4), "quat_xyzw")
+    norm = np.linalg.norm(q, axis=1, keepdims=True)
+    if np.any(norm < 1e-12):
+        raise ValueError("quaternion of zero length")
+    x, y, z, w = (q / norm).T
+    R = np.empty((len(q), 3, 3))
+    R[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    R[:, 0, 1] = 2 * (x * y - z * w)
+    R[:, 0, 2] = 2 * (x * z + y * w)
+    R[:, 1, 0] = 2 * (x * y + z * w)
+    R[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    R[:, 1, 2] = 2 * (y * z - x * w)
+    R[:, 2, 0] = 2 * (x * z - y * w)
+    R[:, 2, 1] = 2 * (y * z + x * w)
+    R[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    return R[0] if single else R
+
+
+def quat_xyzw_from_rotmat(R: np.ndarray) -> np.ndarray:
+    """Unit quaternions (scalar last, ``w >= 0``) from (N, 3, 3) or (3, 3) rotations."""
+    R = np.asarray(R, dtype=np.float64)
+    single = R.ndim == 2
+    R = R[None] if single else R
+    check_shape(R, (None, 3, 3), "R")
+    # Shepperd's method: pick the largest of the four squared components for stability.
+    tr = np.trace(R, axis1=1, axis2=2)
+    diag = np.diagonal(R, axis1=1, axis2=2)
+    cand = np.stack([diag[:, 0], diag[:, 1], diag[:, 2], tr], axis=1)
+    k = np.argmax(cand, axis=1)
+    q = np.empty((len(R), 4))
+    for case in range(4):  # four branches, each vectorised over all matrices
+        sel = k == case
+        if not np.any(sel):
+            continue
+        r = R[sel]
+        if case == 3:
+            s = np.sqrt(1.0 + tr[sel]) * 2
+            q[sel] = np.stack(
+                [
+                    (r[:, 2, 1] - r[:, 1, 2]) / s,
+                    (r[:, 0, 2] - r[:, 2, 0]) / s,
+                    (r[:, 1, 0] - r[:, 0, 1]) / s,
+                    0.25 * s,
+                ],
+                axis=1,
+            )
+        else:
+            i, j, m = case, (case + 1) % 3, (case + 2) % 3
+            s = np.sqrt(1.0 + r[:, i, i] - r[:, j, j] - r[:, m, m]) * 2
+            comp = np.empty((int(sel.sum()), 4))
+            comp[:, i] = 0.25 * s
+            comp[:, j] = (r[:, j, i] + r[:, i, j]) / s
+            comp[:, m] = (r[:, m, i] + r[:, i, m]) / s
+            comp[:, 3] = (r[:, m, j] - r[:, j, m]) / s
+            q[sel] = comp
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q[q[:, 3] < 0] *= -1
+    return q[0] if single else q
+
+
+def pose_from_quat_xyzw(t_xyz: np.ndarray, quat_xyzw: np.ndarray) -> np.ndarray:
+    """4x4 poses from translations (N, 3) and quaternions (N, 4); (N, 4, 4) float64.
+
+    Single inputs of shape (3,) and (4,) give a single (4, 4) pose.
+    """
+    t = np.asarray(t_xyz, dtype=np.float64)
+    single = t.ndim == 1
+    t = np.atleast_2d(t)
+    check_shape(t, (None, 3), "t_xyz")
+    R = quat_xyzw_to_rotmat(np.atleast_2d(quat_xyzw))
+    T = np.tile(np.eye(4), (len(t), 1, 1))
+    T[:, :3, :3] = R
+    T[:, :3, 3] = t
+    return T[0] if single else T
+
+
+def invert_pose(T_a_b: np.ndarray) -> np.ndarray:
+    """Inverse of rigid (..., 4, 4) transforms: returns ``T_b_a``."""
+    T = np.asarray(T_a_b)
+    R = T[..., :3, :3]
+    t = T[..., :3, 3:]
+    out = np.zeros_like(T)
+    Rt = np.swapaxes(R, -1, -2)
+    out[..., :3, :3] = Rt
+    out[..., :3, 3:] = -Rt @ t
+    out[..., 3, 3] = 1
+    return out
+
+
+def transform_points(T_a_b: np.ndarray, points_b: np.ndarray) -> np.ndarray:
+    """Map (N, 3) points from frame ``b`` into frame ``a`` with a (4, 4) transform."""
+    check_shape(T_a_b, (4, 4), "T_a_b")
+    check_shape(points_b, (None, 3), "points_b")
+    return points_b @ T_a_b[:3, :3].T + T_a_b[:3, 3]
+
+
+def _slerp_xyzw(q0: np.ndarray, q1: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+    """Spherical interpolation between (N, 4) unit quaternions at fractions (N,)."""
+    dot = np.sum(q0 * q1, axis=1)
+    q1 = np.where(dot[:, None] < 0, -q1, q1)  # take the short way round
+    dot = np.abs(dot).clip(max=1.0)
+    theta = np.arccos(dot)
+    sin_theta = np.sin(theta)
+    small = sin_theta < 1e-8
+    w0 = np.where(small, 1 - alpha, np.sin((1 - alpha) * theta) / np.where(small, 1, sin_theta))
+    w1 = np.where(small, alpha, np.sin(alpha * theta) / np.where(small, 1, sin_theta))
+    q = w0[:, None] * q0 + w1[:, None] * q1
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def interpolate_poses(
+    timestamps_s: np.ndarray,
+    T_world_cam: np.ndarray,
+    query_s: np.ndarray,
+    max_gap_s: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Poses at query times, interpolated between the two bracketing samples.
+
+    Translation is interpolated linearly and rotation by slerp. A query gets a pose
+    only if it lies within ``max_gap_s`` of a sample on *both* sides (or exactly on
+    one), so nothing is extrapolated past the ends of a trajectory or across gaps.
+
+    Args:
+        timestamps_s: (M,) strictly increasing sample times.
+        T_world_cam: (M, 4, 4) sampled poses.
+        query_s: (N,) query times.
+        max_gap_s: largest allowed distance to each bracketing sample.
+
+    Returns:
+        ``(poses, valid)``: (N, 4, 4) poses (NaN where invalid) and (N,) bool.
+    """
+    ts = np.asarray(timestamps_s, dtype=np.float64)
+    q = np.asarray(query_s, dtype=np.float64)
+    check_shape(T_world_cam, (len(ts), 4, 4), "T_world_cam")
+    out = np.full((len(q), 4, 4), np.nan)
+    valid = np.zeros(len(q), dtype=bool)
+    if len(ts) == 0 or len(q) == 0:
+        return out, valid
+    hi = np.searchsorted(ts, q, side="left").clip(0, len(ts) - 1)
+    lo = (hi - 1).clip(0, len(ts) - 1)
+    exact = np.abs(ts[hi] - q) < 1e-9
+    lo = np.where(exact, hi, lo)
+    inside = (ts[lo] <= q + 1e-9) & (ts[hi] >= q - 1e-9)
+    close = (q - ts[lo] <= max_gap_s) & (ts[hi] - q <= max_gap_s)
+    valid = inside & close
+    if not np.any(valid):
+        return out, valid
+    lo_v, hi_v, q_v = lo[valid], hi[valid], q[valid]
+    span = ts[hi_v] - ts[lo_v]
+    alpha = np.where(span > 0, (q_v - ts[lo_v]) / np.where(span > 0, span, 1), 0.0)
+    T0, T1 = T_world_cam[lo_v], T_world_cam[hi_v]
+    quat = _slerp_xyzw(
+        quat_xyzw_from_rotmat(T0[:, :3, :3]), quat_xyzw_from_rotmat(T1[:, :3, :3]), alpha
+    )
+    t = (1 - alpha)[:, None] * T0[:, :3, 3] + alpha[:, None] * T1[:, :3, 3]
+    out[valid] = pose_from_quat_xyzw(t, quat)
+    return out, valid

@@ -1,0 +1,123 @@
+import h5py
+import numpy as np
+import pytest
+
+from nidtools.artifacts import FRAMES_VERSION, FramesReader, FramesWriter, PreprocessedFrame
+from nidtools.artifacts.frames import DETECTION_DTYPE
+from nidtools.camera import PinholeCamera
+from nidtools.errors import ArtifactError
+
+CAM = PinholeCamera(32, 24, 30.0, 31.0, 15.5, 11.5)
+
+
+def _frame(i, rng):
+    det = np.zeros(i % 3, DETECTION_DTYPE)
+    det["class_id"] = np.arange(len(det))
+    det["confidence"] = 0.5
+    det["box_xyxy"] = [1, 2, 3, 4]
+    det["dynamic"] = 1
+    mask = rng.random((24, 32)) > 0.7
+    return PreprocessedFrame(
+        index=i,
+        timestamp_s=10.0 + i / 30,
+        name=f"f{i:03d}",
+        color_rgb=rng.integers(0, 255, (24, 32, 3), dtype=np.uint8),
+        depth_raw_m=rng.uniform(0.5, 4, (24, 32)).astype(np.float32),
+        depth_m=rng.uniform(0.5, 4, (24, 32)).astype(np.float32),
+        mask_raw=mask,
+        mask=mask | (rng.random((24, 32)) > 0.9),
+        T_world_cam=None if i == 1 else np.eye(4) + i,
+        detections=det,
+    )
+
+
+def _write(path, n=5, seed=0):
+    rng = np.random.default_rng(seed)
+    frames = [_frame(i, rng) for i in range(n)]
+    with FramesWriter(
+        path, CAM, {"config_yaml": "x: 1\n", "segmenter": "test"}, compression=1
+    ) as w:
+        for f in frames:
+            w.append(f)
+    return frames
+
+
+def test_round_trip_is_exact(tmp_path):
+    path = tmp_path / "frames.h5"
+    frames = _write(path)
+    with FramesReader(path) as r:
+        assert len(r) == 5 and r.camera == CAM
+        assert r.config_dict == {"x": 1}
+        assert r.has_gt.tolist() == [True, False, True, True, True]
+        for a, b in zip(frames, r, strict=True):
+            assert b.name == a.name and b.timestamp_s == a.timestamp_s
+            for field in ("color_rgb", "depth_raw_m", "depth_m", "mask_raw", "mask"):
+                np.testing.assert_array_equal(getattr(b, field), getattr(a, field))
+            assert b.mask.dtype == bool
+            if a.T_world_cam is None:
+                assert b.T_world_cam is None
+            else:
+                np.testing.assert_array_equal(b.T_world_cam, a.T_world_cam)
+            assert len(b.detections) == len(a.detections)
+            assert (b.detections["frame"] == a.index).all()
+        assert [f.index for f in r.iter_frames(1, None, 2)] == [1, 3]
+
+
+def test_file_is_chunked_per_frame_and_compressed(tmp_path):
+    path = tmp_path / "frames.h5"
+    _write(path)
+    with h5py.File(path) as h5:  # an independent reader
+        assert h5.attrs["format"] == "nidtools.frames"
+        assert h5.attrs["format_version"] == FRAMES_VERSION
+        assert h5["color"].chunks == (1, 24, 32, 3)
+        assert h5["depth"].compression == "gzip"
+        assert h5.attrs["num_frames"] == 5
+        assert "numpy" in h5.attrs["package_versions"]
+
+
+def test_newer_version_is_refused(tmp_path):
+    path = tmp_path / "frames.h5"
+    _write(path)
+    with h5py.File(path, "a") as h5:
+        h5.attrs["format_version"] = FRAMES_VERSION + 1
+    with pytest.raises(ArtifactError, match="newer than this nidtools reads"):
+        FramesReader(path)
+
+
+def test_foreign_files_are_refused(tmp_path):
+    foreign = tmp_path / "other.h5"
+    with h5py.File(foreign, "w") as h5:
+        h5["x"] = 1
+    with pytest.raises(ArtifactError, match=r"is not a nidtools\.frames artifact"):
+        FramesReader(foreign)
+    text = tmp_path / "frames.txt"
+    text.write_text("hello")
+    with pytest.raises(ArtifactError, match="not an HDF5 file"):
+        FramesReader(text)
+    with pytest.raises(ArtifactError, match="does not exist"):
+        FramesReader(tmp_path / "missing.h5")
+
+
+def test_failed_write_leaves_nothing_and_keeps_the_old_file(tmp_path):
+    path = tmp_path / "frames.h5"
+    _write(path, n=2, seed=1)
+    before = path.read_bytes()
+    rng = np.random.default_rng(0)
+    with pytest.raises(RuntimeError), FramesWriter(path, CAM, {}) as w:
+        w.append(_frame(0, rng))
+        raise RuntimeError("interrupted")
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["frames.h5"]  # no temporary left
+
+
+def test_wrong_frame_shape_is_refused(tmp_path):
+    from nidtools.errors import ShapeError
+
+    f = _frame(0, np.random.default_rng(0))
+    f.depth_m = np.zeros((10, 10), np.float32)
+    with (
+        pytest.raises(ShapeError, match="depth_m has shape"),
+        FramesWriter(tmp_path / "f.h5", CAM, {}) as w,
+    ):
+        w.append(f)
+    assert not (tmp_path / "f.h5").exists()

@@ -1,0 +1,75 @@
+"""Shared fixtures: the real data in ../shared (skipped cleanly when absent) and tiny sequences."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import pytest
+
+from tests.tiny_sequence import make_tiny_tum
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared"
+DATA = SHARED / "data"
+MODEL = SHARED / "models" / "yolov8n-seg_int8.onnx"
+
+FR1_RPY = DATA / "tum" / "rgbd_dataset_freiburg1_rpy_first200"
+FR1_XYZ = DATA / "tum" / "rgbd_dataset_freiburg1_xyz_first10"
+FR3_WALKING_XYZ = DATA / "tum" / "rgbd_dataset_freiburg3_walking_xyz_3frames"
+FR3_HALFSPHERE = DATA / "tum" / "rgbd_dataset_freiburg3_walking_halfsphere_10rgb"
+REPLICA_OFFICE0 = DATA / "replica" / "office0"
+
+
+def _need(path: Path) -> Path:
+    if not path.exists():
+        pytest.skip(f"real data not present: {path} (see ../shared/data/README.md)")
+    return path
+
+
+@pytest.fixture
+def fr1_rpy() -> Path:
+    return _need(FR1_RPY)
+
+
+@pytest.fixture
+def fr1_xyz() -> Path:
+    return _need(FR1_XYZ)
+
+
+@pytest.fixture
+def fr3_walking_xyz() -> Path:
+    return _need(FR3_WALKING_XYZ)
+
+
+@pytest.fixture
+def fr3_halfsphere() -> Path:
+    return _need(FR3_HALFSPHERE)
+
+
+@pytest.fixture
+def replica_office0() -> Path:
+    return _need(REPLICA_OFFICE0)
+
+
+@pytest.fixture(scope="session")
+def yolo_model() -> Path:
+    if not MODEL.exists():
+        pytest.skip(f"YOLO model not present: {MODEL}")
+    return MODEL
+
+
+@pytest.fixture
+def tiny_tum(tmp_path: Path) -> Path:
+    """A 6-frame TUM-layout sequence (160x120) with exact depth, masks and ground truth."""
+    return make_tiny_tum(tmp_path / "tiny")
+
+
+@pytest.fixture(autouse=True)
+def _nidtools_logs_propagate():
+    """Let caplog see nidtools' warnings even after a CLI test installed its handler."""
+    log = logging.getLogger("nidtools")
+    log.propagate = True
+    log.handlers.clear()
+    log.setLevel(logging.INFO)
+    yield

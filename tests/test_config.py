@@ -1,0 +1,99 @@
+import pytest
+import yaml
+
+from nidtools.config import (
+    Config,
+    config_from_yaml,
+    config_to_yaml,
+    preset_names,
+    resolve_config,
+)
+from nidtools.errors import ConfigError
+
+
+def test_defaults_resolve():
+    cfg = resolve_config()
+    assert isinstance(cfg, Config)
+    assert cfg.dataset.association_tolerance_s == 0.02
+    assert cfg.preprocess.refine.radius_px == 5
+    assert "person" in cfg.preprocess.yolo.dynamic_classes
+
+
+def test_presets_ship_and_load():
+    assert {"tum", "bonn", "replica"} <= set(preset_names())
+    assert resolve_config(["replica"]).preprocess.segmenter == "none"
+    assert resolve_config(["bonn"]).dataset.camera == "bonn"
+    assert resolve_config(["tum"]).dataset.depth_scale == 5000.0
+
+
+def test_layers_in_order(tmp_path):
+    f = tmp_path / "mine.yaml"
+    f.write_text("preprocess:\n  refine:\n    radius_px: 3\n  depth_revision:\n    tau1_m: 0.2\n")
+    cfg = resolve_config(
+        ["tum", str(f)],
+        flags={"dataset.stride": 2, "dataset.start": None},
+        overrides=[
+            "preprocess.refine.radius_px=7",
+            "preprocess.yolo.dynamic_classes=[person, dog]",
+        ],
+    )
+    assert cfg.preprocess.refine.radius_px == 7  # --set beats the file
+    assert cfg.preprocess.depth_revision.tau1_m == 0.2  # the file beats the preset
+    assert cfg.preprocess.depth_revision.max_depth_m == 6.0  # the preset beats the defaults
+    assert cfg.dataset.stride == 2 and cfg.dataset.start == 0  # None flags are skipped
+    assert cfg.preprocess.yolo.dynamic_classes == ["person", "dog"]
+    assert cfg.presets == ["tum", str(f)]
+
+
+def test_int_accepted_for_float_and_null_for_optional():
+    cfg = resolve_config(overrides=["preprocess.depth_revision.tau1_m=1", "dataset.end=null"])
+    assert cfg.preprocess.depth_revision.tau1_m == 1.0
+    assert isinstance(cfg.preprocess.depth_revision.tau1_m, float)
+    assert cfg.dataset.end is None
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        (
+            "preprocess.refine.radius=3",
+            "unknown config key 'preprocess.refine.radius'.*did you mean 'radius_px'",
+        ),
+        ("preprocess.refine.radius_px=abc", "preprocess.refine.radius_px: expected an integer"),
+        ("preprocess.segmenter=maskrcnn", "'maskrcnn' is not one of 'yolo', 'masks', 'none'"),
+        ("dataset.undistort=3", "expected true or false"),
+        ("nonsense", "not of the form section.key=value"),
+    ],
+)
+def test_bad_overrides_are_clear(override, message):
+    with pytest.raises(ConfigError, match=message):
+        resolve_config(overrides=[override])
+
+
+def test_bad_files(tmp_path):
+    with pytest.raises(ConfigError, match="does not exist"):
+        resolve_config([str(tmp_path / "missing.yaml")])
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("dataset: [unclosed\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        resolve_config([str(bad)])
+    with pytest.raises(ConfigError, match="neither a config file nor a preset"):
+        resolve_config(["nosuchpreset"])
+
+
+def test_yaml_round_trip_is_exact():
+    cfg = resolve_config(
+        ["tum"],
+        overrides=[
+            "dataset.intrinsics={fx: 500, fy: 501, cx: 320, cy: 240, width: 640, height: 480}"
+        ],
+    )
+    assert cfg.dataset.intrinsics.fx == 500.0
+    text = config_to_yaml(cfg)
+    assert config_from_yaml(text) == cfg
+    assert yaml.safe_load(text)["schema_version"] == 1
+
+
+def test_newer_schema_refused():
+    with pytest.raises(ConfigError, match="newer"):
+        config_from_yaml("schema_version: 99\n")
