@@ -13,8 +13,7 @@ from nidtools.info import describe, stored_config
 @click.command()
 @click.argument("path", type=click.Path(path_type=Path))
 @click.option(
-    "--config",
-    "show_config",
+    "--show-config",
     is_flag=True,
     help="Print the resolved config stored in the artifact.",
 )

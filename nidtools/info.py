@@ -71,7 +71,7 @@ def describe_frames(path: Path) -> list[str]:
             lines.append("packages: " + ", ".join(f"{k} {v}" for k, v in versions.items()))
         presets = r.config_dict.get("presets") or []
         lines.append(
-            f"config: presets {', '.join(presets) or 'none'}; `nid info --config` prints it"
+            f"config: presets {', '.join(presets) or 'none'}; `nid info --show-config` prints it"
         )
     return lines
 

@@ -42,7 +42,7 @@ def test_preprocess_with_mask_files_and_info(capsys, tiny_tum, tmp_path):
         assert f.mask.sum() >= f.mask_raw.sum()
     code, stdout, _ = run_nid(capsys, "info", out / "frames.h5")
     assert code == 0 and "6 at 160x120" in stdout and "segmenter: masks" in stdout
-    code, stdout, _ = run_nid(capsys, "info", out / "frames.h5", "--config")
+    code, stdout, _ = run_nid(capsys, "info", out / "frames.h5", "--show-config")
     assert code == 0 and "radius_px: 3" in stdout
 
 
