@@ -7,7 +7,6 @@ from pathlib import Path
 import click
 
 from cli.common import setup_logging
-from nidtools.info import describe, stored_config
 
 
 @click.command()
@@ -19,6 +18,9 @@ from nidtools.info import describe, stored_config
 )
 def info(path: Path, show_config: bool) -> None:
     """Summarise an artifact: frames.h5, a trajectory, a mesh."""
+    # Imported here, not at the top, so that `nid --help` stays fast.
+    from nidtools.info import describe, stored_config
+
     setup_logging(quiet=False)
     lines = stored_config(path).rstrip().splitlines() if show_config else describe(path)
     for line in lines:

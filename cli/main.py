@@ -21,11 +21,17 @@ def nid() -> None:
 
 
 def _register() -> None:
+    from cli.demo import demo
+    from cli.evaluate import evaluate
     from cli.info import info
     from cli.preprocess import preprocess
+    from cli.synth import synth
 
     nid.add_command(preprocess)
     nid.add_command(info)
+    nid.add_command(evaluate)
+    nid.add_command(synth)
+    nid.add_command(demo)
 
 
 _register()

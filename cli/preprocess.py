@@ -8,8 +8,6 @@ import click
 
 from cli.common import common_options, report, with_logging
 from nidtools.config import resolve_config
-from nidtools.datasets import detect_layout, preset_for
-from nidtools.preprocess import run_preprocess
 
 
 @click.command()
@@ -61,6 +59,10 @@ def preprocess(
     layout, or a plain folder (rgb/, depth/, intrinsics.yaml). Without --config the
     preset that fits the layout is used.
     """
+    # Imported here, not at the top, so that `nid --help` stays fast.
+    from nidtools.datasets import detect_layout, preset_for
+    from nidtools.preprocess import run_preprocess
+
     if not configs:
         preset = preset_for(dataset_dir, detect_layout(dataset_dir))
         configs = (preset,) if preset else ()

@@ -1,4 +1,4 @@
-"""Matching two lists of timestamps."""
+"""Matching two lists of timestamps: TUM's associate.py (datasets) and evo's rule (metrics)."""
 
 from __future__ import annotations
 
@@ -50,3 +50,55 @@ def associate_greedy(
     out_b_arr = np.asarray(out_b, dtype=np.int64)
     order = np.argsort(out_a_arr, kind="stable")
     return out_a_arr[order], out_b_arr[order]
+
+
+def associate_nearest_evo(
+    stamps_ref_s: np.ndarray,
+    stamps_est_s: np.ndarray,
+    max_diff_s: float,
+    offset_est_s: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest-timestamp matches exactly as evo's ``sync.associate_trajectories``.
+
+    Reproduces evo (``evo_ape``/``evo_rpe``, ``evo.core.sync``, v1.28-1.38) bit for bit,
+    so that metrics computed on the matches equal evo's:
+
+    * the trajectory with *fewer* poses drives the matching (the estimate when both
+      have the same count); each of its stamps takes the nearest stamp of the other
+      one if the difference is ``<= max_diff_s`` (inclusive, unlike TUM's
+      ``associate.py`` which requires ``<``);
+    * matches are **not** one-to-one: two stamps of the shorter trajectory may take
+      the same stamp of the longer one;
+    * on a tie the earlier stamp wins;
+    * ``offset_est_s`` is evo's ``offset_2`` (``--t_offset``): it is added to the
+      estimate's stamps, which evo implements by adding it to the longer trajectory's
+      stamps, or subtracting it from them when the reference is the longer one. The
+      same floating-point operations are done here, in the same order.
+
+    Args:
+        stamps_ref_s: (N,) non-decreasing reference (ground-truth) stamps, seconds.
+        stamps_est_s: (M,) non-decreasing estimate stamps, seconds.
+        max_diff_s: largest accepted difference, seconds.
+        offset_est_s: time offset of the estimate, seconds.
+
+    Returns:
+        ``(idx_ref, idx_est)``: (K,) int64 index pairs, in increasing order of the
+        shorter trajectory's index (so both are non-decreasing).
+    """
+    ref = np.asarray(stamps_ref_s, dtype=np.float64)
+    est = np.asarray(stamps_est_s, dtype=np.float64)
+    if len(ref) == 0 or len(est) == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    est_longer = len(est) > len(ref)
+    short, long_ = (ref, est) if est_longer else (est, ref)
+    stamps_2 = long_ + (offset_est_s if est_longer else -offset_est_s)
+    inside = (short >= stamps_2[0] - max_diff_s) & (short <= stamps_2[-1] + max_diff_s)
+    idx = np.minimum(np.searchsorted(stamps_2, short, side="right"), len(stamps_2) - 1)
+    diff_ub = stamps_2[idx] - short
+    diff_lb = np.where(idx > 0, short - stamps_2[np.maximum(idx - 1, 0)], np.inf)
+    take_ub = (diff_ub <= max_diff_s) & (diff_ub < diff_lb)
+    take_lb = ~take_ub & (diff_lb <= max_diff_s) & (diff_lb <= diff_ub)
+    ok = inside & (take_ub | take_lb)
+    i_short = np.flatnonzero(ok).astype(np.int64)
+    i_long = np.where(take_ub, idx, idx - 1)[ok].astype(np.int64)
+    return (i_short, i_long) if est_longer else (i_long, i_short)

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 
+from nidtools.config import DatasetConfig
 from nidtools.errors import ConfigError
 
 
@@ -97,6 +98,17 @@ CAMERA_PRESETS: dict[str, PinholeCamera] = {
     ),
     "replica": PinholeCamera(1200, 680, 600.0, 600.0, 599.5, 339.5),
 }
+
+
+def camera_from_config(cfg: DatasetConfig) -> PinholeCamera | None:
+    """The camera a config names explicitly: ``dataset.intrinsics``, else the preset
+    ``dataset.camera``; ``None`` when it says ``auto`` (the dataset decides)."""
+    if cfg.intrinsics is not None:
+        i = cfg.intrinsics
+        return PinholeCamera(i.width, i.height, i.fx, i.fy, i.cx, i.cy, tuple(i.distortion))
+    if cfg.camera != "auto":
+        return CAMERA_PRESETS[cfg.camera]
+    return None
 
 
 class Undistorter:

@@ -169,6 +169,103 @@ class PreprocessConfig:
     """gzip level of the frames artifact (0-9); 1 is fast and already compact."""
 
 
+# ----------------------------------------------------------------------------- synth
+@dataclass
+class SynthConfig:
+    """The synthetic dynamic scene of ``nid synth`` (see :mod:`nidtools.synth`)."""
+
+    frames: int = 100
+    fps: float = 30.0
+    width: int = 640
+    height: int = 480
+    focal_px: float | None = None
+    """Focal length in pixels; ``None`` scales 525 px (a Kinect's) with the width."""
+    seed: int = 0
+    actors: int = 2
+    """Number of walking people; 0 renders a static scene."""
+    actor_speed_mps: float = 1.0
+    """Walking speed; ~0.1 gives the TUM "sitting" regime, ~1 the "walking" one."""
+    actor_height_m: float = 1.75
+    actor_radius_m: float = 0.22
+    actor_distance_m: list[float] = field(default_factory=lambda: [1.3, 2.2])
+    """Distance of each actor's walking line from the camera's start (cycled); closer
+    actors cover more of the frame (1.0-1.5 m: 20-40% in many frames)."""
+    camera_speed: float = 1.0
+    """Scales how fast the hand-held camera path moves (1 = about 0.25 m/s, 30 deg/s)."""
+    camera_amplitude_m: float = 0.35
+    noise: bool = True
+    """Kinect-like depth noise (sigma growing with z^2), missing depth at edges, at
+    grazing angles and past the range, and slight colour noise. False renders exact
+    depth and colour."""
+    max_range_m: float = 5.0
+    min_range_m: float = 0.4
+    mesh_cell_m: float = 0.05
+    """Edge of the grid cells the ground-truth mesh is made of."""
+
+
+# -------------------------------------------------------------------------- evaluate
+@dataclass
+class EvaluateConfig:
+    """How ``nid evaluate`` compares trajectories and meshes. Every convention is a key
+    here and is written into the JSON output (see :mod:`nidtools.evaluate`)."""
+
+    format: Literal["auto", "tum", "kitti", "replica"] = "auto"
+    """Trajectory files: ``tum`` (``timestamp tx ty tz qx qy qz qw``), ``kitti`` (a
+    row-major 3x4 matrix per line), ``replica`` (a row-major 4x4 per line, NICE-SLAM's
+    ``traj.txt``); ``auto`` tells them apart by the number of values per line."""
+    match: Literal["auto", "time", "index"] = "auto"
+    """Pairing of estimate and ground-truth poses: ``time``, nearest timestamp within
+    ``max_diff_s`` (evo's rule); ``index``, the i-th with the i-th (NICE-SLAM/Co-SLAM);
+    ``auto``, by time when both files have timestamps (TUM format), else by index."""
+    max_diff_s: float = 0.02
+    """Largest timestamp difference of a pair, inclusive (the TUM tools use 0.02 s;
+    evo's default is 0.01 s)."""
+    offset_s: float = 0.0
+    """Added to the estimate's timestamps before matching (evo's ``--t_offset``)."""
+    align: Literal["se3", "sim3", "origin", "none"] = "se3"
+    """Alignment of the estimate before the errors: ``se3`` (Umeyama/Horn: rotation and
+    translation), ``sim3`` (and scale, for monocular methods), ``origin`` (first poses
+    made equal, evo's ``--align_origin``), ``none``. RPE uses the same aligned estimate
+    (only a scale changes it)."""
+    align_first: int | None = None
+    """Fit the ``se3``/``sim3`` alignment on the first N matched poses only (evo's
+    ``--n_to_align``); ``None`` fits on all."""
+    delta: float = 1.0
+    """RPE: step between the two poses of a pair, in ``delta_unit``."""
+    delta_unit: Literal["f", "s"] = "f"
+    """RPE step unit: ``f``, matched frames (evo); ``s``, seconds (TUM's
+    ``evaluate_rpe.py --fixed_delta``; ``delta: 1``, ``s`` is the papers' RPE per second)."""
+    pairs: Literal["auto", "consecutive", "all"] = "auto"
+    """RPE pairs: ``consecutive`` (0-d, d-2d, ...: evo's default), ``all`` (a pair starts
+    at every pose: evo's ``--all_pairs``, TUM's rule); ``auto``: consecutive for ``f``,
+    all for ``s``."""
+    min_match_ratio: float = 0.9
+    """Warn when a smaller share of the estimate's poses found a ground-truth pose."""
+    samples: int = 200000
+    """Points sampled uniformly (by area) on each mesh surface (NICE-SLAM: 200,000)."""
+    seed: int = 0
+    """Seed of the surface sampling."""
+    completion_threshold_m: float = 0.05
+    """Completion ratio: share of ground-truth samples closer than this to the
+    reconstruction's samples (NICE-SLAM: 5 cm)."""
+    cull: bool = True
+    """With ground-truth poses (``--gt-traj``), measure only the reconstruction's faces
+    that some ground-truth camera sees. Intrinsics come from ``--frames``, else from
+    ``dataset.intrinsics`` or ``dataset.camera``."""
+    cull_rule: Literal["any", "all"] = "any"
+    """A face is seen when ``any`` of its vertices (NICE-SLAM's rule) or ``all`` of them
+    project into a frustum."""
+    cull_near_m: float = 0.0
+    """Near plane of the culling frusta: depth must exceed it."""
+    cull_far_m: float | None = None
+    """Far plane of the culling frusta; ``None``: unbounded."""
+    cull_stride: int = 1
+    """Cull with every n-th ground-truth pose."""
+    depth_l1_views: int = 0
+    """Depth L1: render depth of both meshes at this many ground-truth views, evenly
+    spaced along ``--gt-traj``, at the intrinsics' resolution; 0 skips it."""
+
+
 # ----------------------------------------------------------------------------- root
 @dataclass
 class Config:
@@ -179,6 +276,8 @@ class Config:
     """The presets and files this config was built from, in order (informational)."""
     dataset: DatasetConfig = field(default_factory=DatasetConfig)
     preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
+    evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
+    synth: SynthConfig = field(default_factory=SynthConfig)
 
 
 # ------------------------------------------------------------------ typed conversion

@@ -28,5 +28,9 @@ class ModelError(NidError):
     """A model file is not ONNX or does not have the outputs the segmenter needs."""
 
 
+class EvaluationError(NidError):
+    """Inputs to ``nid evaluate`` give no metric: nothing matches, too few poses to align."""
+
+
 class ShapeError(NidError, ValueError):
     """An array has the wrong shape; the message names the actual and expected shape."""

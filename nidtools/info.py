@@ -77,22 +77,14 @@ def describe_frames(path: Path) -> list[str]:
 
 
 def describe_trajectory(path: Path) -> list[str]:
-    from nidtools.trajectory import read_matrix_trajectory, read_tum_trajectory
+    from nidtools.trajectory import read_trajectory
 
-    first = next((ln for ln in path.read_text().splitlines() if ln.split("#", 1)[0].strip()), "")
-    n_cols = len(first.split())
-    if n_cols == 8:
-        traj = read_tum_trajectory(path)
-        t = traj.T_world_cam[:, :3, 3]
-        length = float(np.linalg.norm(np.diff(t, axis=0), axis=1).sum())
-        ts = traj.timestamps_s
-        return [
-            f"{path}: TUM trajectory, {len(traj)} poses over {ts[-1] - ts[0]:.2f} s, "
-            f"path length {length:.3f} m"
-        ]
-    T = read_matrix_trajectory(path)
-    length = float(np.linalg.norm(np.diff(T[:, :3, 3], axis=0), axis=1).sum())
-    return [f"{path}: matrix trajectory, {len(T)} poses, path length {length:.3f} m"]
+    traj, fmt = read_trajectory(path, "auto")
+    t = traj.T_world_cam[:, :3, 3]
+    length = float(np.linalg.norm(np.diff(t, axis=0), axis=1).sum())
+    ts = traj.timestamps_s
+    span = f" over {ts[-1] - ts[0]:.2f} s" if fmt == "tum" else ""
+    return [f"{path}: {fmt} trajectory, {len(traj)} poses{span}, path length {length:.3f} m"]
 
 
 def describe_mesh(path: Path) -> list[str]:

@@ -1,6 +1,9 @@
 """Trajectory files: the TUM format (``timestamp tx ty tz qx qy qz qw``) and 4x4-per-line.
 
 Poses are camera-to-world (``T_world_cam``), metres; see :mod:`nidtools.geometry`.
+Formats (:data:`TRAJECTORY_FORMATS`): ``tum``, 8 values per line; ``kitti``, a
+row-major 3x4 matrix per line (12 values); ``replica``, a row-major 4x4 matrix per
+line (16 values, NICE-SLAM's ``traj.txt``). Matrix files carry no timestamps.
 """
 
 from __future__ import annotations
@@ -22,7 +25,8 @@ class Trajectory:
     """Timestamped camera poses.
 
     Attributes:
-        timestamps_s: (N,) float64 seconds, strictly increasing.
+        timestamps_s: (N,) float64 seconds, strictly increasing (non-decreasing from
+            :func:`read_trajectory`, which keeps repeated stamps).
         T_world_cam: (N, 4, 4) float64 camera-to-world poses.
     """
 
@@ -70,13 +74,36 @@ def read_tum_trajectory(path: Path, what: str = "trajectory") -> Trajectory:
         DatasetError: missing or empty file, wrong column count, a non-number,
             a zero quaternion or non-increasing timestamps.
     """
-    rows = _numeric_rows(path, 8, what)
+    return _tum_from_rows(_numeric_rows(path, 8, what), path, what)
+
+
+def _tum_from_rows(
+    rows: np.ndarray, path: Path, what: str, allow_duplicates: bool = False
+) -> Trajectory:
+    """A :class:`Trajectory` from (N, 8) TUM rows, with the checks of the TUM reader.
+
+    With ``allow_duplicates``, equal consecutive timestamps are kept with a warning
+    (decreasing ones still raise).
+    """
     stamps = rows[:, 0]
-    if np.any(np.diff(stamps) <= 0):
-        bad = int(np.argmax(np.diff(stamps) <= 0))
+    steps = np.diff(stamps)
+    bad_steps = steps < 0 if allow_duplicates else steps <= 0
+    if np.any(bad_steps):
+        bad = int(np.argmax(bad_steps))
         raise DatasetError(
             f"{what} {path}: timestamps do not increase at pose {bad + 1} "
             f"({stamps[bad]:.6f} then {stamps[bad + 1]:.6f})"
+        )
+    if allow_duplicates and np.any(steps == 0):
+        first = int(np.argmax(steps == 0))
+        log.warning(
+            "%s %s: %d duplicate timestamp(s), the first at poses %d and %d (%.6f); both kept",
+            what,
+            path,
+            int((steps == 0).sum()),
+            first + 1,
+            first + 2,
+            stamps[first],
         )
     quat = rows[:, 4:8]
     norm = np.linalg.norm(quat, axis=1)
@@ -116,6 +143,121 @@ def read_matrix_trajectory(path: Path, what: str = "trajectory") -> np.ndarray:
     T = np.tile(np.eye(4), (len(rows), 1, 1))
     T[:, :3, :] = rows[:, :12].reshape(-1, 3, 4)
     return T
+
+
+#: Trajectory file formats and their values per line.
+TRAJECTORY_FORMATS: dict[str, int] = {"tum": 8, "kitti": 12, "replica": 16}
+
+
+def detect_trajectory_format(path: Path, what: str = "trajectory") -> str:
+    """``tum``, ``kitti`` or ``replica`` from the value count of the first data line.
+
+    Raises:
+        DatasetError: the file is missing, unreadable, empty, or its first line has
+            neither 8, 12 nor 16 values.
+    """
+    try:
+        with open(path) as fh:
+            first = next((ln for ln in fh if ln.split("#", 1)[0].strip()), None)
+    except FileNotFoundError:
+        raise DatasetError(f"{what} {path} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DatasetError(f"cannot read {what} {path}: {exc}") from None
+    if first is None:
+        raise DatasetError(f"{what} {path} holds no poses")
+    n_cols = len(first.split("#", 1)[0].replace(",", " ").split())
+    for name, count in TRAJECTORY_FORMATS.items():
+        if n_cols == count:
+            return name
+    raise DatasetError(
+        f"{what} {path}: {n_cols} values per line, expected 8 (TUM: timestamp tx ty tz "
+        f"qx qy qz qw), 12 (KITTI: 3x4 matrix) or 16 (Replica: 4x4 matrix)"
+    )
+
+
+def read_trajectory(
+    path: Path, fmt: str = "auto", what: str = "trajectory"
+) -> tuple[Trajectory, str]:
+    """Read a trajectory file of any format in :data:`TRAJECTORY_FORMATS`.
+
+    Made for evaluation: rows with NaN or inf values are dropped with a warning (as
+    TUM's ``evaluate_rpe.py`` does); TUM files get the checks of
+    :func:`read_tum_trajectory` (increasing stamps, no zero quaternion, non-unit ones
+    normalised with a warning) except that a repeated timestamp is kept with a
+    warning: the official fr3/walking_static ground truth has one, and evo keeps both
+    poses, so dropping one would change the pairs evo makes. Matrix files
+    whose rotation block is off orthonormal by more than 1e-3 are projected onto the
+    nearest rotation with a warning (a reflection is refused). Matrix files have no
+    timestamps: the frame index (0, 1, ...) stands in for them.
+
+    Args:
+        path: the file.
+        fmt: ``auto`` (by the value count per line) or one of ``tum``, ``kitti``,
+            ``replica``.
+        what: how messages name the file ("estimate", "ground truth").
+
+    Returns:
+        ``(trajectory, fmt)``: the poses (``T_world_cam``, float64) and the format read.
+
+    Raises:
+        DatasetError: missing, unreadable or empty file, a wrong value count on any
+            line, a non-number, and the format-specific faults above.
+    """
+    if fmt == "auto":
+        fmt = detect_trajectory_format(path, what)
+    if fmt not in TRAJECTORY_FORMATS:
+        raise DatasetError(
+            f"unknown trajectory format {fmt!r} (known: auto, {', '.join(TRAJECTORY_FORMATS)})"
+        )
+    rows = _numeric_rows(path, TRAJECTORY_FORMATS[fmt], what)
+    finite = np.isfinite(rows).all(axis=1)
+    if not finite.all():
+        if not finite.any():
+            raise DatasetError(f"{what} {path}: every pose has NaN or inf values")
+        log.warning(
+            "%s %s: dropped %d of %d poses with NaN or inf values (the first is pose %d)",
+            what,
+            path,
+            int((~finite).sum()),
+            len(rows),
+            int(np.argmin(finite)) + 1,
+        )
+        rows = rows[finite]
+    if fmt == "tum":
+        return _tum_from_rows(rows, path, what, allow_duplicates=True), fmt
+    if fmt == "replica":
+        bottom = np.abs(rows[:, 12:] - [0.0, 0.0, 0.0, 1.0]).max(axis=1)
+        if np.any(bottom > 1e-6):
+            bad = int(np.argmax(bottom > 1e-6))
+            raise DatasetError(
+                f"{what} {path}: pose {bad + 1} has bottom row {rows[bad, 12:].tolist()}, "
+                f"not [0, 0, 0, 1]; 4x4 matrices must be row-major"
+            )
+    T = np.tile(np.eye(4), (len(rows), 1, 1))
+    T[:, :3, :] = rows[:, :12].reshape(-1, 3, 4)
+    R = T[:, :3, :3]
+    det = np.linalg.det(R)
+    if np.any(det <= 0):
+        bad = int(np.argmax(det <= 0))
+        raise DatasetError(
+            f"{what} {path}: pose {bad + 1} has a rotation block with determinant "
+            f"{det[bad]:.4g}, not a rotation"
+        )
+    off = np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max(axis=(1, 2))
+    bad = off > 1e-3
+    if np.any(bad):
+        log.warning(
+            "%s %s: %d of %d rotation blocks are not orthonormal (worst off by %.4f); "
+            "projected onto the nearest rotation",
+            what,
+            path,
+            int(bad.sum()),
+            len(R),
+            float(off.max()),
+        )
+        u, _, vt = np.linalg.svd(R[bad])
+        T[bad, :3, :3] = u @ vt
+    return Trajectory(np.arange(len(T), dtype=np.float64), T), fmt
 
 
 def format_tum_line(timestamp_s: float, T_world_cam: np.ndarray) -> str:

@@ -19,6 +19,7 @@ FR1_XYZ = DATA / "tum" / "rgbd_dataset_freiburg1_xyz_first10"
 FR3_WALKING_XYZ = DATA / "tum" / "rgbd_dataset_freiburg3_walking_xyz_3frames"
 FR3_HALFSPHERE = DATA / "tum" / "rgbd_dataset_freiburg3_walking_halfsphere_10rgb"
 REPLICA_OFFICE0 = DATA / "replica" / "office0"
+FR3_GROUNDTRUTH = DATA / "tum" / "fr3_dynamic_groundtruth"
 
 
 def _need(path: Path) -> Path:
@@ -50,6 +51,12 @@ def fr3_halfsphere() -> Path:
 @pytest.fixture
 def replica_office0() -> Path:
     return _need(REPLICA_OFFICE0)
+
+
+@pytest.fixture
+def fr3_groundtruth() -> Path:
+    """Full ground-truth files of fr3 walking_xyz/static/rpy/halfsphere, sitting_static."""
+    return _need(FR3_GROUNDTRUTH)
 
 
 @pytest.fixture(scope="session")

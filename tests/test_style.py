@@ -16,3 +16,19 @@ def test_ruff_clean():
         pytest.skip("ruff is not installed (it comes with the [test] extra)")
     res = subprocess.run([ruff, "check", "--no-cache", str(REPO)], capture_output=True, text=True)
     assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_every_package_ships():
+    """Each sub-package of nidtools and cli is listed in pyproject.toml (an explicit list,
+    because configs/ is mapped in as nidtools.presets), so `pip install .` installs it."""
+    import tomllib
+
+    listed = set(
+        tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]
+    )
+    found = {
+        ".".join(p.parent.relative_to(REPO).parts)
+        for top in ("nidtools", "cli")
+        for p in (REPO / top).rglob("__init__.py")
+    }
+    assert found - listed == set(), f"add to [tool.setuptools] packages: {sorted(found - listed)}"

@@ -12,6 +12,7 @@ import numpy as np
 from nidtools.camera import PinholeCamera, Undistorter
 from nidtools.errors import DatasetError
 from nidtools.imageio import read_color, read_depth
+from nidtools.trajectory import Trajectory, read_trajectory
 
 log = logging.getLogger("nidtools")
 
@@ -143,6 +144,18 @@ class RGBDSequence:
                 f"depth scale looks wrong: the first frame's median depth is {median:.4g} m "
                 f"at {self.depth_scale:g} units per metre; set dataset.depth_scale"
             )
+
+
+def load_ground_truth(path: Path, what: str = "ground truth") -> Trajectory:
+    """A TUM-format ground truth ready for interpolation (strictly increasing stamps).
+
+    Real files are not always clean: the official fr3/walking_static ground truth
+    repeats a timestamp. Repeated stamps keep their first pose (with the reader's
+    warning); NaN rows are dropped.
+    """
+    traj, _ = read_trajectory(path, "tum", what)
+    stamps, first = np.unique(traj.timestamps_s, return_index=True)
+    return Trajectory(stamps, traj.T_world_cam[first])
 
 
 def select(

@@ -23,12 +23,11 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from nidtools.camera import PinholeCamera
+from nidtools.camera import PinholeCamera, camera_from_config
 from nidtools.config import DatasetConfig
-from nidtools.datasets.base import FrameRecord, RGBDSequence, select
+from nidtools.datasets.base import FrameRecord, RGBDSequence, load_ground_truth, select
 from nidtools.errors import DatasetError
 from nidtools.geometry import interpolate_poses
-from nidtools.trajectory import read_tum_trajectory
 
 log = logging.getLogger("nidtools")
 
@@ -66,9 +65,7 @@ def read_intrinsics_yaml(path: Path) -> tuple[PinholeCamera, float | None, float
 def open_folder(root: Path, cfg: DatasetConfig) -> RGBDSequence:
     root = Path(root)
     camera, scale, fps = read_intrinsics_yaml(root / "intrinsics.yaml")
-    if cfg.intrinsics is not None:
-        i = cfg.intrinsics
-        camera = PinholeCamera(i.width, i.height, i.fx, i.fy, i.cx, i.cy, tuple(i.distortion))
+    camera = camera_from_config(cfg) or camera
     depth_scale = cfg.depth_scale or scale
     if depth_scale is None:
         raise DatasetError(
@@ -104,7 +101,7 @@ def open_folder(root: Path, cfg: DatasetConfig) -> RGBDSequence:
         )
     poses = None
     if (root / "poses.txt").is_file():
-        gt = read_tum_trajectory(root / "poses.txt", "poses")
+        gt = load_ground_truth(root / "poses.txt", "poses")
         poses, _ = interpolate_poses(
             gt.timestamps_s, gt.T_world_cam, stamps[keep], cfg.gt_tolerance_s
         )

@@ -12,7 +12,7 @@ import json
 import re
 from pathlib import Path
 
-from nidtools.camera import CAMERA_PRESETS, PinholeCamera
+from nidtools.camera import CAMERA_PRESETS, PinholeCamera, camera_from_config
 from nidtools.config import DatasetConfig
 from nidtools.datasets.base import FrameRecord, RGBDSequence, select
 from nidtools.errors import DatasetError
@@ -39,8 +39,7 @@ def open_replica(root: Path, cfg: DatasetConfig) -> RGBDSequence:
         raise DatasetError(f"{results} holds no frame*.jpg colour images")
     params = _cam_params(root)
     if cfg.intrinsics is not None:
-        i = cfg.intrinsics
-        camera = PinholeCamera(i.width, i.height, i.fx, i.fy, i.cx, i.cy, tuple(i.distortion))
+        camera = camera_from_config(cfg)
     elif params is not None and cfg.camera in ("auto", "replica"):
         camera = PinholeCamera(
             int(params["w"]),

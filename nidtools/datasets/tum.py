@@ -16,12 +16,11 @@ from pathlib import Path
 import numpy as np
 
 from nidtools.association import associate_greedy
-from nidtools.camera import CAMERA_PRESETS, PinholeCamera
+from nidtools.camera import CAMERA_PRESETS, PinholeCamera, camera_from_config
 from nidtools.config import DatasetConfig
-from nidtools.datasets.base import FrameRecord, RGBDSequence, select
+from nidtools.datasets.base import FrameRecord, RGBDSequence, load_ground_truth, select
 from nidtools.errors import DatasetError
 from nidtools.geometry import interpolate_poses
-from nidtools.trajectory import read_tum_trajectory
 
 log = logging.getLogger("nidtools")
 
@@ -65,11 +64,9 @@ def resolve_camera(root: Path, cfg: DatasetConfig) -> PinholeCamera:
     """Intrinsics, first found of: ``dataset.intrinsics``; the preset ``dataset.camera``;
     an ``intrinsics.yaml`` in the folder (as in the folder layout); the preset named by
     the folder (``freiburg1/2/3``, ``bonn``)."""
-    if cfg.intrinsics is not None:
-        i = cfg.intrinsics
-        return PinholeCamera(i.width, i.height, i.fx, i.fy, i.cx, i.cy, tuple(i.distortion))
-    if cfg.camera != "auto":
-        return CAMERA_PRESETS[cfg.camera]
+    explicit = camera_from_config(cfg)
+    if explicit is not None:
+        return explicit
     if (root / "intrinsics.yaml").is_file():
         from nidtools.datasets.folder import read_intrinsics_yaml
 
@@ -109,7 +106,7 @@ def open_tum(root: Path, cfg: DatasetConfig) -> RGBDSequence:
     gt_path = root / "groundtruth.txt"
     if gt_path.is_file() and gt_path.stat().st_size > 0:
         try:
-            gt = read_tum_trajectory(gt_path, "ground truth")
+            gt = load_ground_truth(gt_path)
         except DatasetError as exc:
             if "holds no poses" not in str(exc):
                 raise

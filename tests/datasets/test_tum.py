@@ -164,3 +164,14 @@ def test_copy_of_real_folder_keeps_working(fr1_xyz, tmp_path):
     # 9 of 10: depth runs ~15 ms ahead of colour here, and the one-to-one greedy
     # matching of TUM's associate.py shifts one pair along and drops the last frame.
     assert len(seq) == 9 and seq.raw_camera.fx == 517.3
+
+
+def test_ground_truth_with_a_repeated_timestamp(tiny_tum, caplog):
+    # The official fr3/walking_static ground truth repeats a stamp; the reader copes.
+    gt = tiny_tum / "groundtruth.txt"
+    lines = gt.read_text().splitlines()
+    gt.write_text("\n".join([*lines[:5], lines[4], *lines[5:]]) + "\n")
+    with caplog.at_level(logging.WARNING, logger="nidtools"):
+        seq = open_sequence(tiny_tum)
+    assert all(r.T_world_cam is not None for r in seq.records)
+    assert any("duplicate timestamp" in r.getMessage() for r in caplog.records)

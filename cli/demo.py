@@ -1,0 +1,37 @@
+"""``nid demo [OUT_DIR]``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from cli.common import common_options, report, with_logging
+from nidtools.config import resolve_config
+
+
+@click.command()
+@click.argument("out_dir", required=False, default="nid-demo", type=click.Path(path_type=Path))
+@click.option("--frames", type=int, default=30, show_default=True, help="Frames to synthesise.")
+@click.option("--width", type=int, default=320, show_default=True, help="Image width.")
+@click.option("--height", type=int, default=240, show_default=True, help="Image height.")
+@common_options
+@with_logging
+def demo(out_dir: Path, frames: int, width: int, height: int, configs, overrides, quiet) -> None:
+    """Run the whole chain on a freshly synthesised dynamic sequence (no data needed).
+
+    Writes OUT_DIR/sequence (the synthetic dataset with its ground truth) and the
+    artifacts of every stage, then prints where each is and how long it took.
+    """
+    # Imported here, not at the top, so that `nid --help` stays fast.
+    from nidtools.demo import run_demo
+
+    flags = {
+        "synth.frames": frames,
+        "synth.width": width,
+        "synth.height": height,
+        "synth.focal_px": 525.0 * width / 640.0,
+    }
+    config = resolve_config(configs or ("tum",), flags, overrides)
+    result = run_demo(out_dir, config, progress=not quiet)
+    report(result.lines(), quiet)

@@ -1,0 +1,135 @@
+"""``nid evaluate EST... --gt GT`` and ``nid evaluate --mesh M --gt-mesh G``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from cli.common import common_options, report, with_logging
+from nidtools.config import resolve_config
+from nidtools.errors import EvaluationError
+
+_path = click.Path(path_type=Path)
+
+
+@click.command()
+@click.argument("estimates", nargs=-1, type=_path)
+@click.option("--gt", type=_path, help="Ground-truth trajectory of the estimates.")
+@click.option("-o", "--out", "out_json", type=_path, help="Write the metrics as JSON here.")
+@click.option(
+    "--plot", "plot_png", type=_path, help="Write a PNG: trajectories from above, error in time."
+)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["auto", "tum", "kitti", "replica"]),
+    help="Trajectory format: TUM lines, KITTI 3x4 or Replica 4x4 per line [default: auto].",
+)
+@click.option(
+    "--match",
+    type=click.Choice(["auto", "time", "index"]),
+    help="Pair poses by nearest timestamp or by index (NICE-SLAM) [default: auto: time "
+    "for TUM files, index for matrix files].",
+)
+@click.option("--max-diff", type=float, help="Timestamp tolerance in s [default: 0.02].")
+@click.option("--offset", type=float, help="Added to the estimate's timestamps, s [default: 0].")
+@click.option(
+    "--align",
+    type=click.Choice(["se3", "sim3", "origin", "none"]),
+    help="Alignment before the errors [default: se3].",
+)
+@click.option("--align-first", type=int, help="Fit the alignment on the first N pairs only.")
+@click.option("--delta", type=float, help="RPE step [default: 1].")
+@click.option(
+    "--delta-unit",
+    type=click.Choice(["f", "s"]),
+    help="RPE step in frames or seconds (--delta 1 --delta-unit s: RPE per second) [default: f].",
+)
+@click.option(
+    "--pairs",
+    type=click.Choice(["auto", "consecutive", "all"]),
+    help="RPE pairs [default: auto: consecutive for f, all for s].",
+)
+@click.option("--mesh", type=_path, help="Reconstructed mesh.")
+@click.option("--gt-mesh", type=_path, help="Ground-truth mesh (same world frame).")
+@click.option("--gt-traj", type=_path, help="Ground-truth camera poses, for culling and Depth L1.")
+@click.option("--frames", type=_path, help="frames.h5 whose intrinsics culling and Depth L1 use.")
+@click.option("--samples", type=int, help="Surface samples per mesh [default: 200000].")
+@click.option("--seed", type=int, help="Seed of the surface sampling [default: 0].")
+@click.option(
+    "--cull/--no-cull",
+    default=None,
+    help="Cull the mesh to the ground-truth frusta when --gt-traj is given [default: cull].",
+)
+@click.option(
+    "--depth-l1",
+    "depth_l1_views",
+    type=int,
+    help="Depth L1 over this many ground-truth views [default: 0, off].",
+)
+@common_options
+@with_logging
+def evaluate(
+    estimates,
+    gt,
+    out_json,
+    plot_png,
+    fmt,
+    match,
+    max_diff,
+    offset,
+    align,
+    align_first,
+    delta,
+    delta_unit,
+    pairs,
+    mesh,
+    gt_mesh,
+    gt_traj,
+    frames,
+    samples,
+    seed,
+    cull,
+    depth_l1_views,
+    configs,
+    overrides,
+    quiet,
+) -> None:
+    """Trajectory metrics (ATE, RPE) of ESTIMATES against --gt, one row each, and
+    reconstruction metrics (accuracy, completion, completion ratio, Depth L1) of --mesh
+    against --gt-mesh, computed as evo and NICE-SLAM's eval_recon.py do.
+
+    Every convention is a flag and a config key (evaluate.*), and is written into the
+    JSON next to the numbers.
+    """
+    # Imported here, not at the top, so that `nid --help` stays fast.
+    from nidtools.evaluate import run_evaluate
+
+    flags = {
+        "evaluate.format": fmt,
+        "evaluate.match": match,
+        "evaluate.max_diff_s": max_diff,
+        "evaluate.offset_s": offset,
+        "evaluate.align": align,
+        "evaluate.align_first": align_first,
+        "evaluate.delta": delta,
+        "evaluate.delta_unit": delta_unit,
+        "evaluate.pairs": pairs,
+        "evaluate.samples": samples,
+        "evaluate.seed": seed,
+        "evaluate.cull": cull,
+        "evaluate.depth_l1_views": depth_l1_views,
+    }
+    config = resolve_config(configs, flags, overrides)
+    if plot_png is not None and not estimates:
+        raise EvaluationError("--plot draws trajectories: give estimated trajectories and --gt")
+    result = run_evaluate(config, estimates, gt, mesh, gt_mesh, gt_traj, frames)
+    lines = result.lines()
+    if out_json is not None:
+        result.write_json(out_json)
+        lines.append(f"wrote {out_json}")
+    if plot_png is not None:
+        result.plot(plot_png)
+        lines.append(f"wrote {plot_png}")
+    report(lines, quiet)

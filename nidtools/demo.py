@@ -1,0 +1,77 @@
+"""``nid demo``: the whole chain on a freshly synthesised sequence, stage by stage.
+
+The stages talk only through their files, exactly as a user's pipeline would:
+synth writes a TUM-layout folder, preprocess reads it and writes ``frames.h5``, and
+so on. No network ships with the project, so preprocess uses the generator's
+ground-truth masks (the ``masks`` segmenter) instead of YOLO.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from nidtools.config import Config
+from nidtools.preprocess import run_preprocess
+from nidtools.synth import run_synth
+
+#: Stages of the full chain that this version of nidtools does not have yet.
+MISSING_STAGES = ("slam", "extract-mesh")
+
+
+@dataclass
+class DemoReport:
+    out_dir: Path
+    stage_seconds: dict[str, float] = field(default_factory=dict)
+    artifacts: dict[str, Path] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+    missing: tuple[str, ...] = MISSING_STAGES
+
+    def lines(self) -> list[str]:
+        out = [f"demo in {self.out_dir}:"]
+        for stage, seconds in self.stage_seconds.items():
+            out.append(f"  {stage:<13} {seconds:6.1f} s  -> {self.artifacts.get(stage, '')}")
+        for stage in self.missing:
+            out.append(f"  {stage:<13}   not yet available in nidtools {_version()}")
+        out += [f"  note: {n}" for n in self.notes]
+        return out
+
+
+def _version() -> str:
+    from nidtools import __version__
+
+    return __version__
+
+
+def run_demo(out_dir: Path, config: Config, progress: bool = True) -> DemoReport:
+    """Synthesise a sequence under ``out_dir/sequence`` and run every stage that exists.
+
+    ``config.synth`` sets the sequence; ``config.preprocess`` is used with the
+    segmenter forced to ``masks`` on the generator's ``masks/``.
+    """
+    out = Path(out_dir)
+    report = DemoReport(out)
+    seq_dir = out / "sequence"
+    t0 = time.perf_counter()
+    synth = run_synth(seq_dir, config, progress=progress)
+    report.stage_seconds["synth"] = time.perf_counter() - t0
+    report.artifacts["synth"] = seq_dir
+    report.notes.append(
+        f"{synth.frames} frames, actors on {100 * synth.dynamic_share_mean:.0f}% "
+        "of a frame on average"
+    )
+
+    config.preprocess.segmenter = "masks"
+    config.preprocess.masks.dir = str(seq_dir / "masks")
+    config.dataset.layout = "tum"
+    t0 = time.perf_counter()
+    pre = run_preprocess(seq_dir, out, config, progress=progress)
+    report.stage_seconds["preprocess"] = time.perf_counter() - t0
+    report.artifacts["preprocess"] = pre.output
+    report.notes.append(
+        "preprocess used the generator's ground-truth masks (segmenter 'masks'): no "
+        "segmentation network ships with nidtools; pass --model to `nid preprocess` for YOLO"
+    )
+    report.notes.append("evaluate needs the slam stage's trajectory; it runs once slam exists")
+    return report

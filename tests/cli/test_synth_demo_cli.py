@@ -1,0 +1,79 @@
+"""``nid synth`` and ``nid demo`` from the command line."""
+
+import yaml
+
+from nidtools.artifacts import FramesReader
+from tests.cli.helpers import assert_one_line_error, run_nid
+
+
+def test_synth_writes_a_tum_sequence_with_ground_truth(capsys, tmp_path):
+    out = tmp_path / "seq"
+    code, stdout, err = run_nid(
+        capsys,
+        "synth",
+        out,
+        "--frames",
+        "4",
+        "--width",
+        "80",
+        "--height",
+        "60",
+        "--actors",
+        "1",
+        "--seed",
+        "2",
+    )
+    assert code == 0, err
+    assert "wrote 4 frames" in stdout
+    for name in (
+        "rgb.txt",
+        "depth.txt",
+        "groundtruth.txt",
+        "intrinsics.yaml",
+        "mesh.ply",
+        "mesh_seen.ply",
+        "actors.txt",
+        "synth.yaml",
+    ):
+        assert (out / name).is_file(), name
+    assert len(list((out / "masks").iterdir())) == 4
+    assert len(list((out / "static" / "depth").iterdir())) == 4
+    stored = yaml.safe_load((out / "synth.yaml").read_text())
+    assert stored["synth"]["seed"] == 2 and stored["synth"]["actors"] == 1
+    assert len((out / "actors.txt").read_text().splitlines()) == 1 + 4
+
+
+def test_synth_presets_and_bad_values(capsys, tmp_path):
+    code, _, err = run_nid(
+        capsys,
+        "synth",
+        tmp_path / "s",
+        "--config",
+        "synth-static",
+        "--frames",
+        "2",
+        "--width",
+        "32",
+        "--height",
+        "24",
+        "-q",
+    )
+    assert code == 0, err
+    assert (tmp_path / "s" / "actors.txt").read_text().count("\n") == 1  # header only
+    code, _, err = run_nid(capsys, "synth", tmp_path / "t", "--frames", "0")
+    assert_one_line_error(code, err, "frames >= 1")
+
+
+def test_demo_runs_end_to_end(capsys, tmp_path):
+    out = tmp_path / "demo"
+    code, stdout, err = run_nid(
+        capsys, "demo", out, "--frames", "6", "--width", "96", "--height", "72"
+    )
+    assert code == 0, err
+    assert "synth" in stdout and "preprocess" in stdout
+    assert "ground-truth masks" in stdout  # says which segmenter it used, and why
+    assert "not yet available" in stdout  # and which stages are missing
+    with FramesReader(out / "frames.h5") as r:
+        assert len(r) == 6
+        assert r.attrs["segmenter"] == "masks"
+        assert any(f.mask.any() for f in r)
