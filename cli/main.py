@@ -23,11 +23,15 @@ def nid() -> None:
 def _register() -> None:
     from cli.demo import demo
     from cli.evaluate import evaluate
+    from cli.extract_mesh import extract_mesh
     from cli.info import info
     from cli.preprocess import preprocess
+    from cli.slam import slam
     from cli.synth import synth
 
     nid.add_command(preprocess)
+    nid.add_command(slam)
+    nid.add_command(extract_mesh)
     nid.add_command(info)
     nid.add_command(evaluate)
     nid.add_command(synth)

@@ -203,6 +203,134 @@ class SynthConfig:
     """Edge of the grid cells the ground-truth mesh is made of."""
 
 
+# ------------------------------------------------------------------------------ slam
+@dataclass
+class MapConfig:
+    """The neural map (paper, Method C): feature grids and decoders."""
+
+    voxel_m: list[float] = field(default_factory=lambda: [0.64, 0.16, 0.08])
+    """Voxel edge of the coarse, mid and fine geometry grids; each divides the previous."""
+    feature_dims: list[int] = field(default_factory=lambda: [8, 16, 16])
+    color_dim: int = 16
+    hidden: int = 32
+    """Width of the decoders' hidden layer."""
+    bounds: list[float] | None = None
+    """[xmin, ymin, zmin, xmax, ymax, zmax] in metres (the output frame); None derives the
+    extent from the depth of the first frame and grows it as the camera sees further."""
+    margin_m: float = 0.3
+    """Space kept around observed points when the extent is derived or grown."""
+
+
+@dataclass
+class RenderConfig:
+    """Ray sampling (paper, Method C)."""
+
+    n_strat: int = 32
+    """M_strat stratified samples per ray, from near_m to far_factor x measured depth."""
+    n_surf: int = 16
+    """M_surf samples within tau3_m of the surface."""
+    tau3_m: float = 0.05
+    near_m: float = 0.05
+    far_factor: float = 1.2
+
+
+@dataclass
+class TrackingConfig:
+    """Tracking: dense RGB-D pre-alignment, then neural refinement (paper eq. 6)."""
+
+    pyramid_levels: int = 3
+    first_level: int = 1
+    """Halvings of the image before the finest level used (1: 320x240 for a 640x480 camera)."""
+    iterations: list[int] = field(default_factory=lambda: [12, 8, 6])
+    """Gauss-Newton iterations per pyramid level, coarsest first."""
+    photo_weight: float = 1.0
+    sigma_geo_m: float = 0.01
+    sigma_photo: float = 0.03
+    max_points: int = 12000
+    neural_iters: int = 0
+    """Adam steps of the paper's tracking loss (L_g_var + lambda_pt L_p) after the
+    pre-alignment; 0 keeps the pre-aligned pose. Off by default: on TUM fr1/rpy, 5 steps
+    raised ATE RMSE from 2.66 cm to 3.11 cm and doubled tracking time (the online-trained
+    map renders depth ~1-2 cm off, worse than the keyframe's own measurement)."""
+    n_rays: int = 200
+    """N_t pixels per neural tracking step."""
+    lambda_pt: float = 0.5
+    lr: float = 0.001
+
+
+@dataclass
+class MappingConfig:
+    """Mapping (paper eq. 5): grids, decoders and keyframe poses, optimised jointly."""
+
+    every: int = 1
+    """Run a mapping round every this many frames."""
+    iters: int = 10
+    first_iters: int = 150
+    """Iterations on the first frame, which has to build the map from nothing."""
+    n_rays: int = 1000
+    """N pixels per iteration, spread over the selected keyframes."""
+    keyframes: int = 5
+    """K keyframes per round (the current frame included)."""
+    lambda_p: float = 0.2
+    free_space_weight: float = 0.1
+    """Weight of a direct occupancy term (ours; 0 = the paper's losses only): samples
+    more than free_band_m in front of the measured depth are pushed towards empty,
+    samples just behind it towards occupied. It keeps the occupancy sharp, so the
+    0.5 level set that extract-mesh uses lies on the surface."""
+    free_band_m: float = 0.02
+    lr_grid: float = 0.01
+    lr_decoder: float = 0.005
+    refine_poses: bool = False
+    """Refine the selected keyframes' poses with the map (paper eq. 5). Off by default:
+    on TUM fr1/rpy it raised ATE RMSE from 2.66 cm to 3.55 cm (lr 5e-4) or 3.82 cm
+    (lr 1e-4) and mapping time by half (measured with bench/bench_slam.py)."""
+    lr_pose: float = 0.0005
+
+
+@dataclass
+class KeyframeConfig:
+    """Keyframe insertion (a simple overlap rule; issue-6 work makes it mask-guided)."""
+
+    min_overlap: float = 0.6
+    """A frame becomes a keyframe when less than this share of its valid pixels has a
+    geometric match in the last keyframe."""
+    max_interval: int = 30
+    """...or when this many frames passed since the last keyframe."""
+
+
+@dataclass
+class SlamConfig:
+    """``nid slam``."""
+
+    seed: int = 0
+    threads: int = 0
+    """torch threads; 0 = one per core."""
+    checkpoint_every: int = 50
+    """Write ckpt.pt every this many frames (and at the end)."""
+    map: MapConfig = field(default_factory=MapConfig)
+    render: RenderConfig = field(default_factory=RenderConfig)
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    mapping: MappingConfig = field(default_factory=MappingConfig)
+    keyframes: KeyframeConfig = field(default_factory=KeyframeConfig)
+
+
+@dataclass
+class MeshConfig:
+    """``nid extract-mesh``."""
+
+    voxel_m: float = 0.02
+    """Marching-cubes resolution."""
+    level: float = 0.5
+    """Occupancy level of the surface."""
+    cull: Literal["frustum", "visible", "none"] = "visible"
+    """``frustum``: keep faces inside some tracked camera's view (up to max_depth_m);
+    ``visible``: also not hidden behind the surface a keyframe measured there."""
+    max_depth_m: float = 6.0
+    visibility_margin_m: float = 0.05
+    chunk: int = 262144
+    """Points per decoder query, to bound memory."""
+
+
 # -------------------------------------------------------------------------- evaluate
 @dataclass
 class EvaluateConfig:
@@ -278,6 +406,8 @@ class Config:
     preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
     evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
     synth: SynthConfig = field(default_factory=SynthConfig)
+    slam: SlamConfig = field(default_factory=SlamConfig)
+    mesh: MeshConfig = field(default_factory=MeshConfig)
 
 
 # ------------------------------------------------------------------ typed conversion
@@ -484,10 +614,13 @@ def resolve_config(
     config_specs: list[str] | tuple[str, ...] = (),
     flags: dict[str, Any] | None = None,
     overrides: list[str] | tuple[str, ...] = (),
+    base: Config | None = None,
 ) -> Config:
     """Resolve defaults <- presets/files <- command flags <- ``--set`` overrides.
 
     Args:
+        base: start from this config instead of the defaults (e.g. the one a
+            checkpoint stores, when resuming).
         config_specs: preset names or YAML paths, applied in order.
         flags: ``{"section.key": value}`` from the command's own options; ``None``
             values (option not given) are skipped.
@@ -497,7 +630,7 @@ def resolve_config(
         ConfigError: a file is missing or malformed, a key is unknown, a value has
             the wrong type.
     """
-    data = to_dict(Config())
+    data = to_dict(base if base is not None else Config())
     for spec in config_specs:
         data = _merge(data, _read_layer(spec))
     for key, value in (flags or {}).items():
@@ -506,6 +639,6 @@ def resolve_config(
     for item in overrides:
         keys, value = parse_override(item)
         data = _set_path(data, keys, value)
-    data["presets"] = list(config_specs)
+    data["presets"] = (list(base.presets) if base is not None else []) + list(config_specs)
     data["schema_version"] = CONFIG_SCHEMA_VERSION
     return from_dict(Config, data)

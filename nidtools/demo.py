@@ -1,5 +1,8 @@
 """``nid demo``: the whole chain on a freshly synthesised sequence, stage by stage.
 
+synth -> preprocess -> slam -> extract-mesh -> evaluate, then a summary: ATE, the
+mesh metrics, where each artifact is and how long each stage took.
+
 The stages talk only through their files, exactly as a user's pipeline would:
 synth writes a TUM-layout folder, preprocess reads it and writes ``frames.h5``, and
 so on. No network ships with the project, so preprocess uses the generator's
@@ -13,11 +16,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from nidtools.config import Config
+from nidtools.evaluate import run_evaluate
+from nidtools.mesh import extract_mesh
 from nidtools.preprocess import run_preprocess
+from nidtools.slam import run_slam
 from nidtools.synth import run_synth
 
 #: Stages of the full chain that this version of nidtools does not have yet.
-MISSING_STAGES = ("slam", "extract-mesh")
+MISSING_STAGES: tuple[str, ...] = ()
 
 
 @dataclass
@@ -73,5 +79,36 @@ def run_demo(out_dir: Path, config: Config, progress: bool = True) -> DemoReport
         "preprocess used the generator's ground-truth masks (segmenter 'masks'): no "
         "segmentation network ships with nidtools; pass --model to `nid preprocess` for YOLO"
     )
-    report.notes.append("evaluate needs the slam stage's trajectory; it runs once slam exists")
+
+    t0 = time.perf_counter()
+    slam = run_slam(out / "frames.h5", out, config, progress=progress)
+    report.stage_seconds["slam"] = time.perf_counter() - t0
+    report.artifacts["slam"] = out / "traj.txt"
+    report.notes.append(
+        f"slam: {slam.tracked} frames, {slam.seconds / max(slam.tracked, 1):.2f} s per frame"
+    )
+
+    t0 = time.perf_counter()
+    mesh = extract_mesh(out / "ckpt.pt", out / "mesh.ply", config.mesh)
+    report.stage_seconds["extract-mesh"] = time.perf_counter() - t0
+    report.artifacts["extract-mesh"] = mesh.output
+
+    t0 = time.perf_counter()
+    ev = run_evaluate(
+        config,
+        [out / "traj.txt"],
+        seq_dir / "groundtruth.txt",
+        mesh=out / "mesh.ply",
+        gt_mesh=seq_dir / "mesh_seen.ply",
+    )
+    ev.write_json(out / "metrics.json")
+    report.stage_seconds["evaluate"] = time.perf_counter() - t0
+    report.artifacts["evaluate"] = out / "metrics.json"
+    ate = ev.trajectories[0].ate_trans_m.rmse
+    rec = ev.reconstruction
+    report.notes.append(
+        f"ATE RMSE {100 * ate:.2f} cm; mesh accuracy {rec.accuracy_cm:.2f} cm, completion "
+        f"{rec.completion_cm:.2f} cm, completion ratio {rec.completion_ratio_pct:.1f}% "
+        "(against the part of the scene the camera saw)"
+    )
     return report

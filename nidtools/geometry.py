@@ -226,3 +226,97 @@ def interpolate_poses(
     t = (1 - alpha)[:, None] * T0[:, :3, 3] + alpha[:, None] * T1[:, :3, 3]
     out[valid] = pose_from_quat_xyzw(t, quat)
     return out, valid
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """(3, 3) cross-product matrix: ``skew(a) @ b == np.cross(a, b)``."""
+    x, y, z = np.asarray(v, dtype=np.float64)
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def so3_exp(phi: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation of the axis-angle vector ``phi`` (radians), Rodrigues' formula."""
+    phi = np.asarray(phi, dtype=np.float64)
+    theta = float(np.linalg.norm(phi))
+    K = skew(phi)
+    if theta < 1e-8:
+        return np.eye(3) + K + 0.5 * K @ K
+    return np.eye(3) + np.sin(theta) / theta * K + (1 - np.cos(theta)) / theta**2 * K @ K
+
+
+def so3_log(R: np.ndarray) -> np.ndarray:
+    """Axis-angle vector (3,) of a rotation matrix, the inverse of :func:`so3_exp`."""
+    R = np.asarray(R, dtype=np.float64)
+    cos = np.clip((np.trace(R) - 1) / 2, -1.0, 1.0)
+    theta = float(np.arccos(cos))
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if theta < 1e-6:
+        return 0.5 * w
+    if np.pi - theta < 1e-4:  # near pi: take the axis from the symmetric part
+        axis = np.sqrt(np.clip((np.diag(R) + 1) / 2, 0, None))
+        k = int(np.argmax(axis))
+        axis[k] = np.sqrt(max((R[k, k] + 1) / 2, 0))
+        for j in range(3):
+            if j != k:
+                axis[j] = (R[k, j] + R[j, k]) / (4 * axis[k])
+        if w @ axis < 0:
+            axis = -axis
+        return theta * axis / np.linalg.norm(axis)
+    return theta / (2 * np.sin(theta)) * w
+
+
+def se3_exp(xi: np.ndarray) -> np.ndarray:
+    """(4, 4) rigid transform of a twist ``xi = (rho, phi)`` (translation part first).
+
+    This is the exponential of the matrix Lie algebra, so ``se3_exp(xi) @ T`` is a
+    left perturbation of ``T``.
+    """
+    xi = np.asarray(xi, dtype=np.float64)
+    rho, phi = xi[:3], xi[3:]
+    theta = float(np.linalg.norm(phi))
+    K = skew(phi)
+    if theta < 1e-8:
+        V = np.eye(3) + 0.5 * K
+    else:
+        V = (
+            np.eye(3)
+            + (1 - np.cos(theta)) / theta**2 * K
+            + (theta - np.sin(theta)) / theta**3 * K @ K
+        )
+    T = np.eye(4)
+    T[:3, :3] = so3_exp(phi)
+    T[:3, 3] = V @ rho
+    return T
+
+
+def se3_log(T: np.ndarray) -> np.ndarray:
+    """Twist (6,) ``(rho, phi)`` of a rigid transform, the inverse of :func:`se3_exp`."""
+    T = np.asarray(T, dtype=np.float64)
+    phi = so3_log(T[:3, :3])
+    theta = float(np.linalg.norm(phi))
+    K = skew(phi)
+    if theta < 1e-8:
+        V_inv = np.eye(3) - 0.5 * K
+    else:
+        half = theta / 2
+        V_inv = np.eye(3) - 0.5 * K + (1 - half / np.tan(half)) / theta**2 * K @ K
+    return np.concatenate([V_inv @ T[:3, 3], phi])
+
+
+def orthonormalize_pose(T: np.ndarray) -> np.ndarray:
+    """The nearest rigid transform to a (4, 4) matrix (rotation block projected onto SO(3)).
+
+    Chains of products drift off SO(3) by rounding; a transform inverted by
+    transposition then amplifies the drift each step, so poses that are composed
+    repeatedly (tracking) are re-projected after each composition.
+    """
+    T = np.asarray(T, dtype=np.float64)
+    u, _, vt = np.linalg.svd(T[:3, :3])
+    R = u @ vt
+    if np.linalg.det(R) < 0:
+        u[:, -1] *= -1
+        R = u @ vt
+    out = np.eye(4)
+    out[:3, :3] = R
+    out[:3, 3] = T[:3, 3]
+    return out

@@ -105,6 +105,37 @@ def describe_mesh(path: Path) -> list[str]:
     ]
 
 
+def describe_checkpoint(path: Path) -> list[str]:
+    """Summary lines of a slam ``ckpt.pt``."""
+    from nidtools.slam.checkpoint import load_checkpoint
+
+    payload = load_checkpoint(path)
+    state = payload["state"]
+    geo = state.get("map_geometry") or {}
+    lines = [
+        f"{path}: {payload['format']} v{payload['format_version']} "
+        f"({_fmt_bytes(path.stat().st_size)}), "
+        f"written by nidtools {payload.get('nidtools_version', '?')}",
+        f"frames: {len(state['poses'])} tracked, next frame {state['next_frame']}, "
+        f"{len(state['keyframes'])} keyframes; from {payload.get('frames_path', '?')}",
+    ]
+    if geo:
+        g = geo["coarse"]
+        lo = np.asarray(g["origin"])
+        hi = lo + np.asarray(g["dims"]) * g["voxel_m"]
+        lines.append(
+            "map: "
+            + ", ".join(f"{k} {v['voxel_m']:g} m x {v['channels']} ch" for k, v in geo.items())
+            + " over ("
+            + ", ".join(f"{x:.2f}" for x in lo)
+            + ") .. ("
+            + ", ".join(f"{x:.2f}" for x in hi)
+            + ") m"
+        )
+    lines.append("config: `nid info --show-config` prints it")
+    return lines
+
+
 def describe(path: Path) -> list[str]:
     """Summary lines of a nidtools artifact or result file.
 
@@ -122,12 +153,15 @@ def describe(path: Path) -> list[str]:
             return describe_frames(path)
         raise ArtifactError(f"{path} is an HDF5 file but not a nidtools artifact (format {fmt!r})")
     suffix = path.suffix.lower()
+    if suffix == ".pt":
+        return describe_checkpoint(path)
     if suffix in (".ply", ".obj", ".glb", ".off", ".stl"):
         return describe_mesh(path)
     if suffix == ".txt":
         return describe_trajectory(path)
     raise ArtifactError(
-        f"{path}: not a known nidtools artifact (frames .h5, trajectory .txt, mesh .ply)"
+        f"{path}: not a known nidtools artifact (frames .h5, checkpoint .pt, trajectory .txt, "
+        "mesh .ply)"
     )
 
 
@@ -141,4 +175,8 @@ def stored_config(path: Path) -> str:
             text = h5.attrs.get("config_yaml")
         if text is not None:
             return text.decode() if isinstance(text, bytes) else str(text)
+    if path.suffix.lower() == ".pt":
+        from nidtools.slam.checkpoint import load_checkpoint
+
+        return load_checkpoint(path)["config_yaml"]
     raise ArtifactError(f"{path} stores no config")

@@ -66,6 +66,14 @@ def yolo_model() -> Path:
     return MODEL
 
 
+@pytest.fixture(scope="session")
+def synth_frames(tmp_path_factory) -> Path:
+    """frames.h5 of a 16-frame static synthetic room at 160x120 (segmenter none)."""
+    from tests.slam.conftest import make_frames
+
+    return make_frames(tmp_path_factory.mktemp("slam_seq"))
+
+
 @pytest.fixture
 def tiny_tum(tmp_path: Path) -> Path:
     """A 6-frame TUM-layout sequence (160x120) with exact depth, masks and ground truth."""

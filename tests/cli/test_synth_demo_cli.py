@@ -1,5 +1,6 @@
 """``nid synth`` and ``nid demo`` from the command line."""
 
+import pytest
 import yaml
 
 from nidtools.artifacts import FramesReader
@@ -64,16 +65,23 @@ def test_synth_presets_and_bad_values(capsys, tmp_path):
     assert_one_line_error(code, err, "frames >= 1")
 
 
+@pytest.mark.slow
 def test_demo_runs_end_to_end(capsys, tmp_path):
+    from tests.slam.conftest import FAST
+
     out = tmp_path / "demo"
+    sets = [x for item in FAST for x in ("--set", item)]
     code, stdout, err = run_nid(
-        capsys, "demo", out, "--frames", "6", "--width", "96", "--height", "72"
+        capsys, "demo", out, "--frames", "8", "--width", "160", "--height", "120", *sets
     )
     assert code == 0, err
-    assert "synth" in stdout and "preprocess" in stdout
+    for stage in ("synth", "preprocess", "slam", "extract-mesh", "evaluate"):
+        assert stage in stdout
     assert "ground-truth masks" in stdout  # says which segmenter it used, and why
-    assert "not yet available" in stdout  # and which stages are missing
+    assert "ATE RMSE" in stdout and "completion ratio" in stdout
+    for name in ("traj.txt", "ckpt.pt", "mesh.ply", "metrics.json"):
+        assert (out / name).is_file()
     with FramesReader(out / "frames.h5") as r:
-        assert len(r) == 6
+        assert len(r) == 8
         assert r.attrs["segmenter"] == "masks"
         assert any(f.mask.any() for f in r)

@@ -1,0 +1,134 @@
+"""Benchmark ``nid slam``: accuracy and speed on TUM fr1/rpy and on a synthetic static room.
+
+    python bench/bench_slam.py                 # both
+    python bench/bench_slam.py --only fr1      # the 200 fr1/rpy frames of ../shared/data
+    python bench/bench_slam.py --only synth    # 100 frames from `nid synth --config synth-static`
+    python bench/bench_slam.py --set slam.mapping.iters=8   # any config override
+
+Each sequence is preprocessed (the shared YOLO model when present, else no
+segmentation), then slam runs in a fresh process with the default config and the
+figures are printed: seconds per frame (tracking and mapping apart), peak memory,
+ATE RMSE with `nid evaluate` defaults, and for the synthetic room the mesh metrics
+against the generator's mesh of what the camera saw (mesh_seen.ply).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared"
+FR1 = SHARED / "data" / "tum" / "rgbd_dataset_freiburg1_rpy_first200"
+MODEL = SHARED / "models" / "yolov8n-seg_int8.onnx"
+
+
+def nid(*args: str) -> str:
+    res = subprocess.run(
+        [sys.executable, "-m", "cli.main", *map(str, args)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+    )
+    if res.returncode != 0:
+        sys.exit(f"nid {' '.join(map(str, args))} failed:\n{res.stderr}")
+    return res.stdout
+
+
+def slam_figures(frames: Path, out: Path, gt: Path, overrides: list[str]) -> dict:
+    sets = [x for o in overrides for x in ("--set", o)]
+    summary = nid("slam", frames, "-o", out, *sets)
+    peak = float(re.search(r"peak memory (\d+) MB", summary).group(1))
+    records = [
+        json.loads(line)
+        for line in (out / "log.jsonl").read_text().splitlines()
+        if '"frame"' in line
+    ]
+    n = len(records)
+    track = sum(r.get("t_track_s") or 0 for r in records) / n
+    mapping = sum(r.get("t_map_s") or 0 for r in records) / n
+    metrics = out / "traj_metrics.json"
+    nid("evaluate", out / "traj.txt", "--gt", gt, "-o", metrics, "-q")
+    ate = json.loads(metrics.read_text())["trajectories"][0]["ate"]["trans_m"]["rmse"]
+    return {"frames": n, "track_s": track, "map_s": mapping, "ate_cm": 100 * ate, "peak_mb": peak}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--only", choices=["fr1", "synth"])
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    args = ap.parse_args()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        if args.only in (None, "fr1"):
+            if not FR1.exists():
+                sys.exit(f"missing {FR1} (see ../shared/data/README.md)")
+            seg = ["--model", MODEL] if MODEL.exists() else ["--segmenter", "none"]
+            nid("preprocess", FR1, "-o", tmp / "fr1", "-q", *seg)
+            fig = slam_figures(
+                tmp / "fr1" / "frames.h5", tmp / "fr1", FR1 / "groundtruth.txt", args.overrides
+            )
+            rows.append(("TUM fr1/rpy (200 frames, 640x480)", fig, None))
+        if args.only in (None, "synth"):
+            seq = tmp / "synth"
+            nid("synth", seq, "--config", "synth-static", "-q")
+            nid("preprocess", seq, "-o", tmp / "synth_run", "--segmenter", "none", "-q")
+            fig = slam_figures(
+                tmp / "synth_run" / "frames.h5",
+                tmp / "synth_run",
+                seq / "groundtruth.txt",
+                args.overrides,
+            )
+            nid(
+                "extract-mesh",
+                tmp / "synth_run" / "ckpt.pt",
+                "-o",
+                tmp / "synth_run" / "mesh.ply",
+                "-q",
+            )
+            recon = tmp / "synth_run" / "recon.json"
+            nid(
+                "evaluate",
+                "--mesh",
+                tmp / "synth_run" / "mesh.ply",
+                "--gt-mesh",
+                seq / "mesh_seen.ply",
+                "-o",
+                recon,
+                "-q",
+            )
+            rows.append(
+                (
+                    "nid synth static room (100 frames, 640x480)",
+                    fig,
+                    json.loads(recon.read_text())["reconstruction"],
+                )
+            )
+    print(
+        f"{'sequence':<46} {'s/frame':>8} {'track':>7} {'map':>7} {'peak MB':>8} "
+        f"{'ATE cm':>7}  mesh"
+    )
+    for name, fig, recon in rows:
+        total = fig["track_s"] + fig["map_s"]
+        mesh = ""
+        if recon:
+            mesh = (
+                f"acc {recon['accuracy_cm']:.2f} cm, comp {recon['completion_cm']:.2f} cm, "
+                f"ratio {recon['completion_ratio_pct']:.1f}%"
+            )
+        print(
+            f"{name:<46} {total:>8.2f} {fig['track_s']:>7.2f} {fig['map_s']:>7.2f} "
+            f"{fig['peak_mb']:>8.0f} {fig['ate_cm']:>7.2f}  {mesh}"
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,39 @@
+"""``nid extract-mesh CKPT -o mesh.ply``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from cli.common import common_options, report, with_logging
+from nidtools.config import resolve_config
+
+
+@click.command("extract-mesh")
+@click.argument("ckpt", type=click.Path(path_type=Path))
+@click.option(
+    "-o",
+    "--out",
+    "out_path",
+    required=True,
+    type=click.Path(path_type=Path),
+    help="Mesh file; .ply, .obj or .glb.",
+)
+@click.option("--voxel", type=float, help="Marching-cubes voxel size, metres [0.02].")
+@click.option(
+    "--cull",
+    type=click.Choice(["visible", "frustum", "none"]),
+    help="Remove geometry no camera saw [visible].",
+)
+@common_options
+@with_logging
+def extract_mesh(ckpt: Path, out_path: Path, voxel, cull, configs, overrides, quiet) -> None:
+    """Marching cubes on the map in CKPT, coloured by the colour decoder, culled to what
+    the cameras saw, in the same frame as traj.txt."""
+    # Imported here, not at the top, so that `nid --help` stays fast.
+    from nidtools.mesh import extract_mesh as run
+
+    config = resolve_config(configs, {"mesh.voxel_m": voxel, "mesh.cull": cull}, overrides)
+    summary = run(ckpt, out_path, config.mesh)
+    report(summary.lines(), quiet)

@@ -1,0 +1,66 @@
+"""``nid slam FRAMES -o OUT_DIR [--resume CKPT]``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from cli.common import common_options, report, with_logging
+from nidtools.config import resolve_config
+
+
+@click.command()
+@click.argument("frames", type=click.Path(path_type=Path))
+@click.option(
+    "-o",
+    "--out",
+    "out_dir",
+    required=True,
+    type=click.Path(path_type=Path),
+    help="Output folder for traj.txt, ckpt.pt and log.jsonl.",
+)
+@click.option(
+    "--resume",
+    type=click.Path(path_type=Path),
+    help="Continue from this checkpoint (same sequence and config).",
+)
+@click.option(
+    "--deterministic",
+    is_flag=True,
+    help="Fixed order, seeds, thread count and torch algorithms: a resumed run "
+    "reproduces an uninterrupted one.",
+)
+@click.option("--end", type=int, help="Stop after this many frames (then checkpoint).")
+@common_options
+@with_logging
+def slam(
+    frames: Path, out_dir: Path, resume, deterministic: bool, end, configs, overrides, quiet
+) -> None:
+    """Track the camera and map the static scene of FRAMES (a frames.h5 from preprocess).
+
+    Writes OUT/traj.txt (TUM format, camera-to-world in the ground truth's frame,
+    one line per frame as it is tracked), OUT/ckpt.pt (every slam.checkpoint_every
+    frames and at the end) and OUT/log.jsonl (per-frame timings and losses).
+    """
+    # Imported here, not at the top, so that `nid --help` stays fast.
+    from nidtools.slam import run_slam
+
+    base = None
+    if resume is not None and not configs:
+        # Resume with the config the checkpoint was made with, unless --config says otherwise.
+        from nidtools.config import config_from_yaml
+        from nidtools.slam.checkpoint import load_checkpoint
+
+        base = config_from_yaml(load_checkpoint(resume)["config_yaml"])
+    config = resolve_config(configs, {}, overrides, base=base)
+    summary = run_slam(
+        frames,
+        out_dir,
+        config,
+        resume=resume,
+        deterministic=deterministic,
+        progress=not quiet,
+        stop_after=end,
+    )
+    report(summary.lines(), quiet)

@@ -1,0 +1,171 @@
+"""``nid extract-mesh``: marching cubes on the learnt occupancy, culled to what was seen.
+
+1. Occupancy is decoded on a regular lattice of ``mesh.voxel_m`` over the map's box,
+   in chunks of ``mesh.chunk`` points (memory stays bounded), and the ``mesh.level``
+   iso-surface is extracted with scikit-image's marching cubes.
+2. Vertex colours come from the colour decoder.
+3. Culling removes geometry no camera observed, the floating surfaces that inflate
+   accuracy numbers: ``frustum`` keeps faces whose vertices lie in the view of some
+   tracked camera (within ``max_depth_m``); ``visible`` (default) also requires that
+   a frame saw them, not a surface in front of them (their depth at most the
+   measured depth + ``visibility_margin_m``; every tracked frame's depth is kept in
+   the checkpoint at 1/8 resolution for this).
+4. Vertices move into the output frame (the ground truth's, as ``traj.txt``) and the
+   mesh is written with trimesh: PLY, OBJ or GLB by the file's extension.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import trimesh
+from skimage.measure import marching_cubes
+
+from nidtools.artifacts.base import atomic_output
+from nidtools.camera import PinholeCamera
+from nidtools.config import MeshConfig, config_from_yaml
+from nidtools.errors import ArtifactError
+from nidtools.slam.checkpoint import load_checkpoint
+from nidtools.slam.neural_map import NeuralMap
+from nidtools.slam.system import map_spec
+
+MESH_SUFFIXES = (".ply", ".obj", ".glb")
+
+
+@dataclass
+class MeshSummary:
+    output: Path
+    vertices: int
+    faces: int
+    faces_before_culling: int
+    seconds: float
+
+    def lines(self) -> list[str]:
+        kept = 100 * self.faces / max(self.faces_before_culling, 1)
+        return [
+            f"wrote {self.output}: {self.vertices} vertices, {self.faces} faces "
+            f"({kept:.0f}% kept by culling) in {self.seconds:.1f} s"
+        ]
+
+
+def occupancy_volume(nmap: NeuralMap, voxel_m: float, chunk: int) -> tuple[np.ndarray, np.ndarray]:
+    """(nx, ny, nz) float32 occupancy on the lattice ``lo + voxel_m * (i, j, k)``, and ``lo``."""
+    lo, hi = nmap.bounds
+    axes = [np.arange(lo[k], hi[k] + 1e-9, voxel_m) for k in range(3)]
+    shape = tuple(len(a) for a in axes)
+    vol = np.empty(shape, dtype=np.float32)
+    yz = np.stack(np.meshgrid(axes[1], axes[2], indexing="ij"), -1).reshape(-1, 2)
+    per_slab = max(1, chunk // len(yz))
+    with torch.no_grad():
+        for i0 in range(0, shape[0], per_slab):
+            xs = axes[0][i0 : i0 + per_slab]
+            pts = np.concatenate(
+                [np.repeat(xs, len(yz))[:, None], np.tile(yz, (len(xs), 1))], axis=1
+            )
+            occ = nmap.occupancy(torch.from_numpy(pts.astype(np.float32)))
+            vol[i0 : i0 + len(xs)] = occ.numpy().reshape(len(xs), shape[1], shape[2])
+    return vol, lo
+
+
+def vertex_colors(nmap: NeuralMap, verts: np.ndarray, chunk: int) -> np.ndarray:
+    """(V, 4) uint8 RGBA from the colour decoder."""
+    out = np.zeros((len(verts), 4), dtype=np.uint8)
+    out[:, 3] = 255
+    with torch.no_grad():
+        for s in range(0, len(verts), chunk):
+            p = torch.from_numpy(verts[s : s + chunk].astype(np.float32))
+            inside = nmap.contains(p)
+            rgb = torch.zeros(len(p), 3)
+            if inside.any():
+                _, col = nmap.query(p[inside])
+                rgb[inside] = col
+            out[s : s + chunk, :3] = (rgb.numpy() * 255 + 0.5).clip(0, 255).astype(np.uint8)
+    return out
+
+
+def seen_vertices(
+    verts: np.ndarray,
+    poses: dict[int, np.ndarray],
+    camera: PinholeCamera,
+    cfg: MeshConfig,
+    view_depths: dict[int, np.ndarray] | None,
+    stride: int,
+) -> np.ndarray:
+    """(V,) bool: vertices (world, map frame) some tracked camera saw (see module doc)."""
+    keep = np.zeros(len(verts), dtype=bool)
+    W, H = camera.width, camera.height
+    for i, T in poses.items():
+        p = (verts - T[:3, 3]) @ T[:3, :3]
+        z = p[:, 2]
+        ok = (z > 0.05) & (z < cfg.max_depth_m)
+        zs = np.where(ok, z, 1.0)
+        u = camera.fx * p[:, 0] / zs + camera.cx
+        v = camera.fy * p[:, 1] / zs + camera.cy
+        ok &= (u > -0.5) & (u < W - 0.5) & (v > -0.5) & (v < H - 0.5)
+        if view_depths is not None:
+            d = view_depths[i].astype(np.float32)
+            ui = np.clip(np.rint(u / stride).astype(np.int64), 0, d.shape[1] - 1)
+            vi = np.clip(np.rint(v / stride).astype(np.int64), 0, d.shape[0] - 1)
+            measured = d[vi, ui]
+            ok &= (measured > 0) & (z <= measured + cfg.visibility_margin_m)
+        keep |= ok
+    return keep
+
+
+def extract_mesh(ckpt_path: Path, out_path: Path, cfg: MeshConfig) -> MeshSummary:
+    """Extract, colour, cull and write the mesh of a slam checkpoint.
+
+    Raises:
+        ArtifactError: unreadable checkpoint, an unknown output extension, a map with
+            no surface, or an output that cannot be written.
+    """
+    t0 = time.perf_counter()
+    out_path = Path(out_path)
+    if out_path.suffix.lower() not in MESH_SUFFIXES:
+        raise ArtifactError(
+            f"{out_path}: the mesh format comes from the extension, "
+            f"one of {', '.join(MESH_SUFFIXES)}"
+        )
+    payload = load_checkpoint(ckpt_path)
+    state = payload["state"]
+    if state["map"] is None:
+        raise ArtifactError(f"{ckpt_path} holds no map yet (no frame was tracked)")
+    slam_cfg = config_from_yaml(payload["config_yaml"]).slam
+    nmap = NeuralMap.from_geometry(map_spec(slam_cfg), state["map_geometry"])
+    nmap.load_state_dict(state["map"])
+    nmap.eval()
+    camera = PinholeCamera.from_dict(payload["camera"])
+    vol, lo = occupancy_volume(nmap, cfg.voxel_m, cfg.chunk)
+    if not (vol.min() < cfg.level < vol.max()):
+        raise ArtifactError(f"the map in {ckpt_path} has no surface at occupancy {cfg.level}")
+    verts, faces, _, _ = marching_cubes(vol, cfg.level, spacing=(cfg.voxel_m,) * 3)
+    verts = verts.astype(np.float64) + lo
+    n_faces = len(faces)
+    if cfg.cull != "none":
+        poses = {int(i): T.numpy() for i, T in state["poses"].items()}
+        depths = (
+            {int(i): d.numpy() for i, d in state["view_depths"].items()}
+            if cfg.cull == "visible"
+            else None
+        )
+        keep = seen_vertices(
+            verts, poses, camera, cfg, depths, int(state.get("view_depth_stride", 8))
+        )
+        faces = faces[keep[faces].all(axis=1)]
+    mesh = trimesh.Trimesh(verts, faces, process=False)
+    mesh.remove_unreferenced_vertices()
+    mesh.visual.vertex_colors = vertex_colors(nmap, np.asarray(mesh.vertices), cfg.chunk)
+    T_out = payload["T_out_world"].numpy()
+    mesh.apply_transform(T_out)
+    try:
+        with atomic_output(out_path) as tmp:
+            mesh.export(tmp, file_type=out_path.suffix.lower()[1:])
+    except OSError as exc:
+        raise ArtifactError(f"cannot write {out_path}: {exc.strerror or exc}") from None
+    return MeshSummary(
+        out_path, len(mesh.vertices), len(mesh.faces), n_faces, time.perf_counter() - t0
+    )

@@ -1,0 +1,13 @@
+"""The slam stage: tracking and mapping on a neural implicit map (``nid slam``).
+
+* :mod:`~nidtools.slam.grid`, :mod:`~nidtools.slam.neural_map`: the representation;
+* :mod:`~nidtools.slam.render`, :mod:`~nidtools.slam.rays`: volume rendering;
+* :mod:`~nidtools.slam.odometry`, :mod:`~nidtools.slam.tracker`: tracking;
+* :mod:`~nidtools.slam.mapper`, :mod:`~nidtools.slam.keyframes`: mapping;
+* :mod:`~nidtools.slam.system`: the per-frame loop; :mod:`~nidtools.slam.pipeline`:
+  files in and out; :mod:`~nidtools.slam.checkpoint`: ``ckpt.pt``.
+"""
+
+from nidtools.slam.pipeline import SlamSummary, run_slam
+
+__all__ = ["SlamSummary", "run_slam"]

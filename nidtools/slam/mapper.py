@@ -1,0 +1,191 @@
+"""Mapping: optimise grids, decoders and keyframe poses on sampled rays (paper eq. 5).
+
+Each round samples N rays over K frames (the current one and keyframes that overlap
+it), renders them and minimises ``L_g + lambda_p L_p`` (eq. 4-5), plus our direct
+occupancy term (:class:`~nidtools.config.MappingConfig.free_space_weight`).
+
+Stages (NICE-SLAM's order): the first round, which builds the map from nothing,
+optimises geometry coarse to fine — the coarse level, then with the mid one, then
+with the fine one, then everything with colour; later rounds run the last stage only. With
+``slam.mapping.refine_poses``, keyframe poses join the optimisation (eq. 5) in later
+rounds; the oldest keyframe stays fixed so the map cannot drift as a whole.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from nidtools.camera import PinholeCamera
+from nidtools.config import MappingConfig, RenderConfig
+from nidtools.slam.lie import se3_exp
+from nidtools.slam.neural_map import LEVELS, NeuralMap
+from nidtools.slam.rays import pixel_rays
+from nidtools.slam.render import RayBatch, render, sample_depths
+
+
+@dataclass
+class MapSource:
+    """A frame the map learns from: colour (H, W, 3) uint8, depth (H, W) float32 with
+    0 = excluded, the flat indices of its valid pixels, and its pose (4, 4)."""
+
+    color_rgb: np.ndarray
+    depth_m: np.ndarray
+    valid_flat: np.ndarray
+    T_world_cam: np.ndarray
+    refine: bool = False
+    """Whether this round may refine its pose."""
+
+
+@dataclass
+class MapRoundStats:
+    iterations: int
+    depth_l1_m: float
+    color_l1: float
+    skipped_steps: int
+    pose_updates: list[np.ndarray]
+    """Refined poses of the sources with ``refine`` (same order), or empty."""
+
+
+def _stages(iterations: int, first: bool) -> list[tuple[tuple[str, ...], bool]]:
+    """(levels, with colour) for each iteration: coarse, then + mid, + fine, + colour."""
+    if not first:
+        return [(LEVELS, True)] * iterations
+    a, b, c = int(0.15 * iterations), int(0.35 * iterations), int(0.65 * iterations)
+    return (
+        [(("coarse",), False)] * a
+        + [(("coarse", "mid"), False)] * (b - a)
+        + [(LEVELS, False)] * (c - b)
+        + [(LEVELS, True)] * (iterations - c)
+    )
+
+
+class Mapper:
+    """Owns the map's optimiser; call :meth:`round` with the frames to learn from."""
+
+    def __init__(
+        self, nmap: NeuralMap, camera: PinholeCamera, cfg: MappingConfig, render_cfg: RenderConfig
+    ):
+        self.nmap = nmap
+        self.camera = camera
+        self.cfg = cfg
+        self.render_cfg = render_cfg
+        self.optimizer = self._make_optimizer()
+
+    def _make_optimizer(self) -> torch.optim.Optimizer:
+        grids = [g.table for g in self.nmap.grids.values()]
+        decoders = [p for n, p in self.nmap.named_parameters() if not n.startswith("grids.")]
+        return torch.optim.Adam(
+            [
+                {"params": grids, "lr": self.cfg.lr_grid},
+                {"params": decoders, "lr": self.cfg.lr_decoder},
+            ],
+            fused=True,
+        )
+
+    def rebuild_optimizer(self) -> None:
+        """After the grids grew (new tensors), start their optimiser afresh."""
+        self.optimizer = self._make_optimizer()
+
+    def _sample(self, sources: list[MapSource], n_rays: int, rng: np.random.Generator):
+        per = np.full(len(sources), n_rays // len(sources))
+        per[: n_rays - per.sum()] += 1
+        us, vs, ds, cs, owner = [], [], [], [], []
+        W = self.camera.width
+        for k, (src, n) in enumerate(zip(sources, per, strict=True)):
+            # With replacement: a few hundred of ~10^5 pixels rarely repeat, and drawing
+            # without replacement would permute the whole index array every step.
+            pick = src.valid_flat[rng.integers(0, src.valid_flat.size, int(n))]
+            v, u = np.divmod(pick, W)
+            us.append(u)
+            vs.append(v)
+            ds.append(src.depth_m.reshape(-1)[pick])
+            cs.append(src.color_rgb.reshape(-1, 3)[pick])
+            owner.append(np.full(int(n), k))
+        f32 = torch.float32
+        return (
+            torch.tensor(np.concatenate(us), dtype=f32),
+            torch.tensor(np.concatenate(vs), dtype=f32),
+            torch.tensor(np.concatenate(ds), dtype=f32),
+            torch.tensor(np.concatenate(cs), dtype=f32) / 255.0,
+            torch.tensor(np.concatenate(owner), dtype=torch.long),
+        )
+
+    def round(
+        self,
+        sources: list[MapSource],
+        iterations: int,
+        first: bool,
+        generator: torch.Generator,
+        rng: np.random.Generator,
+    ) -> MapRoundStats:
+        """Optimise the map (and refinable poses) for ``iterations`` steps."""
+        cfg, rc = self.cfg, self.render_cfg
+        sources = [s for s in sources if s.valid_flat.size > 0]
+        if not sources or iterations <= 0:
+            return MapRoundStats(0, float("nan"), float("nan"), 0, [])
+        poses0 = torch.tensor(np.stack([s.T_world_cam for s in sources]), dtype=torch.float32)
+        refine = torch.tensor([s.refine for s in sources])
+        use_poses = cfg.refine_poses and not first and bool(refine.any())
+        xi = torch.zeros(len(sources), 6, requires_grad=use_poses)
+        pose_opt = torch.optim.Adam([xi], lr=cfg.lr_pose) if use_poses else None
+        l_g_sum = l_p_sum = 0.0
+        n_l_p = skipped = 0
+        for levels, with_color in _stages(iterations, first):
+            u, v, depth, color, owner = self._sample(sources, cfg.n_rays, rng)
+            if use_poses:
+                delta = se3_exp(xi * refine[:, None].float())
+                T = (delta @ poses0)[owner]
+            else:
+                T = poses0[owner]
+            o, d = pixel_rays(self.camera, T, u, v)
+            z = sample_depths(
+                depth, rc.near_m, depth * rc.far_factor, rc.n_strat, rc.n_surf, rc.tau3_m, generator
+            )
+            out = render(self.nmap, RayBatch(o, d, depth, color), z, levels, with_color)
+            l_g = (out.depth - depth).abs().mean()
+            loss = l_g
+            if with_color:
+                l_p = (out.color - color).abs().mean()
+                loss = loss + cfg.lambda_p * l_p
+                l_p_sum += float(l_p.detach())
+                n_l_p += 1
+            if cfg.free_space_weight > 0:
+                occ = out.occupancy.clamp(1e-5, 1 - 1e-5)
+                dd = depth[:, None]
+                free = z < dd - cfg.free_band_m
+                solid = (z > dd + cfg.free_band_m) & (z < dd + cfg.free_band_m + rc.tau3_m)
+                l_occ = -(
+                    torch.log(1 - occ[free]).sum() / free.sum().clamp(min=1)
+                    + torch.log(occ[solid]).sum() / solid.sum().clamp(min=1)
+                )
+                loss = loss + cfg.free_space_weight * l_occ
+            self.optimizer.zero_grad(set_to_none=True)
+            if pose_opt is not None:
+                pose_opt.zero_grad(set_to_none=True)
+            if not torch.isfinite(loss):
+                skipped += 1  # a diverging step never reaches the parameters
+                continue
+            loss.backward()
+            self.optimizer.step()
+            if pose_opt is not None:
+                pose_opt.step()
+            l_g_sum += float(l_g.detach())
+        done = iterations - skipped
+        updates = []
+        if use_poses:
+            with torch.no_grad():
+                delta = se3_exp(xi * refine[:, None].float()).double().numpy()
+            # Apply the small update in float64, so poses do not lose precision per round.
+            updates = [
+                delta[k] @ sources[k].T_world_cam for k in range(len(sources)) if sources[k].refine
+            ]
+        return MapRoundStats(
+            iterations=done,
+            depth_l1_m=l_g_sum / max(done, 1),
+            color_l1=l_p_sum / max(n_l_p, 1) if n_l_p else float("nan"),
+            skipped_steps=skipped,
+            pose_updates=updates,
+        )

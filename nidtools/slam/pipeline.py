@@ -1,0 +1,268 @@
+"""``nid slam``: ``frames.h5`` -> ``traj.txt`` + ``ckpt.pt`` + ``log.jsonl``.
+
+* ``traj.txt`` (TUM format) grows by one line per tracked frame and is flushed at
+  once, so a crash loses nothing already estimated. Poses are camera-to-world in
+  the ground truth's frame: the map's world *is* the ground truth's when the first
+  frame has a pose; otherwise the first frame that has one anchors the output
+  (frames before it are written once it is reached), and with no ground truth at all
+  the first frame is the identity.
+* ``ckpt.pt`` is written atomically every ``slam.checkpoint_every`` frames and at
+  the end; ``resume`` continues from one. Tracking and mapping run in a fixed order
+  with seeded generators, so an interrupted and resumed run gives the same
+  trajectory as an uninterrupted one (``deterministic`` also fixes the thread
+  count and torch's algorithms).
+* ``log.jsonl``: one JSON record per frame (timings, losses, keyframes, skips).
+
+Tracking and mapping run one after the other, not in two threads: on this 2-core
+machine a mapping iteration takes 71 ms on 2 torch threads and 91 ms on 1, and
+tracking ~8% of a frame's time, so mapping on one core beside tracking on the
+other is slower than both in turn on two (and OpenMP threads of two concurrent
+torch users oversubscribe the cores, several times slower).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import resource
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from nidtools.artifacts.base import atomic_output
+from nidtools.artifacts.frames import FramesReader
+from nidtools.config import Config
+from nidtools.errors import ArtifactError
+from nidtools.geometry import invert_pose
+from nidtools.slam.checkpoint import (
+    frames_fingerprint,
+    load_checkpoint,
+    save_checkpoint,
+    slam_config_differences,
+)
+from nidtools.slam.system import SlamSystem
+from nidtools.trajectory import format_tum_line
+
+log = logging.getLogger("nidtools")
+
+TRAJ_FILENAME = "traj.txt"
+CKPT_FILENAME = "ckpt.pt"
+LOG_FILENAME = "log.jsonl"
+
+
+@dataclass
+class SlamSummary:
+    out_dir: Path
+    frames: int
+    tracked: int
+    skipped: int
+    keyframes: int
+    seconds: float
+    track_seconds: float
+    map_seconds: float
+    peak_rss_mb: float
+    resumed_from: int | None = None
+    skipped_reasons: dict[str, int] = field(default_factory=dict)
+
+    def lines(self) -> list[str]:
+        n = max(self.tracked, 1)
+        out = [
+            f"tracked {self.tracked} of {self.frames} frames in {self.seconds:.1f} s "
+            f"({self.seconds / max(self.tracked + self.skipped, 1):.2f} s per frame: tracking "
+            f"{self.track_seconds / n:.2f}, mapping {self.map_seconds / n:.2f}); "
+            f"{self.keyframes} keyframes; peak memory {self.peak_rss_mb:.0f} MB",
+        ]
+        if self.resumed_from is not None:
+            out.append(f"resumed at frame {self.resumed_from}")
+        if self.skipped:
+            why = ", ".join(f"{k}: {v}" for k, v in self.skipped_reasons.items())
+            out.append(f"skipped {self.skipped} frames ({why}); see {LOG_FILENAME}")
+        out.append(
+            f"wrote {self.out_dir / TRAJ_FILENAME}, {self.out_dir / CKPT_FILENAME}, "
+            f"{self.out_dir / LOG_FILENAME}"
+        )
+        return out
+
+
+class _TrajectoryWriter:
+    """Appends TUM lines as frames are tracked, in the output frame."""
+
+    def __init__(self, path: Path, header: str):
+        self.path = path
+        with atomic_output(path) as tmp:
+            tmp.write_text(header)
+        self._fh = open(path, "a")
+
+    def write(self, timestamp_s: float, T_out_cam: np.ndarray) -> None:
+        if not np.all(np.isfinite(T_out_cam)):
+            return  # a NaN never reaches the trajectory
+        self._fh.write(format_tum_line(timestamp_s, T_out_cam) + "\n")
+        self._fh.flush()
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+def _configure_torch(config: Config, deterministic: bool) -> None:
+    threads = config.slam.threads or os.cpu_count() or 1
+    torch.set_num_threads(threads)
+    if deterministic:
+        torch.use_deterministic_algorithms(True, warn_only=True)
+
+
+def run_slam(
+    frames_path: Path,
+    out_dir: Path,
+    config: Config,
+    resume: Path | None = None,
+    deterministic: bool = False,
+    progress: bool = True,
+    stop_after: int | None = None,
+) -> SlamSummary:
+    """Run tracking and mapping over a frames artifact.
+
+    Args:
+        frames_path: ``frames.h5`` from ``nid preprocess``.
+        out_dir: where ``traj.txt``, ``ckpt.pt`` and ``log.jsonl`` go.
+        resume: a checkpoint of the same sequence and config to continue from.
+        deterministic: fixed thread count and deterministic torch algorithms.
+        stop_after: process at most this many frames in this call (then checkpoint and
+            return), for tests and staged runs.
+
+    Raises:
+        ArtifactError: unreadable or foreign frames file or checkpoint, a checkpoint
+            of another sequence or config, an output folder that cannot be written.
+    """
+    t_start = time.perf_counter()
+    out = Path(out_dir)
+    _configure_torch(config, deterministic)
+    with FramesReader(frames_path) as reader:
+        n = len(reader)
+        if n == 0:
+            raise ArtifactError(f"{frames_path} holds no frames")
+        cam = reader.camera
+        if cam.is_distorted:
+            log.warning(
+                "the frames are not undistorted; slam uses the pinhole model and ignores distortion"
+            )
+            cam = cam.undistorted()
+        fingerprint = frames_fingerprint(reader.timestamps_s, n, cam.width, cam.height)
+        system = SlamSystem(cam, config.slam)
+        has_gt = reader.has_gt
+        anchor_frame = int(np.argmax(has_gt)) if has_gt.any() else None
+        T_out_world = np.eye(4)
+        start = 0
+        if resume is not None:
+            ckpt = load_checkpoint(resume)
+            if ckpt["frames_fingerprint"] != fingerprint:
+                raise ArtifactError(
+                    f"checkpoint {resume} belongs to another sequence than {frames_path} "
+                    f"(it was made from {ckpt.get('frames_path', '?')})"
+                )
+            diffs = slam_config_differences(ckpt["config_yaml"], config)
+            if diffs:
+                raise ArtifactError(
+                    f"checkpoint {resume} was made with another slam config "
+                    f"({', '.join(diffs[:5])}{'...' if len(diffs) > 5 else ''} differ); "
+                    "resume with the config it stores (`nid info` shows it) or start afresh"
+                )
+            system.load_state_dict(ckpt["state"])
+            T_out_world = ckpt["T_out_world"].numpy()
+            start = system.next_frame
+        header = (
+            f"# nid slam: camera-to-world poses of {frames_path}\n"
+            f"# in the ground truth's frame"
+            f"{f' (anchored at frame {anchor_frame})' if anchor_frame else ''}\n"
+            "# timestamp tx ty tz qx qy qz qw\n"
+        )
+        try:
+            traj = _TrajectoryWriter(out / TRAJ_FILENAME, header)
+        except OSError as exc:
+            raise ArtifactError(f"cannot write to {out}: {exc.strerror or exc}") from None
+        pending: list[tuple[float, np.ndarray]] = []  # frames before the ground-truth anchor
+        anchored = anchor_frame is None or anchor_frame == 0 or start > (anchor_frame or 0)
+        for i in sorted(system.poses):  # a resumed run rewrites what the checkpoint knew
+            traj.write(float(reader.timestamps_s[i]), T_out_world @ system.poses[i])
+        log_mode = "a" if resume is not None else "w"
+        logf = open(out / LOG_FILENAME, log_mode)
+        if resume is not None:
+            logf.write(json.dumps({"resumed_at_frame": start}) + "\n")
+        end = n if stop_after is None else min(n, start + stop_after)
+        stats = {"tracked": 0, "skipped": 0, "track": 0.0, "map": 0.0}
+        reasons: dict[str, int] = {}
+        bar = tqdm(
+            total=end - start,
+            unit="frame",
+            desc="slam",
+            disable=None if progress else True,
+            leave=False,
+        )
+        ckpt_path = out / CKPT_FILENAME
+
+        def checkpoint() -> None:
+            save_checkpoint(
+                ckpt_path,
+                system.state_dict(),
+                config,
+                fingerprint,
+                T_out_world,
+                str(frames_path),
+                cam,
+            )
+
+        try:
+            for i in range(start, end):
+                frame = reader[i]
+                res = system.process(frame)
+                stats["track"] += res.seconds.get("track", 0.0)
+                stats["map"] += res.seconds.get("map", 0.0)
+                if res.T_world_cam is None:
+                    stats["skipped"] += 1
+                    reasons[res.skipped] = reasons.get(res.skipped, 0) + 1
+                else:
+                    stats["tracked"] += 1
+                    if not anchored:
+                        if frame.T_world_cam is not None:
+                            # Output frame: the ground truth's, fixed at its first pose.
+                            T_out_world = frame.T_world_cam @ invert_pose(res.T_world_cam)
+                            for ts, T in pending:
+                                traj.write(ts, T_out_world @ T)
+                            pending.clear()
+                            anchored = True
+                        else:
+                            pending.append((frame.timestamp_s, res.T_world_cam))
+                    if anchored:
+                        traj.write(frame.timestamp_s, T_out_world @ res.T_world_cam)
+                logf.write(json.dumps(res.log_record()) + "\n")
+                logf.flush()
+                bar.update()
+                if stats["tracked"]:
+                    bar.set_postfix(fps=f"{bar.n / max(bar.format_dict['elapsed'], 1e-9):.2f}")
+                if (i + 1) % max(config.slam.checkpoint_every, 1) == 0:
+                    checkpoint()
+            for ts, T in pending:  # the ground truth never started: identity frame
+                traj.write(ts, T_out_world @ T)
+            checkpoint()
+        finally:
+            bar.close()
+            traj.close()
+            logf.close()
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return SlamSummary(
+        out_dir=out,
+        frames=n,
+        tracked=stats["tracked"],
+        skipped=stats["skipped"],
+        keyframes=len(system.keyframes),
+        seconds=time.perf_counter() - t_start,
+        track_seconds=stats["track"],
+        map_seconds=stats["map"],
+        peak_rss_mb=peak,
+        resumed_from=start if resume is not None else None,
+        skipped_reasons=reasons,
+    )

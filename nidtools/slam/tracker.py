@@ -1,0 +1,165 @@
+"""Tracking: a dense RGB-D pre-alignment to the last keyframe, then neural refinement.
+
+Hundreds of Adam steps on a rendering loss from a constant-velocity guess (NICE-SLAM)
+are slow on a CPU and fragile under fast rotation. So each frame is first aligned
+coarse-to-fine by Gauss-Newton (:mod:`nidtools.slam.odometry`) to the last keyframe,
+whose pose mapping keeps refining against the map; then, optionally, a few Adam
+steps of the paper's tracking loss (eq. 6: ``L_g_var + lambda_pt L_p`` on N_t
+pixels) move it against the neural map itself.
+
+Measured on TUM fr1/rpy, 200 frames (ATE RMSE with ``nid evaluate`` defaults):
+frame-to-frame alignment 3.4 cm, frame-to-keyframe 2.7 cm; adding 5 neural steps
+made it 3.1 cm, so they are off by default (``slam.tracking.neural_iters``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from nidtools.camera import PinholeCamera
+from nidtools.config import RenderConfig, TrackingConfig
+from nidtools.geometry import invert_pose, orthonormalize_pose
+from nidtools.slam.lie import se3_exp
+from nidtools.slam.neural_map import NeuralMap
+from nidtools.slam.odometry import AlignConfig, Level, align, build_pyramid
+from nidtools.slam.rays import pixel_rays
+from nidtools.slam.render import RayBatch, render, sample_depths
+
+
+@dataclass
+class TrackResult:
+    T_world_cam: np.ndarray
+    overlap: float
+    """Share of the frame's valid pixels matched in the reference keyframe."""
+    gn_iterations: int
+    neural_loss: float | None
+
+
+class Tracker:
+    """Per-frame pose estimation. State: the reference keyframe's pyramid and the
+    last two poses (constant-velocity model)."""
+
+    def __init__(self, camera: PinholeCamera, cfg: TrackingConfig, render_cfg: RenderConfig):
+        self.camera = camera
+        self.cfg = cfg
+        self.render_cfg = render_cfg
+        self.align_cfg = AlignConfig(
+            iterations=tuple(cfg.iterations),
+            sigma_geo_m=cfg.sigma_geo_m,
+            sigma_photo=cfg.sigma_photo,
+            photo_weight=cfg.photo_weight,
+            max_points=cfg.max_points,
+        )
+        self.ref_pyramid: list[Level] | None = None
+        self.ref_keyframe: int = -1
+        self.prev: np.ndarray | None = None
+        self.velocity = np.eye(4)
+
+    def pyramid(self, color_rgb: np.ndarray, depth_m: np.ndarray) -> list[Level]:
+        return build_pyramid(
+            color_rgb, depth_m, self.camera, self.cfg.pyramid_levels, self.cfg.first_level
+        )
+
+    def set_reference(self, keyframe_index: int, pyramid: list[Level]) -> None:
+        self.ref_keyframe = keyframe_index
+        self.ref_pyramid = pyramid
+
+    def predict(self) -> np.ndarray:
+        """Constant-velocity guess of the next pose (world frame)."""
+        return orthonormalize_pose(self.prev @ self.velocity)
+
+    def accept(self, T_world_cam: np.ndarray) -> None:
+        """Record a tracked pose for the motion model."""
+        if self.prev is not None:
+            self.velocity = orthonormalize_pose(invert_pose(self.prev) @ T_world_cam)
+        self.prev = T_world_cam.copy()
+
+    def track(
+        self,
+        pyramid: list[Level],
+        T_world_ref: np.ndarray,
+        nmap: NeuralMap | None,
+        color_rgb: np.ndarray,
+        depth_m: np.ndarray,
+        generator: torch.Generator,
+        rng: np.random.Generator,
+    ) -> TrackResult:
+        """Pose of the current frame.
+
+        Args:
+            pyramid: the current frame's pyramid (dynamic pixels already excluded).
+            T_world_ref: the reference keyframe's (refined) pose.
+            nmap: the neural map for the refinement steps (None skips them).
+        """
+        init = invert_pose(T_world_ref) @ self.predict()
+        res = align(self.ref_pyramid, pyramid, init, self.align_cfg)
+        T = orthonormalize_pose(T_world_ref @ res.T_ref_cur)
+        if not np.all(np.isfinite(T)):
+            T = self.predict()
+        loss = None
+        if nmap is not None and self.cfg.neural_iters > 0:
+            T, loss = self._refine(nmap, T, color_rgb, depth_m, generator, rng)
+        return TrackResult(T, res.inlier_share, res.iterations, loss)
+
+    def _refine(
+        self,
+        nmap: NeuralMap,
+        T0: np.ndarray,
+        color_rgb: np.ndarray,
+        depth_m: np.ndarray,
+        generator: torch.Generator,
+        rng: np.random.Generator,
+    ) -> tuple[np.ndarray, float]:
+        """A few Adam steps of L_g_var + lambda_pt L_p on the pose (the map is frozen)."""
+        cfg, rc = self.cfg, self.render_cfg
+        valid = np.flatnonzero(depth_m.reshape(-1) > 0)
+        if valid.size < 50:
+            return T0, float("nan")
+        for p in nmap.parameters():
+            p.requires_grad_(False)
+        xi = torch.zeros(1, 6, dtype=torch.float32, requires_grad=True)
+        opt = torch.optim.Adam([xi], lr=cfg.lr)
+        T0_t = torch.tensor(T0, dtype=torch.float32)
+        W = self.camera.width
+        loss_value = float("nan")
+        best = (np.inf, T0)
+        try:
+            for _ in range(cfg.neural_iters):
+                pick = valid[rng.integers(0, valid.size, cfg.n_rays)]
+                v, u = np.divmod(pick, W)
+                T = se3_exp(xi)[0] @ T0_t
+                o, d = pixel_rays(
+                    self.camera,
+                    T,
+                    torch.tensor(u, dtype=torch.float32),
+                    torch.tensor(v, dtype=torch.float32),
+                )
+                depth = torch.tensor(depth_m.reshape(-1)[pick])
+                color = torch.tensor(color_rgb.reshape(-1, 3)[pick], dtype=torch.float32) / 255
+                z = sample_depths(
+                    depth,
+                    rc.near_m,
+                    depth * rc.far_factor,
+                    rc.n_strat,
+                    rc.n_surf,
+                    rc.tau3_m,
+                    generator,
+                )
+                out = render(nmap, RayBatch(o, d, depth), z)
+                l_g = ((out.depth - depth).abs() / torch.sqrt(out.depth_var.detach() + 1e-6)).mean()
+                loss = l_g + cfg.lambda_pt * (out.color - color).abs().mean()
+                if not torch.isfinite(loss):
+                    break
+                loss_value = float(loss.detach())
+                if loss_value < best[0]:
+                    best = (loss_value, (se3_exp(xi.detach())[0] @ T0_t).double().numpy())
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+        finally:
+            for p in nmap.parameters():
+                p.requires_grad_(True)
+        return orthonormalize_pose(best[1]), loss_value

@@ -1,0 +1,53 @@
+"""``nid slam`` and ``nid extract-mesh`` from the command line."""
+
+import pytest
+
+from nidtools.trajectory import read_tum_trajectory
+from tests.cli.helpers import assert_one_line_error, run_nid
+from tests.slam.conftest import FAST
+
+pytestmark = pytest.mark.slow
+
+
+def _sets():
+    out = []
+    for item in FAST:
+        out += ["--set", item]
+    return out
+
+
+def test_slam_then_extract_mesh(capsys, synth_frames, tmp_path):
+    out = tmp_path / "run"
+    code, stdout, err = run_nid(capsys, "slam", synth_frames, "-o", out, "--end", "6", *_sets())
+    assert code == 0, err
+    assert "tracked 6 of 16 frames" in stdout and "s per frame" in stdout
+    assert len(read_tum_trajectory(out / "traj.txt")) == 6
+    # Resume takes the checkpoint's config without it being given again.
+    code, stdout, err = run_nid(
+        capsys, "slam", synth_frames, "-o", out, "--resume", out / "ckpt.pt", "--end", "2"
+    )
+    assert code == 0, err
+    assert "resumed at frame 6" in stdout
+    assert len(read_tum_trajectory(out / "traj.txt")) == 8
+    code, stdout, err = run_nid(
+        capsys, "extract-mesh", out / "ckpt.pt", "-o", out / "mesh.obj", "--voxel", "0.04"
+    )
+    assert code == 0, err
+    assert (out / "mesh.obj").stat().st_size > 1000 and "faces" in stdout
+    code, stdout, _ = run_nid(capsys, "info", out / "mesh.obj")
+    assert code == 0 and "vertices" in stdout
+
+
+def test_bad_input_is_one_line(capsys, synth_frames, tmp_path):
+    code, _, err = run_nid(capsys, "slam", tmp_path / "missing.h5", "-o", tmp_path / "o")
+    assert_one_line_error(code, err, "does not exist")
+    code, _, err = run_nid(
+        capsys, "slam", synth_frames, "-o", tmp_path / "o", "--resume", tmp_path / "missing.pt"
+    )
+    assert_one_line_error(code, err, "does not exist")
+    code, _, err = run_nid(
+        capsys, "extract-mesh", tmp_path / "missing.pt", "-o", tmp_path / "m.ply"
+    )
+    assert_one_line_error(code, err, "does not exist")
+    code, _, err = run_nid(capsys, "extract-mesh", synth_frames, "-o", tmp_path / "m.stl")
+    assert_one_line_error(code, err, "extension")

@@ -1,0 +1,41 @@
+"""A fast slam config, and the helper that makes small synthetic frames files."""
+
+from pathlib import Path
+
+import pytest
+
+from nidtools.config import resolve_config
+from nidtools.preprocess import run_preprocess
+from nidtools.synth import run_synth
+
+#: Small enough for the test suite: fewer samples, rays and iterations than the defaults.
+FAST = [
+    "slam.render.n_strat=16",
+    "slam.render.n_surf=8",
+    "slam.mapping.n_rays=300",
+    "slam.mapping.iters=3",
+    "slam.mapping.first_iters=40",
+    "slam.checkpoint_every=1000",
+]
+
+
+def make_frames(root: Path, seed: int = 0, frames: int = 16, actors: int = 0) -> Path:
+    cfg = resolve_config(
+        ["tum"],
+        overrides=[
+            f"synth.frames={frames}",
+            "synth.width=160",
+            "synth.height=120",
+            f"synth.actors={actors}",
+            f"synth.seed={seed}",
+            "preprocess.segmenter=none",
+        ],
+    )
+    run_synth(root / "seq", cfg, progress=False)
+    run_preprocess(root / "seq", root / "pre", cfg, progress=False)
+    return root / "pre" / "frames.h5"
+
+
+@pytest.fixture
+def fast_config():
+    return resolve_config(overrides=FAST)
