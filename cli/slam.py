@@ -32,10 +32,23 @@ from nidtools.config import resolve_config
     "reproduces an uninterrupted one.",
 )
 @click.option("--end", type=int, help="Stop after this many frames (then checkpoint).")
+@click.option(
+    "--save-inpainted",
+    is_flag=True,
+    help="Also write OUT/inpainted.h5, the frames with their dynamic regions repaired.",
+)
 @common_options
 @with_logging
 def slam(
-    frames: Path, out_dir: Path, resume, deterministic: bool, end, configs, overrides, quiet
+    frames: Path,
+    out_dir: Path,
+    resume,
+    deterministic: bool,
+    end,
+    save_inpainted: bool,
+    configs,
+    overrides,
+    quiet,
 ) -> None:
     """Track the camera and map the static scene of FRAMES (a frames.h5 from preprocess).
 
@@ -62,5 +75,6 @@ def slam(
         deterministic=deterministic,
         progress=not quiet,
         stop_after=end,
+        save_inpainted=save_inpainted,
     )
     report(summary.lines(), quiet)

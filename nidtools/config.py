@@ -232,6 +232,9 @@ class RenderConfig:
     tau3_m: float = 0.05
     near_m: float = 0.05
     far_factor: float = 1.2
+    drop_outside: bool = True
+    """Drop samples outside the map's box before any network runs (paper: "points
+    outside these grids are excluded"); false queries them (clamped to the border)."""
 
 
 @dataclass
@@ -280,6 +283,12 @@ class MappingConfig:
     free_band_m: float = 0.02
     lr_grid: float = 0.01
     lr_decoder: float = 0.005
+    selection: Literal["alternate", "overlap", "coverage"] = "alternate"
+    """Keyframes per round (paper, Method B): ``alternate`` runs a coverage-based round
+    (the keyframes that together cover the most of the scene) every
+    ``coverage_period`` rounds and overlap-based rounds (random keyframes that overlap
+    the current frame) in between."""
+    coverage_period: int = 5
     refine_poses: bool = False
     """Refine the selected keyframes' poses with the map (paper eq. 5). Off by default:
     on TUM fr1/rpy it raised ATE RMSE from 2.66 cm to 3.55 cm (lr 5e-4) or 3.82 cm
@@ -289,19 +298,38 @@ class MappingConfig:
 
 @dataclass
 class KeyframeConfig:
-    """Keyframe insertion (a simple overlap rule; issue-6 work makes it mask-guided)."""
+    """Keyframe insertion (paper, Method B)."""
 
-    min_overlap: float = 0.6
-    """A frame becomes a keyframe when less than this share of its valid pixels has a
-    geometric match in the last keyframe."""
+    strategy: Literal["mask-guided", "overlap", "every"] = "mask-guided"
+    """``mask-guided``: insert when R_d + R_o < tau2, with R_d the share of the frame
+    under the dynamic mask and R_o its overlap with the last keyframe (in a static
+    scene this is the overlap rule); ``overlap``: R_o < tau2; ``every``: every
+    ``every_n`` frames (the ablation baselines)."""
+    tau2: float = 0.6
     max_interval: int = 30
-    """...or when this many frames passed since the last keyframe."""
+    """Also insert after this many frames without a keyframe, unless R_d exceeds
+    ``max_dynamic_share`` (ours: keeps the tracking reference fresh)."""
+    max_dynamic_share: float = 0.3
+    every_n: int = 10
+
+
+@dataclass
+class InpaintConfig:
+    """Background inpainting of the dynamic region from keyframes (paper, Method A)."""
+
+    enabled: bool = True
+    max_keyframes: int = 5
+    """Project this many of the nearest keyframes."""
+    occlusion_margin_m: float = 0.05
 
 
 @dataclass
 class SlamConfig:
     """``nid slam``."""
 
+    use_masks: bool = True
+    """Exclude pixels under the refined dynamic mask from tracking, mapping and the
+    map; false is the static baseline that trusts every pixel."""
     seed: int = 0
     threads: int = 0
     """torch threads; 0 = one per core."""
@@ -312,6 +340,7 @@ class SlamConfig:
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     mapping: MappingConfig = field(default_factory=MappingConfig)
     keyframes: KeyframeConfig = field(default_factory=KeyframeConfig)
+    inpainting: InpaintConfig = field(default_factory=InpaintConfig)
 
 
 @dataclass

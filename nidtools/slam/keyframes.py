@@ -1,8 +1,16 @@
-"""Keyframes: the frames the map is trained on, and the rule that picks them.
+"""Keyframes: the frames the map is trained on, the rule that inserts them and the
+rule that picks them for a mapping round (paper, Method B).
 
-This is the static-scene rule of the slam core (overlap with the last keyframe, and
-a maximum interval); the dynamic-scene work replaces it with the paper's
-mask-guided rule ``R_d + R_o < tau2``.
+Insertion (mask-guided): a tracked frame joins when ``R_d + R_o < tau2``, with
+``R_d`` the share of the frame under the dynamic mask and ``R_o`` the share of its
+valid static pixels that reproject inside the last keyframe with consistent depth.
+Frames full of moving objects are kept out (their inpainting is least reliable),
+frames that see new parts of the scene are let in; without dynamic objects this is
+the overlap rule.
+
+Selection: the paper alternates a coverage-based round (the keyframes that together
+cover the largest scene area) with several overlap-based rounds (random keyframes
+that overlap the current frame), periodically.
 """
 
 from __future__ import annotations
@@ -32,15 +40,74 @@ class Keyframe:
     color_rgb: np.ndarray
     depth_m: np.ndarray
     T_world_cam: np.ndarray
+    dynamic_share: float = 0.0
+    dynamic: np.ndarray | None = None
+    """(H, W) bool mask of its moving objects, or None."""
     valid_flat: np.ndarray = field(init=False, repr=False)
+    voxels: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64), repr=False)
+    """Keys of the coverage voxels its points fall in (for coverage-based selection)."""
 
     def __post_init__(self) -> None:
         self.valid_flat = np.flatnonzero(self.depth_m.reshape(-1) > 0)
 
 
-def needs_keyframe(overlap: float, frames_since_last: int, cfg: KeyframeConfig) -> bool:
-    """Insert when the overlap with the last keyframe dropped or too long has passed."""
-    return overlap < cfg.min_overlap or frames_since_last >= cfg.max_interval
+COVERAGE_VOXEL_M = 0.2
+
+
+def coverage_voxels(points_world: np.ndarray, voxel_m: float = COVERAGE_VOXEL_M) -> np.ndarray:
+    """Sorted unique int64 keys of the voxels that world points (N, 3) fall in."""
+    if len(points_world) == 0:
+        return np.zeros(0, np.int64)
+    ijk = np.floor(points_world / voxel_m).astype(np.int64) + (1 << 20)
+    return np.unique((ijk[:, 0] << 42) | (ijk[:, 1] << 21) | ijk[:, 2])
+
+
+def needs_keyframe(
+    dynamic_share: float, overlap: float, frames_since_last: int, cfg: KeyframeConfig
+) -> bool:
+    """The insertion rule of ``cfg.strategy`` (see the module docstring).
+
+    Args:
+        dynamic_share: R_d, share of the frame's pixels under the dynamic mask.
+        overlap: R_o, share of its valid static pixels seen by the last keyframe.
+        frames_since_last: frames since the last keyframe was inserted.
+    """
+    if cfg.strategy == "every":
+        return frames_since_last >= cfg.every_n
+    stale = frames_since_last >= cfg.max_interval and dynamic_share <= cfg.max_dynamic_share
+    if cfg.strategy == "overlap":
+        return overlap < cfg.tau2 or stale
+    return dynamic_share + overlap < cfg.tau2 or stale
+
+
+def round_kind(round_index: int, selection: str, period: int) -> str:
+    """``coverage`` or ``overlap`` for mapping round ``round_index`` (0-based):
+    with ``alternate``, a coverage round opens every period of ``period`` rounds."""
+    if selection != "alternate":
+        return selection
+    return "coverage" if round_index % max(period, 1) == 0 else "overlap"
+
+
+def select_by_coverage(keyframes: list[Keyframe], k: int) -> list[int]:
+    """Up to ``k`` keyframes that together cover the most voxels (greedy set cover),
+    the newest always in."""
+    if not keyframes or k <= 0:
+        return []
+    chosen = [len(keyframes) - 1]
+    covered = keyframes[-1].voxels
+    candidates = set(range(len(keyframes) - 1))
+    while len(chosen) < k and candidates:
+        gains = {
+            i: np.setdiff1d(keyframes[i].voxels, covered, assume_unique=True).size
+            for i in candidates
+        }
+        best = max(gains, key=lambda i: (gains[i], -i))
+        if gains[best] == 0:
+            break
+        chosen.append(best)
+        covered = np.union1d(covered, keyframes[best].voxels)
+        candidates.remove(best)
+    return sorted(chosen)
 
 
 def overlap_share(
@@ -77,7 +144,7 @@ def backproject(
     return p @ T_world_cam[:3, :3].T + T_world_cam[:3, 3]
 
 
-def select_keyframes(
+def select_by_overlap(
     current_points: np.ndarray,
     keyframes: list[Keyframe],
     k: int,

@@ -144,7 +144,9 @@ class Mapper:
             z = sample_depths(
                 depth, rc.near_m, depth * rc.far_factor, rc.n_strat, rc.n_surf, rc.tau3_m, generator
             )
-            out = render(self.nmap, RayBatch(o, d, depth, color), z, levels, with_color)
+            out = render(
+                self.nmap, RayBatch(o, d, depth, color), z, levels, with_color, rc.drop_outside
+            )
             l_g = (out.depth - depth).abs().mean()
             loss = l_g
             if with_color:

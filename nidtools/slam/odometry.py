@@ -37,6 +37,8 @@ class Level:
         vertex: (H, W, 3) float32 back-projected points, camera frame.
         normal: (H, W, 3) float32 unit normals facing the camera (0 where unknown).
         fx, fy, cx, cy: intrinsics of this level.
+        dynamic: (H, W) bool pixels of moving objects (their depth is already 0; this
+            also keeps them out of the photometric term), or None.
     """
 
     depth_m: np.ndarray
@@ -49,6 +51,7 @@ class Level:
     fy: float
     cx: float
     cy: float
+    dynamic: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -121,6 +124,7 @@ def build_pyramid(
     camera: PinholeCamera,
     levels: int,
     first_level: int = 1,
+    dynamic: np.ndarray | None = None,
 ) -> list[Level]:
     """Pyramid, finest first, starting at ``first_level`` halvings of the full image.
 
@@ -128,17 +132,24 @@ def build_pyramid(
         color_rgb: (H, W, 3) uint8. depth_m: (H, W) float32 metres, 0 = invalid (set
             excluded pixels, e.g. dynamic ones, to 0 before).
         levels: number of levels returned.
+        dynamic: (H, W) bool mask of moving objects, or None.
     """
     gray = cv2.cvtColor(color_rgb, cv2.COLOR_RGB2GRAY).astype(np.float32) / 255.0
     depth = depth_m.astype(np.float32)
     fx, fy, cx, cy = camera.fx, camera.fy, camera.cx, camera.cy
+    dyn = None if dynamic is None or not dynamic.any() else dynamic.astype(np.uint8)
     out = []
     for k in range(first_level + levels):
         if k >= first_level:
-            out.append(make_level(depth, gray, fx, fy, cx, cy))
+            level = make_level(depth, gray, fx, fy, cx, cy)
+            level.dynamic = None if dyn is None else dyn.astype(bool)
+            out.append(level)
         if k == first_level + levels - 1:
             break
         depth = _downsample_depth(depth)
+        if dyn is not None:  # a coarse pixel is dynamic if any of its four is
+            h2, w2 = depth.shape
+            dyn = dyn[: 2 * h2, : 2 * w2].reshape(h2, 2, w2, 2).max(axis=(1, 3))
         gray = cv2.resize(gray, (depth.shape[1], depth.shape[0]), interpolation=cv2.INTER_AREA)
         fx, fy = fx / 2, fy / 2
         cx, cy = (cx + 0.5) / 2 - 0.5, (cy + 0.5) / 2 - 0.5
@@ -264,6 +275,8 @@ def align(
             r_p = (i_ref - i_cur[idx]).astype(np.float64) / cfg.sigma_photo
             J_p = np.concatenate([a, np.cross(qi, a)], axis=1) / cfg.sigma_photo
             w_p = _huber_weights(r_p) * cfg.photo_weight
+            if r_lvl.dynamic is not None:  # no photometric match on the reference's movers
+                w_p = w_p * ~r_lvl.dynamic[vn, un]
             Hm = (J_g * w_g[:, None]).T @ J_g + (J_p * w_p[:, None]).T @ J_p
             b = (J_g * w_g[:, None]).T @ r_g + (J_p * w_p[:, None]).T @ r_p
             try:

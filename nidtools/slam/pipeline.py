@@ -65,8 +65,11 @@ class SlamSummary:
     seconds: float
     track_seconds: float
     map_seconds: float
+    inpaint_seconds: float
     peak_rss_mb: float
     resumed_from: int | None = None
+    inpaint_filled_share: float | None = None
+    """Mean share of the masked pixels inpainting filled, over frames with a mask."""
     skipped_reasons: dict[str, int] = field(default_factory=dict)
 
     def lines(self) -> list[str]:
@@ -77,6 +80,11 @@ class SlamSummary:
             f"{self.track_seconds / n:.2f}, mapping {self.map_seconds / n:.2f}); "
             f"{self.keyframes} keyframes; peak memory {self.peak_rss_mb:.0f} MB",
         ]
+        if self.inpaint_filled_share is not None:
+            out.append(
+                f"inpainting filled {100 * self.inpaint_filled_share:.0f}% of the masked pixels "
+                f"on average ({self.inpaint_seconds / n:.3f} s per frame)"
+            )
         if self.resumed_from is not None:
             out.append(f"resumed at frame {self.resumed_from}")
         if self.skipped:
@@ -108,6 +116,51 @@ class _TrajectoryWriter:
         self._fh.close()
 
 
+INPAINTED_FILENAME = "inpainted.h5"
+
+
+def _inpainted_writer(out: Path, camera, config: Config, frames_path: Path):
+    """``inpainted.h5``: a frames artifact of the repaired frames, for inspection.
+
+    Per frame: ``color`` and ``depth`` after inpainting, ``depth_raw`` the static depth
+    before it, ``mask_raw`` the dynamic mask, ``mask`` the part of it no keyframe could
+    fill, and ``T_world_cam`` the *estimated* pose (output frame), not ground truth.
+    """
+    from nidtools.artifacts.frames import FramesWriter
+    from nidtools.config import config_to_yaml
+
+    attrs = {
+        "config_yaml": config_to_yaml(config),
+        "content": "inpainted",
+        "poses": "estimated",
+        "source": str(frames_path),
+    }
+    return FramesWriter(out / INPAINTED_FILENAME, camera, attrs, compression=1)
+
+
+def _inpainted_frame(frame, res, system, T_out_world):
+    from nidtools.artifacts.frames import PreprocessedFrame
+
+    static = system.static_depth(frame)
+    mask = system.dynamic_mask(frame)
+    rep = res.inpainted
+    color = frame.color_rgb if rep is None else rep.color_rgb
+    depth = static if rep is None else rep.depth_m
+    unfilled = mask if rep is None else (mask & ~rep.filled)
+    return PreprocessedFrame(
+        frame.index,
+        frame.timestamp_s,
+        frame.name,
+        color,
+        static,
+        depth,
+        mask,
+        unfilled,
+        T_out_world @ res.T_world_cam,
+        frame.detections,
+    )
+
+
 def _configure_torch(config: Config, deterministic: bool) -> None:
     threads = config.slam.threads or os.cpu_count() or 1
     torch.set_num_threads(threads)
@@ -123,6 +176,7 @@ def run_slam(
     deterministic: bool = False,
     progress: bool = True,
     stop_after: int | None = None,
+    save_inpainted: bool = False,
 ) -> SlamSummary:
     """Run tracking and mapping over a frames artifact.
 
@@ -133,6 +187,7 @@ def run_slam(
         deterministic: fixed thread count and deterministic torch algorithms.
         stop_after: process at most this many frames in this call (then checkpoint and
             return), for tests and staged runs.
+        save_inpainted: also write ``inpainted.h5`` (see :func:`_inpainted_writer`).
 
     Raises:
         ArtifactError: unreadable or foreign frames file or checkpoint, a checkpoint
@@ -193,7 +248,9 @@ def run_slam(
         if resume is not None:
             logf.write(json.dumps({"resumed_at_frame": start}) + "\n")
         end = n if stop_after is None else min(n, start + stop_after)
-        stats = {"tracked": 0, "skipped": 0, "track": 0.0, "map": 0.0}
+        stats = {"tracked": 0, "skipped": 0, "track": 0.0, "map": 0.0, "inpaint": 0.0}
+        fills: list[float] = []
+        inpainted = _inpainted_writer(out, cam, config, frames_path) if save_inpainted else None
         reasons: dict[str, int] = {}
         bar = tqdm(
             total=end - start,
@@ -221,6 +278,11 @@ def run_slam(
                 res = system.process(frame)
                 stats["track"] += res.seconds.get("track", 0.0)
                 stats["map"] += res.seconds.get("map", 0.0)
+                stats["inpaint"] += res.seconds.get("inpaint", 0.0)
+                if res.inpainted is not None:
+                    fills.append(res.inpainted.filled_share)
+                if inpainted is not None and res.T_world_cam is not None:
+                    inpainted.append(_inpainted_frame(frame, res, system, T_out_world))
                 if res.T_world_cam is None:
                     stats["skipped"] += 1
                     reasons[res.skipped] = reasons.get(res.skipped, 0) + 1
@@ -247,11 +309,15 @@ def run_slam(
                     checkpoint()
             for ts, T in pending:  # the ground truth never started: identity frame
                 traj.write(ts, T_out_world @ T)
+            if inpainted is not None:
+                inpainted.commit()
             checkpoint()
         finally:
             bar.close()
             traj.close()
             logf.close()
+            if inpainted is not None:
+                inpainted.discard()  # no-op after commit
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return SlamSummary(
         out_dir=out,
@@ -262,6 +328,8 @@ def run_slam(
         seconds=time.perf_counter() - t_start,
         track_seconds=stats["track"],
         map_seconds=stats["map"],
+        inpaint_seconds=stats["inpaint"],
+        inpaint_filled_share=float(np.mean(fills)) if fills else None,
         peak_rss_mb=peak,
         resumed_from=start if resume is not None else None,
         skipped_reasons=reasons,

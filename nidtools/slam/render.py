@@ -108,13 +108,20 @@ def render(
     z: torch.Tensor,
     levels: tuple[str, ...] = LEVELS,
     with_color: bool = True,
+    drop_outside: bool = True,
 ) -> RenderResult:
-    """Render depth, colour and depth variance of rays at sample depths z (R, S)."""
+    """Render depth, colour and depth variance of rays at sample depths z (R, S).
+
+    With ``drop_outside`` false (an ablation), samples outside the map are decoded
+    too, from the features at the box's border.
+    """
     R, S = z.shape
     pts = rays.origins[:, None, :] + rays.dirs[:, None, :] * z[..., None]  # (R, S, 3)
     flat = pts.reshape(-1, 3)
     inside = nmap.contains(flat)
-    if bool(inside.all()):  # the usual case once the map covers the view: no scatter
+    if not drop_outside or bool(
+        inside.all()
+    ):  # the usual case once the map covers the view: no scatter
         logit, rgb = nmap.query(flat, levels, with_color)
         occ = torch.sigmoid(logit)
     else:

@@ -25,7 +25,16 @@ import torch
 from nidtools.artifacts.frames import PreprocessedFrame
 from nidtools.camera import PinholeCamera
 from nidtools.config import SlamConfig
-from nidtools.slam.keyframes import Keyframe, backproject, needs_keyframe, select_keyframes
+from nidtools.slam.inpaint import InpaintResult, inpaint
+from nidtools.slam.keyframes import (
+    Keyframe,
+    backproject,
+    coverage_voxels,
+    needs_keyframe,
+    round_kind,
+    select_by_coverage,
+    select_by_overlap,
+)
 from nidtools.slam.mapper import Mapper, MapSource
 from nidtools.slam.neural_map import MapSpec, NeuralMap
 from nidtools.slam.tracker import Tracker
@@ -47,7 +56,10 @@ class FrameResult:
     """None when the frame was skipped."""
     skipped: str = ""
     keyframe: bool = False
+    dynamic_share: float = 0.0
     overlap: float = float("nan")
+    inpainted: InpaintResult | None = None
+    selection: str = ""
     map_depth_l1_m: float = float("nan")
     map_color_l1: float = float("nan")
     map_skipped_steps: int = 0
@@ -60,7 +72,13 @@ class FrameResult:
             "timestamp": self.timestamp_s,
             "skipped": self.skipped or None,
             "keyframe": self.keyframe,
+            "dynamic_share": round(self.dynamic_share, 4),
             "overlap": None if np.isnan(self.overlap) else round(self.overlap, 4),
+            "inpaint_masked": None if self.inpainted is None else self.inpainted.masked,
+            "inpaint_filled_share": (
+                None if self.inpainted is None else round(self.inpainted.filled_share, 4)
+            ),
+            "selection": self.selection or None,
             "map_depth_l1_m": None
             if np.isnan(self.map_depth_l1_m)
             else round(self.map_depth_l1_m, 5),
@@ -93,16 +111,20 @@ class SlamSystem:
         self.view_depths: dict[int, np.ndarray] = {}
         self.last_keyframe_frame = -1
         self.next_frame = 0
+        self.map_rounds = 0
 
     # --------------------------------------------------------------- helpers
-    @staticmethod
-    def static_depth(frame: PreprocessedFrame) -> np.ndarray:
+    def dynamic_mask(self, frame: PreprocessedFrame) -> np.ndarray:
+        """(H, W) bool: the pixels this run treats as dynamic (none with use_masks off)."""
+        if not self.cfg.use_masks or frame.mask is None:
+            return np.zeros(frame.depth_m.shape, dtype=bool)
+        return frame.mask
+
+    def static_depth(self, frame: PreprocessedFrame) -> np.ndarray:
         """Revised depth with dynamic and non-finite pixels set to 0 (= not used)."""
         depth = np.nan_to_num(frame.depth_m, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
         depth[depth < 0] = 0
-        if frame.mask is not None:
-            depth = np.where(frame.mask, np.float32(0), depth)
-        return depth
+        return np.where(self.dynamic_mask(frame), np.float32(0), depth)
 
     def _bounds_of(self, depth: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         pts = backproject(depth, self.camera, T, step=8)
@@ -111,11 +133,25 @@ class SlamSystem:
         return lo - margin, hi + margin
 
     def _add_keyframe(
-        self, frame: PreprocessedFrame, depth: np.ndarray, T: np.ndarray, pyramid
+        self,
+        frame: PreprocessedFrame,
+        depth: np.ndarray,
+        T: np.ndarray,
+        pyramid,
+        dynamic_share: float,
     ) -> None:
-        self.keyframes.append(
-            Keyframe(frame.index, frame.timestamp_s, frame.color_rgb, depth, T.copy())
+        mask = self.dynamic_mask(frame)
+        kf = Keyframe(
+            frame.index,
+            frame.timestamp_s,
+            frame.color_rgb,
+            depth,
+            T.copy(),
+            dynamic_share,
+            mask.copy() if mask.any() else None,
         )
+        kf.voxels = coverage_voxels(backproject(depth, self.camera, T, step=8))
+        self.keyframes.append(kf)
         self.last_keyframe_frame = frame.index
         self.tracker.set_reference(len(self.keyframes) - 1, pyramid)
         if self.cfg.map.bounds is None and self.nmap is not None:
@@ -124,18 +160,19 @@ class SlamSystem:
                 self.mapper.rebuild_optimizer()
 
     def _map_round(
-        self,
-        frame: PreprocessedFrame,
-        depth: np.ndarray,
-        T: np.ndarray,
-        is_keyframe: bool,
-        first: bool,
-    ) -> tuple[float, float, int]:
+        self, color: np.ndarray, depth: np.ndarray, T: np.ndarray, is_keyframe: bool, first: bool
+    ) -> tuple[float, float, int, str]:
+        """One mapping round; returns (depth L1, colour L1, skipped steps, selection kind)."""
         cfg = self.cfg.mapping
-        current_points = backproject(depth, self.camera, T, step=16)
-        chosen = select_keyframes(
-            current_points, self.keyframes, cfg.keyframes, self.camera, self.rng
-        )
+        kind = round_kind(self.map_rounds, cfg.selection, cfg.coverage_period)
+        self.map_rounds += 1
+        if kind == "coverage":
+            chosen = select_by_coverage(self.keyframes, cfg.keyframes)
+        else:
+            current_points = backproject(depth, self.camera, T, step=16)
+            chosen = select_by_overlap(
+                current_points, self.keyframes, cfg.keyframes, self.camera, self.rng
+            )
         sources, owners = [], []
         for i in chosen:
             kf = self.keyframes[i]
@@ -143,17 +180,15 @@ class SlamSystem:
                 MapSource(kf.color_rgb, kf.depth_m, kf.valid_flat, kf.T_world_cam, refine=i > 0)
             )
             owners.append(i)
-        if not is_keyframe:  # the current frame, its pose held fixed
-            sources.append(
-                MapSource(frame.color_rgb, depth, np.flatnonzero(depth.reshape(-1) > 0), T)
-            )
+        if not is_keyframe:  # the current frame (inpainted), its pose held fixed
+            sources.append(MapSource(color, depth, np.flatnonzero(depth.reshape(-1) > 0), T))
         iters = cfg.first_iters if first else cfg.iters
         stats = self.mapper.round(sources, iters, first, self.generator, self.rng)
         refined = [i for i, s in zip(owners, sources, strict=False) if s.refine]
         for i, T_new in zip(refined, stats.pose_updates, strict=False):  # none if not refining
             if np.all(np.isfinite(T_new)):
                 self.keyframes[i].T_world_cam = T_new
-        return stats.depth_l1_m, stats.color_l1, stats.skipped_steps
+        return stats.depth_l1_m, stats.color_l1, stats.skipped_steps, kind
 
     # --------------------------------------------------------------- the loop
     def process(self, frame: PreprocessedFrame) -> FrameResult:
@@ -161,12 +196,13 @@ class SlamSystem:
         t0 = time.perf_counter()
         self.next_frame = frame.index + 1
         depth = self.static_depth(frame)
+        mask = self.dynamic_mask(frame)
+        dynamic_share = float(mask.mean())
+        result = FrameResult(frame.index, frame.timestamp_s, None, dynamic_share=dynamic_share)
         if np.count_nonzero(depth) < MIN_VALID_SHARE * depth.size:
-            return FrameResult(
-                frame.index, frame.timestamp_s, None, skipped="no valid static depth"
-            )
-        result = FrameResult(frame.index, frame.timestamp_s, None)
-        pyramid = self.tracker.pyramid(frame.color_rgb, depth)
+            result.skipped = "no valid static depth"
+            return result
+        pyramid = self.tracker.pyramid(frame.color_rgb, depth, mask)
         first = self.nmap is None
         if first:
             # The map's world is the ground truth's when the first frame has it.
@@ -178,7 +214,7 @@ class SlamSystem:
                 lo, hi = self._bounds_of(depth, T)
             self.nmap = NeuralMap(lo, hi, map_spec(self.cfg), seed=self.cfg.seed)
             self.mapper = Mapper(self.nmap, self.camera, self.cfg.mapping, self.cfg.render)
-            self._add_keyframe(frame, depth, T, pyramid)
+            self._add_keyframe(frame, depth, T, pyramid, dynamic_share)
             result.keyframe = True
             result.seconds["track"] = time.perf_counter() - t0
         else:
@@ -192,9 +228,12 @@ class SlamSystem:
             result.track_loss = track.neural_loss
             result.seconds["track"] = time.perf_counter() - t0
             if needs_keyframe(
-                track.overlap, frame.index - self.last_keyframe_frame, self.cfg.keyframes
+                dynamic_share,
+                track.overlap,
+                frame.index - self.last_keyframe_frame,
+                self.cfg.keyframes,
             ):
-                self._add_keyframe(frame, depth, T, pyramid)
+                self._add_keyframe(frame, depth, T, pyramid, dynamic_share)
                 result.keyframe = True
         self.tracker.accept(T)
         self.poses[frame.index] = T
@@ -202,11 +241,30 @@ class SlamSystem:
             np.float16
         )
         result.T_world_cam = T
+        color, map_depth = frame.color_rgb, depth
+        ic = self.cfg.inpainting
+        if ic.enabled and mask.any() and not first:
+            t1 = time.perf_counter()
+            result.inpainted = inpaint(
+                frame.color_rgb,
+                depth,
+                mask,
+                T,
+                self.camera,
+                self.keyframes,
+                ic.max_keyframes,
+                ic.occlusion_margin_m,
+            )
+            color, map_depth = result.inpainted.color_rgb, result.inpainted.depth_m
+            result.seconds["inpaint"] = time.perf_counter() - t1
         if first or frame.index % max(self.cfg.mapping.every, 1) == 0:
             t1 = time.perf_counter()
-            result.map_depth_l1_m, result.map_color_l1, result.map_skipped_steps = self._map_round(
-                frame, depth, T, result.keyframe, first
-            )
+            (
+                result.map_depth_l1_m,
+                result.map_color_l1,
+                result.map_skipped_steps,
+                result.selection,
+            ) = self._map_round(color, map_depth, T, result.keyframe, first)
             result.seconds["map"] = time.perf_counter() - t1
         return result
 
@@ -221,6 +279,9 @@ class SlamSystem:
                 {
                     "frame": k.frame,
                     "timestamp_s": k.timestamp_s,
+                    "dynamic_share": k.dynamic_share,
+                    "dynamic": None if k.dynamic is None else torch.from_numpy(k.dynamic.copy()),
+                    "voxels": torch.from_numpy(k.voxels.copy()),
                     "color_rgb": torch.from_numpy(k.color_rgb.copy()),
                     "depth_m": torch.from_numpy(k.depth_m.copy()),
                     "T_world_cam": torch.from_numpy(k.T_world_cam.copy()),
@@ -239,6 +300,7 @@ class SlamSystem:
             },
             "last_keyframe_frame": self.last_keyframe_frame,
             "next_frame": self.next_frame,
+            "map_rounds": self.map_rounds,
             "rng": self.rng.bit_generator.state,
             "torch_generator": self.generator.get_state(),
         }
@@ -249,16 +311,19 @@ class SlamSystem:
             self.nmap.load_state_dict(state["map"])
             self.mapper = Mapper(self.nmap, self.camera, self.cfg.mapping, self.cfg.render)
             self.mapper.optimizer.load_state_dict(state["optimizer"])
-        self.keyframes = [
-            Keyframe(
+        self.keyframes = []
+        for k in state["keyframes"]:
+            kf = Keyframe(
                 k["frame"],
                 k["timestamp_s"],
                 k["color_rgb"].numpy(),
                 k["depth_m"].numpy(),
                 k["T_world_cam"].numpy(),
+                k["dynamic_share"],
+                None if k["dynamic"] is None else k["dynamic"].numpy(),
             )
-            for k in state["keyframes"]
-        ]
+            kf.voxels = k["voxels"].numpy()
+            self.keyframes.append(kf)
         self.poses = {int(i): T.numpy() for i, T in state["poses"].items()}
         self.view_depths = {int(i): d.numpy() for i, d in state["view_depths"].items()}
         tr = state["tracker"]
@@ -267,9 +332,10 @@ class SlamSystem:
         if self.keyframes:
             ref = self.keyframes[tr["ref_keyframe"]]
             self.tracker.set_reference(
-                tr["ref_keyframe"], self.tracker.pyramid(ref.color_rgb, ref.depth_m)
+                tr["ref_keyframe"], self.tracker.pyramid(ref.color_rgb, ref.depth_m, ref.dynamic)
             )
         self.last_keyframe_frame = state["last_keyframe_frame"]
         self.next_frame = state["next_frame"]
+        self.map_rounds = state["map_rounds"]
         self.rng.bit_generator.state = state["rng"]
         self.generator.set_state(state["torch_generator"])

@@ -58,9 +58,11 @@ class Tracker:
         self.prev: np.ndarray | None = None
         self.velocity = np.eye(4)
 
-    def pyramid(self, color_rgb: np.ndarray, depth_m: np.ndarray) -> list[Level]:
+    def pyramid(
+        self, color_rgb: np.ndarray, depth_m: np.ndarray, dynamic: np.ndarray | None = None
+    ) -> list[Level]:
         return build_pyramid(
-            color_rgb, depth_m, self.camera, self.cfg.pyramid_levels, self.cfg.first_level
+            color_rgb, depth_m, self.camera, self.cfg.pyramid_levels, self.cfg.first_level, dynamic
         )
 
     def set_reference(self, keyframe_index: int, pyramid: list[Level]) -> None:
@@ -148,7 +150,7 @@ class Tracker:
                     rc.tau3_m,
                     generator,
                 )
-                out = render(nmap, RayBatch(o, d, depth), z)
+                out = render(nmap, RayBatch(o, d, depth), z, drop_outside=rc.drop_outside)
                 l_g = ((out.depth - depth).abs() / torch.sqrt(out.depth_var.detach() + 1e-6)).mean()
                 loss = l_g + cfg.lambda_pt * (out.color - color).abs().mean()
                 if not torch.isfinite(loss):

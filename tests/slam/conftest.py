@@ -19,18 +19,31 @@ FAST = [
 ]
 
 
-def make_frames(root: Path, seed: int = 0, frames: int = 16, actors: int = 0) -> Path:
-    cfg = resolve_config(
-        ["tum"],
-        overrides=[
-            f"synth.frames={frames}",
-            "synth.width=160",
-            "synth.height=120",
-            f"synth.actors={actors}",
-            f"synth.seed={seed}",
-            "preprocess.segmenter=none",
-        ],
-    )
+def make_frames(
+    root: Path,
+    seed: int = 0,
+    frames: int = 16,
+    actors: int = 0,
+    width: int = 160,
+    height: int = 120,
+) -> Path:
+    """Synthesise ``root/seq`` and preprocess it into ``root/pre/frames.h5``.
+
+    With actors, they walk close to the camera (the synth-walking regime) and the
+    generator's masks are the segmentation.
+    """
+    overrides = [
+        f"synth.frames={frames}",
+        f"synth.width={width}",
+        f"synth.height={height}",
+        f"synth.actors={actors}",
+        f"synth.seed={seed}",
+        "synth.actor_distance_m=[1.0, 1.4]",
+        f"preprocess.segmenter={'masks' if actors else 'none'}",
+    ]
+    if actors:
+        overrides.append(f"preprocess.masks.dir={root / 'seq' / 'masks'}")
+    cfg = resolve_config(["tum"], overrides=overrides)
     run_synth(root / "seq", cfg, progress=False)
     run_preprocess(root / "seq", root / "pre", cfg, progress=False)
     return root / "pre" / "frames.h5"

@@ -1,0 +1,98 @@
+"""Dynamic scenes: masking keeps tracking and the map clean; inpainting repairs the frames.
+
+Small sequences (160x120, 24 frames) so that the suite stays fast; the full-size
+figures of the issue's bars come from bench/bench_dynamic.py.
+"""
+
+import cv2
+import numpy as np
+import pytest
+import trimesh
+
+from nidtools.artifacts import FramesReader
+from nidtools.config import resolve_config
+from nidtools.evaluate import evaluate_trajectory
+from nidtools.mesh import extract_mesh
+from nidtools.slam import run_slam
+from nidtools.trajectory import read_tum_trajectory
+from tests.slam.conftest import FAST, make_frames
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("dynamic")
+    walking = make_frames(root / "walking", actors=2, frames=24)
+    static = make_frames(root / "static", actors=0, frames=24)
+    out = {}
+    for name, frames, extra in (
+        ("static", static, []),
+        ("masked", walking, []),
+        ("unmasked", walking, ["slam.use_masks=false"]),
+    ):
+        cfg = resolve_config(overrides=[*FAST, "slam.mapping.iters=5", *extra])
+        run_slam(frames, root / name, cfg, progress=False, save_inpainted=(name == "masked"))
+        extract_mesh(root / name / "ckpt.pt", root / name / "mesh.ply", cfg.mesh)
+        out[name] = root / name
+    out["seq"] = root / "walking" / "seq"
+    return out
+
+
+def _ate(run, seq):
+    est = read_tum_trajectory(run / "traj.txt")
+    gt = read_tum_trajectory(seq / "groundtruth.txt")
+    return evaluate_trajectory(est, gt, resolve_config().evaluate).ate_trans_m.rmse
+
+
+def test_masking_keeps_tracking_as_good_as_in_the_static_scene(runs):
+    static = _ate(runs["static"], runs["seq"])  # same camera path, no actors
+    masked = _ate(runs["masked"], runs["seq"])
+    unmasked = _ate(runs["unmasked"], runs["seq"])
+    assert masked < 0.02
+    assert masked < 1.5 * static + 0.002
+    assert unmasked > 3 * masked  # the people drag the unmasked tracker along
+
+
+def _actor_vertex_share(mesh_path, seq):
+    v = np.asarray(trimesh.load(mesh_path, process=False).vertices)
+    rows = [
+        ln.split() for ln in (seq / "actors.txt").read_text().splitlines() if not ln.startswith("#")
+    ]
+    near = np.zeros(len(v), bool)
+    for x, y, z, h, r in np.unique(np.array([[float(c) for c in row[2:]] for row in rows]), axis=0):
+        # Within 10 cm of the actor's body, the floor under its feet excepted.
+        near |= (
+            (v[:, 2] > 0.12) & (v[:, 2] < z + h) & (np.hypot(v[:, 0] - x, v[:, 1] - y) < r + 0.1)
+        )
+    return near.mean()
+
+
+def test_the_mesh_holds_no_actor(runs):
+    masked = _actor_vertex_share(runs["masked"] / "mesh.ply", runs["seq"])
+    unmasked = _actor_vertex_share(runs["unmasked"] / "mesh.ply", runs["seq"])
+    assert masked < 0.002
+    assert unmasked > 5 * max(masked, 1e-4)  # the check does see actors when they are there
+
+
+def test_inpainting_against_the_actor_free_ground_truth(runs):
+    fills, errors, sq = [], [], []
+    with FramesReader(runs["masked"] / "inpainted.h5") as r:
+        assert r.attrs["content"] == "inpainted"
+        for f in r:
+            if not f.mask_raw.any():
+                continue
+            filled = f.mask_raw & ~f.mask
+            fills.append(filled.sum() / f.mask_raw.sum())
+            seq = runs["seq"]
+            gt_d = cv2.imread(str(seq / "static" / "depth" / f"{f.name}.png"), -1) / 5000.0
+            gt_c = cv2.imread(str(seq / "static" / "rgb" / f"{f.name}.png"))[:, :, ::-1]
+            ok = filled & (gt_d > 0)
+            errors.append(np.abs(f.depth_m[ok] - gt_d[ok]))
+            sq.append(((f.color_rgb[ok].astype(float) - gt_c[ok].astype(float)) ** 2).mean(1))
+    assert len(fills) >= 10
+    err = np.concatenate(errors)
+    psnr = 10 * np.log10(255**2 / np.concatenate(sq).mean())
+    assert np.mean(fills) > 0.3
+    assert np.median(err) < 0.03  # metres
+    assert psnr > 20  # dB

@@ -1,0 +1,71 @@
+"""Mask-guided keyframe insertion and the coverage/overlap alternation, on constructed cases."""
+
+import numpy as np
+import pytest
+
+from nidtools.config import KeyframeConfig
+from nidtools.slam.keyframes import (
+    Keyframe,
+    coverage_voxels,
+    needs_keyframe,
+    round_kind,
+    select_by_coverage,
+)
+
+CFG = KeyframeConfig(strategy="mask-guided", tau2=0.6, max_interval=30, max_dynamic_share=0.3)
+
+
+@pytest.mark.parametrize("overlap", [0.0, 0.2, 0.9])
+def test_a_frame_60_percent_under_the_mask_is_not_inserted(overlap):
+    assert not needs_keyframe(0.6, overlap, 5, CFG)
+
+
+def test_a_frame_without_overlap_is_inserted():
+    assert needs_keyframe(0.0, 0.0, 1, CFG)
+    assert needs_keyframe(0.1, 0.3, 1, CFG)  # 0.4 < 0.6
+
+
+def test_static_scenes_reduce_to_the_overlap_rule():
+    for overlap in np.linspace(0, 1, 21):
+        assert needs_keyframe(0.0, overlap, 3, CFG) == (overlap < 0.6)
+        assert needs_keyframe(0.0, overlap, 3, KeyframeConfig(strategy="overlap")) == (
+            overlap < 0.6
+        )
+
+
+def test_stale_reference_and_baselines():
+    assert needs_keyframe(0.1, 0.95, 30, CFG)  # too long without a keyframe
+    assert not needs_keyframe(0.5, 0.95, 30, CFG)  # ...but not a frame full of movers
+    overlap_only = KeyframeConfig(strategy="overlap", tau2=0.6)
+    assert needs_keyframe(0.6, 0.2, 2, overlap_only)  # ignores the mask
+    every = KeyframeConfig(strategy="every", every_n=10)
+    assert [needs_keyframe(0.0, 0.0, n, every) for n in (9, 10, 11)] == [False, True, True]
+
+
+def test_alternation_schedule():
+    kinds = [round_kind(r, "alternate", 4) for r in range(9)]
+    assert kinds == ["coverage", "overlap", "overlap", "overlap"] * 2 + ["coverage"]
+    assert {round_kind(r, "overlap", 4) for r in range(9)} == {"overlap"}
+    assert {round_kind(r, "coverage", 4) for r in range(9)} == {"coverage"}
+
+
+def _kf(i, points):
+    kf = Keyframe(
+        i, float(i), np.zeros((2, 2, 3), np.uint8), np.ones((2, 2), np.float32), np.eye(4)
+    )
+    kf.voxels = coverage_voxels(np.asarray(points, dtype=float))
+    return kf
+
+
+def test_coverage_selection_is_a_greedy_set_cover():
+    line = lambda x0, n: [[x0 + 0.2 * k + 0.1, 0.1, 0.1] for k in range(n)]  # noqa: E731
+    kfs = [
+        _kf(0, line(0.0, 10)),  # voxels 0-9
+        _kf(1, line(0.0, 3)),  # 0-2, inside keyframe 0
+        _kf(2, line(2.0, 6)),  # 10-15
+        _kf(3, line(1.0, 4)),  # 5-8, inside keyframe 0
+        _kf(4, line(3.0, 2)),  # 15-16, the newest
+    ]
+    assert select_by_coverage(kfs, 3) == [0, 2, 4]
+    assert select_by_coverage(kfs, 1) == [4]
+    assert select_by_coverage(kfs, 10) == [0, 2, 4]  # nothing else adds coverage
