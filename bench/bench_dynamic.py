@@ -1,6 +1,6 @@
 """Benchmark the dynamic-scene parts of ``nid slam`` on synthetic sequences with exact ground truth.
 
-    python bench/bench_dynamic.py [--frames 100] [--set KEY=VALUE ...]
+    python bench/bench_dynamic.py [--frames 100] [--keep DIR] [--set KEY=VALUE ...]
 
 Two sequences of the same room and camera path from ``nid synth`` (seed 0):
 ``synth-static`` and ``synth-walking`` (two people close to the camera, 20-40% of
@@ -16,71 +16,28 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
-import cv2
-import numpy as np
 import trimesh
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench._common import nid
+from nidtools.evaluate.dynamic import actor_vertex_share, inpainting_metrics
 
 
-def nid(*args) -> str:
-    res = subprocess.run(
-        [sys.executable, "-m", "cli.main", *map(str, args)],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-    )
-    if res.returncode != 0:
-        sys.exit(f"nid {' '.join(map(str, args))} failed:\n{res.stderr}")
-    return res.stdout
-
-
-def seconds_per_frame(run: Path) -> float:
+def seconds_per_frame(run: Path) -> dict[str, float]:
+    """Mean seconds per frame of tracking, mapping, inpainting, and their total."""
     recs = [
         json.loads(ln) for ln in (run / "log.jsonl").read_text().splitlines() if '"frame"' in ln
     ]
-    return sum(
-        (r.get("t_track_s") or 0) + (r.get("t_map_s") or 0) + (r.get("t_inpaint_s") or 0)
-        for r in recs
-    ) / len(recs)
+    parts = {k: sum(r.get(f"t_{k}_s") or 0 for r in recs) / len(recs) for k in PARTS}
+    return {**parts, "total": sum(parts.values())}
 
 
-def inpaint_metrics(path: Path, seq: Path) -> tuple[float, float, float]:
-    from nidtools.artifacts import FramesReader
-
-    fills, errors, sq = [], [], []
-    with FramesReader(path) as r:
-        for f in r:
-            if not f.mask_raw.any():
-                continue
-            filled = f.mask_raw & ~f.mask
-            fills.append(filled.sum() / f.mask_raw.sum())
-            gt_d = cv2.imread(str(seq / "static" / "depth" / f"{f.name}.png"), -1) / 5000.0
-            gt_c = cv2.imread(str(seq / "static" / "rgb" / f"{f.name}.png"))[:, :, ::-1]
-            ok = filled & (gt_d > 0)
-            errors.append(np.abs(f.depth_m[ok] - gt_d[ok]))
-            sq.append(((f.color_rgb[ok].astype(float) - gt_c[ok].astype(float)) ** 2).mean(1))
-    psnr = 10 * np.log10(255**2 / np.concatenate(sq).mean())
-    return float(np.mean(fills)), 100 * float(np.median(np.concatenate(errors))), float(psnr)
-
-
-def actor_vertex_share(mesh: Path, seq: Path) -> float:
-    v = np.asarray(trimesh.load(mesh, process=False).vertices)
-    rows = [
-        ln.split() for ln in (seq / "actors.txt").read_text().splitlines() if not ln.startswith("#")
-    ]
-    near = np.zeros(len(v), bool)
-    for x, y, z, h, r in np.unique(np.array([[float(c) for c in row[2:]] for row in rows]), axis=0):
-        near |= (
-            (v[:, 2] > 0.12) & (v[:, 2] < z + h) & (np.hypot(v[:, 0] - x, v[:, 1] - y) < r + 0.1)
-        )
-    return float(near.mean())
+PARTS = ("track", "map", "inpaint")
 
 
 def main() -> None:
@@ -88,12 +45,13 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     ap.add_argument("--frames", type=int, default=100)
+    ap.add_argument("--keep", type=Path, help="write the runs here instead of a temporary folder")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     args = ap.parse_args()
     sets = [x for o in args.overrides for x in ("--set", o)]
     rows = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
+    with tempfile.TemporaryDirectory() as scratch:
+        tmp = args.keep or Path(scratch)
         for name in ("static", "walking"):
             nid("synth", tmp / name, "--config", f"synth-{name}", "--frames", args.frames, "-q")
         nid("preprocess", tmp / "static", "-o", tmp / "pre_static", "--segmenter", "none", "-q")
@@ -109,7 +67,7 @@ def main() -> None:
             ),
         ]
         for name, pre, seq, extra in plan:
-            run = tmp / name.replace(", ", "_").replace(" ", "_")
+            run = tmp / ("run_" + name.replace(", ", "_").replace(" ", "_"))
             nid("slam", pre / "frames.h5", "-o", run, "-q", *extra, *sets)
             nid("extract-mesh", run / "ckpt.pt", "-o", run / "mesh.ply", "-q")
             nid(
@@ -130,29 +88,36 @@ def main() -> None:
                 "ate_cm": 100 * m["trajectories"][0]["ate"]["trans_m"]["rmse"],
                 "s_per_frame": seconds_per_frame(run),
                 "recon": m["reconstruction"],
-                "actor_share": actor_vertex_share(run / "mesh.ply", tmp / "walking"),
-                "inpaint": inpaint_metrics(run / "inpainted.h5", seq)
-                if "--save-inpainted" in extra
-                else None,
+                "actor_share": actor_vertex_share(
+                    trimesh.load(run / "mesh.ply", process=False).vertices,
+                    tmp / "walking" / "actors.txt",
+                ),
+                "inpaint": (
+                    inpainting_metrics(run / "inpainted.h5", seq)
+                    if "--save-inpainted" in extra
+                    else None
+                ),
             }
-    base = rows["static"]["s_per_frame"]
+    base = rows["static"]["s_per_frame"]["total"]
     print(
-        f"{'run':<22} {'ATE cm':>7} {'s/frame':>8} {'vs static':>9}  "
-        "mesh acc / comp / ratio   actor vertices"
+        f"{'run':<22} {'ATE cm':>7} {'s/frame':>8} {'vs static':>9} "
+        f"{'track':>6} {'map':>6} {'inpaint':>7}  mesh acc / comp / ratio   actor vertices"
     )
     for name, r in rows.items():
-        rec = r["recon"]
+        rec, t = r["recon"], r["s_per_frame"]
         print(
-            f"{name:<22} {r['ate_cm']:>7.2f} {r['s_per_frame']:>8.2f} "
-            f"{100 * (r['s_per_frame'] / base - 1):>+8.0f}%  "
+            f"{name:<22} {r['ate_cm']:>7.2f} {t['total']:>8.2f} "
+            f"{100 * (t['total'] / base - 1):>+8.0f}% "
+            f"{t['track']:>6.2f} {t['map']:>6.2f} {t['inpaint']:>7.2f}  "
             f"{rec['accuracy_cm']:.2f} / {rec['completion_cm']:.2f} cm / "
             f"{rec['completion_ratio_pct']:.1f}%"
             f"   {100 * r['actor_share']:.3f}%"
         )
-    fill, derr, psnr = rows["walking, masked"]["inpaint"]
+    ip = rows["walking, masked"]["inpaint"]
     print(
-        f"inpainting: {100 * fill:.1f}% of masked pixels filled, median depth error {derr:.2f} cm, "
-        f"colour PSNR {psnr:.1f} dB (filled pixels vs the actor-free render)"
+        f"inpainting: {100 * ip.filled_share:.1f}% of masked pixels filled, median depth error "
+        f"{ip.depth_median_error_cm:.2f} cm, colour PSNR {ip.psnr_db:.1f} dB "
+        "(filled pixels vs the actor-free render)"
     )
     ratio = rows["walking, masked"]["ate_cm"] / rows["static"]["ate_cm"]
     print(f"masked ATE / static ATE: {ratio:.2f}")

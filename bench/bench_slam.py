@@ -17,27 +17,16 @@ from __future__ import annotations
 import argparse
 import json
 import re
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
-SHARED = REPO.parent / "shared"
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench._common import SHARED, nid
+
 FR1 = SHARED / "data" / "tum" / "rgbd_dataset_freiburg1_rpy_first200"
 MODEL = SHARED / "models" / "yolov8n-seg_int8.onnx"
-
-
-def nid(*args: str) -> str:
-    res = subprocess.run(
-        [sys.executable, "-m", "cli.main", *map(str, args)],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-    )
-    if res.returncode != 0:
-        sys.exit(f"nid {' '.join(map(str, args))} failed:\n{res.stderr}")
-    return res.stdout
 
 
 def slam_figures(frames: Path, out: Path, gt: Path, overrides: list[str]) -> dict:

@@ -62,6 +62,57 @@ def order_by_proximity(
     return sorted(range(len(keyframes)), key=lambda i: distance(keyframes[i]))
 
 
+_BLOCK = 8
+
+
+def _candidate_pixels(
+    kf: Keyframe, T_cur_kf: np.ndarray, camera: PinholeCamera, box: tuple[int, int, int, int]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns of a keyframe's valid pixels that may land in ``box``.
+
+    A coarse pass projects each 8x8 block's centre at the block's nearest and farthest
+    valid depth and keeps the blocks where either lands within a margin of the box (and
+    their neighbours), so only the blocks facing the dynamic region are projected at
+    full resolution. The margin covers a block's own extent, magnified when the
+    current view is closer than the keyframe.
+    """
+    H, W = kf.depth_m.shape
+    d_min, d_max = kf.depth_range_per_block(_BLOCK)
+    Hb, Wb = d_max.shape
+    bv, bu = np.nonzero(d_max > 0)
+    if bv.size == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    z = np.concatenate([d_min[bv, bu], d_max[bv, bu]])
+    c = (_BLOCK - 1) / 2
+    v0 = np.tile(bv * _BLOCK + c, 2)
+    u0 = np.tile(bu * _BLOCK + c, 2)
+    p = np.stack([(u0 - camera.cx) / camera.fx * z, (v0 - camera.cy) / camera.fy * z, z], 1)
+    q = p.astype(np.float32) @ T_cur_kf[:3, :3].T + T_cur_kf[:3, 3]
+    zq = np.maximum(q[:, 2], 0.05)
+    uq = camera.fx * q[:, 0] / zq + camera.cx
+    vq = camera.fy * q[:, 1] / zq + camera.cy
+    margin = _BLOCK * np.maximum(z / zq, 1.0)
+    near = (
+        (q[:, 2] > 0.05)
+        & (vq >= box[0] - margin)
+        & (vq <= box[1] + margin)
+        & (uq >= box[2] - margin)
+        & (uq <= box[3] + margin)
+    )
+    near = near[: bv.size] | near[bv.size :]
+    if not near.any():
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    blocks = np.zeros((Hb, Wb), bool)
+    blocks[bv[near], bu[near]] = True
+    grown = blocks.copy()  # neighbours of a block that lands near may land in
+    grown[1:] |= blocks[:-1]
+    grown[:-1] |= blocks[1:]
+    grown[:, 1:] |= grown[:, :-1].copy()
+    grown[:, :-1] |= grown[:, 1:].copy()
+    sel = np.repeat(np.repeat(grown, _BLOCK, 0), _BLOCK, 1)[:H, :W]
+    return np.nonzero(sel & (kf.depth_m > 0))
+
+
 def inpaint(
     color_rgb: np.ndarray,
     depth_m: np.ndarray,
@@ -96,26 +147,36 @@ def inpaint(
     fx, fy, cx, cy = camera.fx, camera.fy, camera.cx, camera.cy
     ys, xs = np.nonzero(mask)
     box = (ys.min() - 1, ys.max() + 1, xs.min() - 1, xs.max() + 1)  # the mask's bounding box
+    grown = np.pad(mask, 1)  # the mask grown by one pixel (3x3), with a 1-pixel border
+    grown[1:] |= grown[:-1].copy()
+    grown[:-1] |= grown[1:].copy()
+    grown[:, 1:] |= grown[:, :-1].copy()
+    grown[:, :-1] |= grown[:, 1:].copy()
     for k in order_by_proximity(T_world_cam, keyframes)[:max_keyframes]:
         kf = keyframes[k]
-        v, u = np.nonzero(kf.depth_m > 0)
-        z = kf.depth_m[v, u].astype(np.float64)
-        p = np.stack([(u - cx) / fx * z, (v - cy) / fy * z, z], axis=1)
-        T = T_cam_world @ kf.T_world_cam  # keyframe camera -> this camera
+        T = (T_cam_world @ kf.T_world_cam).astype(np.float32)  # keyframe camera -> this one
+        v, u = _candidate_pixels(kf, T, camera, box)
+        if v.size == 0:
+            continue
+        z = kf.depth_m[v, u]
+        p = np.stack([(u - cx) / fx * z, (v - cy) / fy * z, z], axis=1).astype(np.float32)
         q = p @ T[:3, :3].T + T[:3, 3]
         zq = q[:, 2]
         front = zq > 0.05
         uq = fx * q[front, 0] / zq[front] + cx
         vq = fy * q[front, 1] / zq[front] + cy
-        keep = (vq >= box[0]) & (vq <= box[1]) & (uq >= box[2]) & (uq <= box[3])
+        ur, vr = np.floor(uq + 0.5).astype(np.int64), np.floor(vq + 0.5).astype(np.int64)
+        # Every pixel a point may fill lies within one pixel of its nearest pixel, so
+        # points whose nearest pixel is off the grown mask can go now.
+        keep = (ur >= -1) & (ur <= W) & (vr >= -1) & (vr <= H)
+        keep[keep] = grown[vr[keep] + 1, ur[keep] + 1]
         if not keep.any():
             continue
-        uq, vq, zk = uq[keep], vq[keep], zq[front][keep].astype(np.float32)
+        uq, vq, zk, ur, vr = uq[keep], vq[keep], zq[front][keep], ur[keep], vr[keep]
         colk = kf.color_rgb[v[front][keep], u[front][keep]]
         # The pixel each point falls in, and the 2x2 pixels around its projection as a
         # second choice (they close the pinholes; a direct hit is exact, so it wins).
         u0, v0 = np.floor(uq).astype(np.int64), np.floor(vq).astype(np.int64)
-        ur, vr = np.floor(uq + 0.5).astype(np.int64), np.floor(vq + 0.5).astype(np.int64)
         pu = np.concatenate([ur, u0, u0 + 1, u0, u0 + 1])
         pv = np.concatenate([vr, v0, v0, v0 + 1, v0 + 1])
         prio = np.repeat(np.array([0, 1, 1, 1, 1], np.int8), len(uq))
@@ -129,10 +190,12 @@ def inpaint(
         if pix.size == 0:
             continue
         # z-buffer within this keyframe: per pixel, direct hits first, then the nearest.
-        order = np.lexsort((pz, prio, pix))
-        pix, pz, pc = pix[order], pz[order], pc[order]
-        first = np.r_[True, pix[1:] != pix[:-1]]
-        pix, pz, pc = pix[first], pz[first], pc[first]
+        # One key orders both (depths are far below 1 km); a scatter-min beats a sort.
+        key = pz.astype(np.float64) + 1e3 * prio
+        best = np.full(H * W, np.inf)
+        np.minimum.at(best, pix, key)
+        win = key == best[pix]
+        pix, pz, pc = pix[win], pz[win], pc[win]
         # Across keyframes: fill empty pixels; replace only with a clearly nearer surface.
         take = np.isinf(zbuf[pix]) | (pz < zbuf[pix] - occlusion_margin_m)
         zbuf[pix[take]] = pz[take]

@@ -4,14 +4,13 @@ Small sequences (160x120, 24 frames) so that the suite stays fast; the full-size
 figures of the issue's bars come from bench/bench_dynamic.py.
 """
 
-import cv2
-import numpy as np
 import pytest
 import trimesh
 
 from nidtools.artifacts import FramesReader
 from nidtools.config import resolve_config
 from nidtools.evaluate import evaluate_trajectory
+from nidtools.evaluate.dynamic import actor_vertex_share, inpainting_metrics
 from nidtools.mesh import extract_mesh
 from nidtools.slam import run_slam
 from nidtools.trajectory import read_tum_trajectory
@@ -55,17 +54,7 @@ def test_masking_keeps_tracking_as_good_as_in_the_static_scene(runs):
 
 
 def _actor_vertex_share(mesh_path, seq):
-    v = np.asarray(trimesh.load(mesh_path, process=False).vertices)
-    rows = [
-        ln.split() for ln in (seq / "actors.txt").read_text().splitlines() if not ln.startswith("#")
-    ]
-    near = np.zeros(len(v), bool)
-    for x, y, z, h, r in np.unique(np.array([[float(c) for c in row[2:]] for row in rows]), axis=0):
-        # Within 10 cm of the actor's body, the floor under its feet excepted.
-        near |= (
-            (v[:, 2] > 0.12) & (v[:, 2] < z + h) & (np.hypot(v[:, 0] - x, v[:, 1] - y) < r + 0.1)
-        )
-    return near.mean()
+    return actor_vertex_share(trimesh.load(mesh_path, process=False).vertices, seq / "actors.txt")
 
 
 def test_the_mesh_holds_no_actor(runs):
@@ -76,23 +65,11 @@ def test_the_mesh_holds_no_actor(runs):
 
 
 def test_inpainting_against_the_actor_free_ground_truth(runs):
-    fills, errors, sq = [], [], []
     with FramesReader(runs["masked"] / "inpainted.h5") as r:
         assert r.attrs["content"] == "inpainted"
-        for f in r:
-            if not f.mask_raw.any():
-                continue
-            filled = f.mask_raw & ~f.mask
-            fills.append(filled.sum() / f.mask_raw.sum())
-            seq = runs["seq"]
-            gt_d = cv2.imread(str(seq / "static" / "depth" / f"{f.name}.png"), -1) / 5000.0
-            gt_c = cv2.imread(str(seq / "static" / "rgb" / f"{f.name}.png"))[:, :, ::-1]
-            ok = filled & (gt_d > 0)
-            errors.append(np.abs(f.depth_m[ok] - gt_d[ok]))
-            sq.append(((f.color_rgb[ok].astype(float) - gt_c[ok].astype(float)) ** 2).mean(1))
-    assert len(fills) >= 10
-    err = np.concatenate(errors)
-    psnr = 10 * np.log10(255**2 / np.concatenate(sq).mean())
-    assert np.mean(fills) > 0.3
-    assert np.median(err) < 0.03  # metres
-    assert psnr > 20  # dB
+    m = inpainting_metrics(runs["masked"] / "inpainted.h5", runs["seq"])
+    # Measured at this size: 50% filled, 2.1 cm median depth error, 23 dB.
+    assert m.frames >= 10
+    assert m.filled_share > 0.3
+    assert m.depth_median_error_cm < 3.0
+    assert m.psnr_db > 20

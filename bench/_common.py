@@ -1,0 +1,23 @@
+"""Helpers shared by the benchmarks: run `nid` as a user would, in a fresh process."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared"
+
+
+def nid(*args) -> str:
+    """Run ``nid ARGS`` in a fresh Python process; exit with its stderr if it fails."""
+    res = subprocess.run(
+        [sys.executable, "-m", "cli.main", *map(str, args)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+    )
+    if res.returncode != 0:
+        sys.exit(f"nid {' '.join(map(str, args))} failed:\n{res.stderr}")
+    return res.stdout
