@@ -6,6 +6,7 @@ import functools
 import logging
 import sys
 from collections.abc import Callable
+from pathlib import Path
 
 import click
 
@@ -24,6 +25,13 @@ set_option = click.option(
     help="Override one config value, e.g. --set preprocess.refine.radius_px=7; repeatable.",
 )
 quiet_option = click.option("--quiet", "-q", is_flag=True, help="No progress bar or summary.")
+
+
+def out_option(dest: str, help: str) -> Callable:
+    """The required ``-o/--out PATH`` of a command that writes an artifact."""
+    return click.option(
+        "-o", "--out", dest, required=True, type=click.Path(path_type=Path), help=help
+    )
 
 
 def common_options(fn: Callable) -> Callable:

@@ -6,20 +6,13 @@ from pathlib import Path
 
 import click
 
-from cli.common import common_options, report, with_logging
+from cli.common import common_options, out_option, report, with_logging
 from nidtools.config import resolve_config
 
 
 @click.command("extract-mesh")
 @click.argument("ckpt", type=click.Path(path_type=Path))
-@click.option(
-    "-o",
-    "--out",
-    "out_path",
-    required=True,
-    type=click.Path(path_type=Path),
-    help="Mesh file; .ply, .obj or .glb.",
-)
+@out_option("out_path", "Mesh file; .ply, .obj or .glb.")
 @click.option("--voxel", type=float, help="Marching-cubes voxel size, metres [0.02].")
 @click.option(
     "--cull",

@@ -6,20 +6,13 @@ from pathlib import Path
 
 import click
 
-from cli.common import common_options, report, with_logging
+from cli.common import common_options, out_option, report, with_logging
 from nidtools.config import resolve_config
 
 
 @click.command()
 @click.argument("frames", type=click.Path(path_type=Path))
-@click.option(
-    "-o",
-    "--out",
-    "out_dir",
-    required=True,
-    type=click.Path(path_type=Path),
-    help="Output folder for traj.txt, ckpt.pt and log.jsonl.",
-)
+@out_option("out_dir", "Output folder for traj.txt, ckpt.pt and log.jsonl.")
 @click.option(
     "--resume",
     type=click.Path(path_type=Path),

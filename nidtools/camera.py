@@ -40,6 +40,30 @@ class PinholeCamera:
     def is_distorted(self) -> bool:
         return any(abs(c) > 0 for c in self.distortion)
 
+    def backproject(self, u: np.ndarray, v: np.ndarray, depth_m: np.ndarray) -> np.ndarray:
+        """(N, 3) camera-frame points of pixels at column ``u``, row ``v`` and depth
+        ``depth_m`` (each (N,), metres); the dtype follows the inputs."""
+        return np.stack(
+            [(u - self.cx) / self.fx * depth_m, (v - self.cy) / self.fy * depth_m, depth_m],
+            axis=-1,
+        )
+
+    def project(
+        self, points_cam: np.ndarray, min_depth_m: float = 0.05
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Continuous pixel coordinates of camera-frame points (N, 3).
+
+        Returns ``(u, v, in_front)``: (N,) columns and rows, and (N,) bool for points
+        farther than ``min_depth_m`` along z. The others get finite, meaningless
+        coordinates, so callers mask with ``in_front``.
+        """
+        z = points_cam[:, 2]
+        in_front = z > min_depth_m
+        z_safe = np.where(in_front, z, 1.0)
+        u = self.fx * points_cam[:, 0] / z_safe + self.cx
+        v = self.fy * points_cam[:, 1] / z_safe + self.cy
+        return u, v, in_front
+
     def undistorted(self) -> PinholeCamera:
         """The same camera with distortion removed (what :class:`Undistorter` outputs)."""
         return replace(self, distortion=())

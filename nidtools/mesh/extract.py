@@ -101,10 +101,8 @@ def seen_vertices(
     for i, T in poses.items():
         p = (verts - T[:3, 3]) @ T[:3, :3]
         z = p[:, 2]
-        ok = (z > 0.05) & (z < cfg.max_depth_m)
-        zs = np.where(ok, z, 1.0)
-        u = camera.fx * p[:, 0] / zs + camera.cx
-        v = camera.fy * p[:, 1] / zs + camera.cy
+        u, v, ok = camera.project(p)
+        ok &= z < cfg.max_depth_m
         ok &= (u > -0.5) & (u < W - 0.5) & (v > -0.5) & (v < H - 0.5)
         if view_depths is not None:
             d = view_depths[i].astype(np.float32)

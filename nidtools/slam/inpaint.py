@@ -65,6 +65,16 @@ def order_by_proximity(
 _BLOCK = 8
 
 
+def _grow_3x3(m: np.ndarray) -> np.ndarray:
+    """(H, W) bool ``m`` grown by one cell in each of the 8 directions."""
+    g = m.copy()
+    g[1:] |= m[:-1]
+    g[:-1] |= m[1:]
+    g[:, 1:] |= g[:, :-1].copy()
+    g[:, :-1] |= g[:, 1:].copy()
+    return g
+
+
 def _candidate_pixels(
     kf: Keyframe, T_cur_kf: np.ndarray, camera: PinholeCamera, box: tuple[int, int, int, int]
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -86,14 +96,11 @@ def _candidate_pixels(
     c = (_BLOCK - 1) / 2
     v0 = np.tile(bv * _BLOCK + c, 2)
     u0 = np.tile(bu * _BLOCK + c, 2)
-    p = np.stack([(u0 - camera.cx) / camera.fx * z, (v0 - camera.cy) / camera.fy * z, z], 1)
-    q = p.astype(np.float32) @ T_cur_kf[:3, :3].T + T_cur_kf[:3, 3]
-    zq = np.maximum(q[:, 2], 0.05)
-    uq = camera.fx * q[:, 0] / zq + camera.cx
-    vq = camera.fy * q[:, 1] / zq + camera.cy
-    margin = _BLOCK * np.maximum(z / zq, 1.0)
+    q = camera.backproject(u0, v0, z).astype(np.float32) @ T_cur_kf[:3, :3].T + T_cur_kf[:3, 3]
+    uq, vq, front = camera.project(q)
+    margin = _BLOCK * np.maximum(z / np.maximum(q[:, 2], 0.05), 1.0)
     near = (
-        (q[:, 2] > 0.05)
+        front
         & (vq >= box[0] - margin)
         & (vq <= box[1] + margin)
         & (uq >= box[2] - margin)
@@ -104,11 +111,7 @@ def _candidate_pixels(
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     blocks = np.zeros((Hb, Wb), bool)
     blocks[bv[near], bu[near]] = True
-    grown = blocks.copy()  # neighbours of a block that lands near may land in
-    grown[1:] |= blocks[:-1]
-    grown[:-1] |= blocks[1:]
-    grown[:, 1:] |= grown[:, :-1].copy()
-    grown[:, :-1] |= grown[:, 1:].copy()
+    grown = _grow_3x3(blocks)  # neighbours of a block that lands near may land in
     sel = np.repeat(np.repeat(grown, _BLOCK, 0), _BLOCK, 1)[:H, :W]
     return np.nonzero(sel & (kf.depth_m > 0))
 
@@ -144,14 +147,9 @@ def inpaint(
     cbuf = np.zeros((H * W, 3), dtype=np.uint8)
     target = mask.reshape(-1)
     T_cam_world = np.linalg.inv(T_world_cam)
-    fx, fy, cx, cy = camera.fx, camera.fy, camera.cx, camera.cy
     ys, xs = np.nonzero(mask)
     box = (ys.min() - 1, ys.max() + 1, xs.min() - 1, xs.max() + 1)  # the mask's bounding box
-    grown = np.pad(mask, 1)  # the mask grown by one pixel (3x3), with a 1-pixel border
-    grown[1:] |= grown[:-1].copy()
-    grown[:-1] |= grown[1:].copy()
-    grown[:, 1:] |= grown[:, :-1].copy()
-    grown[:, :-1] |= grown[:, 1:].copy()
+    grown = _grow_3x3(np.pad(mask, 1))  # the mask grown by one pixel, with a 1-pixel border
     for k in order_by_proximity(T_world_cam, keyframes)[:max_keyframes]:
         kf = keyframes[k]
         T = (T_cam_world @ kf.T_world_cam).astype(np.float32)  # keyframe camera -> this one
@@ -159,12 +157,9 @@ def inpaint(
         if v.size == 0:
             continue
         z = kf.depth_m[v, u]
-        p = np.stack([(u - cx) / fx * z, (v - cy) / fy * z, z], axis=1).astype(np.float32)
-        q = p @ T[:3, :3].T + T[:3, 3]
-        zq = q[:, 2]
-        front = zq > 0.05
-        uq = fx * q[front, 0] / zq[front] + cx
-        vq = fy * q[front, 1] / zq[front] + cy
+        q = camera.backproject(u, v, z).astype(np.float32) @ T[:3, :3].T + T[:3, 3]
+        uq, vq, front = camera.project(q)
+        uq, vq, zq = uq[front], vq[front], q[front, 2]
         ur, vr = np.floor(uq + 0.5).astype(np.int64), np.floor(vq + 0.5).astype(np.int64)
         # Every pixel a point may fill lies within one pixel of its nearest pixel, so
         # points whose nearest pixel is off the grown mask can go now.
@@ -172,7 +167,7 @@ def inpaint(
         keep[keep] = grown[vr[keep] + 1, ur[keep] + 1]
         if not keep.any():
             continue
-        uq, vq, zk, ur, vr = uq[keep], vq[keep], zq[front][keep], ur[keep], vr[keep]
+        uq, vq, zk, ur, vr = uq[keep], vq[keep], zq[keep], ur[keep], vr[keep]
         colk = kf.color_rgb[v[front][keep], u[front][keep]]
         # The pixel each point falls in, and the 2x2 pixels around its projection as a
         # second choice (they close the pinholes; a direct hit is exact, so it wins).

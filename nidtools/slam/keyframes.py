@@ -138,10 +138,8 @@ def overlap_share(
     T = kf.T_world_cam
     p = (points_world - T[:3, 3]) @ T[:3, :3]
     z = p[:, 2]
-    ok = z > 0.05
-    zs = np.where(ok, z, 1.0)
-    u = np.rint(camera.fx * p[:, 0] / zs + camera.cx).astype(np.int64)
-    v = np.rint(camera.fy * p[:, 1] / zs + camera.cy).astype(np.int64)
+    u, v, ok = camera.project(p)
+    u, v = np.rint(u).astype(np.int64), np.rint(v).astype(np.int64)
     ok &= (u >= 0) & (u < camera.width) & (v >= 0) & (v < camera.height)
     d = np.zeros(len(p), np.float32)
     d[ok] = kf.depth_m[v[ok], u[ok]]
@@ -156,9 +154,7 @@ def backproject(
     d = depth_m[::step, ::step]
     v, u = np.nonzero(d > 0)
     z = d[v, u].astype(np.float64)
-    u = u * step
-    v = v * step
-    p = np.stack([(u - camera.cx) / camera.fx * z, (v - camera.cy) / camera.fy * z, z], axis=1)
+    p = camera.backproject(u * step, v * step, z)
     return p @ T_world_cam[:3, :3].T + T_world_cam[:3, 3]
 
 

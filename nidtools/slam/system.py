@@ -126,8 +126,8 @@ class SlamSystem:
         depth[depth < 0] = 0
         return np.where(self.dynamic_mask(frame), np.float32(0), depth)
 
-    def _bounds_of(self, depth: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        pts = backproject(depth, self.camera, T, step=8)
+    def _bounds_of(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The box around world points (N, 3), robust to outliers, plus the margin."""
         lo, hi = np.percentile(pts, 0.5, axis=0), np.percentile(pts, 99.5, axis=0)
         margin = self.cfg.map.margin_m
         return lo - margin, hi + margin
@@ -150,12 +150,13 @@ class SlamSystem:
             dynamic_share,
             mask.copy() if mask.any() else None,
         )
-        kf.voxels = coverage_voxels(backproject(depth, self.camera, T, step=8))
+        pts = backproject(depth, self.camera, T, step=8)
+        kf.voxels = coverage_voxels(pts)
         self.keyframes.append(kf)
         self.last_keyframe_frame = frame.index
         self.tracker.set_reference(len(self.keyframes) - 1, pyramid)
         if self.cfg.map.bounds is None and self.nmap is not None:
-            lo, hi = self._bounds_of(depth, T)
+            lo, hi = self._bounds_of(pts)
             if self.nmap.grow_to(lo, hi):
                 self.mapper.rebuild_optimizer()
 
@@ -211,7 +212,7 @@ class SlamSystem:
                 b = np.asarray(self.cfg.map.bounds, dtype=np.float64)
                 lo, hi = b[:3], b[3:]
             else:
-                lo, hi = self._bounds_of(depth, T)
+                lo, hi = self._bounds_of(backproject(depth, self.camera, T, step=8))
             self.nmap = NeuralMap(lo, hi, map_spec(self.cfg), seed=self.cfg.seed)
             self.mapper = Mapper(self.nmap, self.camera, self.cfg.mapping, self.cfg.render)
             self._add_keyframe(frame, depth, T, pyramid, dynamic_share)
