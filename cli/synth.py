@@ -18,6 +18,12 @@ from nidtools.config import resolve_config
 @click.option("--actors", type=int, help="Walking people; 0 for a static scene [2].")
 @click.option("--actor-speed", type=float, help="Walking speed, m/s [1.0; ~0.1 for 'sitting'].")
 @click.option("--camera-speed", type=float, help="Scale of the camera path's speed [1.0].")
+@click.option(
+    "--motion",
+    type=click.Choice(["handheld", "rotation", "loop"]),
+    help="Camera motion: hand-held sway, fast turns in place (like fr1/rpy), or one "
+    "closed loop over the sequence [handheld].",
+)
 @click.option("--seed", type=int, help="Random seed; the same seed gives the same sequence [0].")
 @click.option("--noise/--no-noise", default=None, help="Kinect-like sensor noise [on].")
 @common_options
@@ -30,6 +36,7 @@ def synth(
     actors,
     actor_speed,
     camera_speed,
+    motion,
     seed,
     noise,
     configs,
@@ -53,6 +60,7 @@ def synth(
         "synth.actors": actors,
         "synth.actor_speed_mps": actor_speed,
         "synth.camera_speed": camera_speed,
+        "synth.camera_motion": motion,
         "synth.seed": seed,
         "synth.noise": noise,
     }

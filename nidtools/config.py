@@ -193,6 +193,10 @@ class SynthConfig:
     camera_speed: float = 1.0
     """Scales how fast the hand-held camera path moves (1 = about 0.25 m/s, 30 deg/s)."""
     camera_amplitude_m: float = 0.35
+    camera_motion: Literal["handheld", "rotation", "loop"] = "handheld"
+    """``handheld``: a smooth hand-held sway in front of the table; ``rotation``: fast
+    roll/pitch/yaw turns in place, like TUM fr1/rpy; ``loop``: one closed lap through
+    the room that ends where it started (the lap lasts the whole sequence)."""
     noise: bool = True
     """Kinect-like depth noise (sigma growing with z^2), missing depth at edges, at
     grazing angles and past the range, and slight colour noise. False renders exact
@@ -212,6 +216,10 @@ class MapConfig:
     """Voxel edge of the coarse, mid and fine geometry grids; each divides the previous."""
     feature_dims: list[int] = field(default_factory=lambda: [8, 16, 16])
     color_dim: int = 16
+    color_level: Literal["mid", "fine"] = "mid"
+    """The lattice of the colour grid: ``mid`` (0.16 m, NICE-SLAM's colour resolution)
+    or ``fine``. Geometry does not depend on it; ``mid`` halves the fine table, whose
+    dense optimiser step and gradient dominate a mapping step's fixed cost."""
     hidden: int = 32
     """Width of the decoders' hidden layer."""
     bounds: list[float] | None = None
@@ -225,8 +233,11 @@ class MapConfig:
 class RenderConfig:
     """Ray sampling (paper, Method C)."""
 
-    n_strat: int = 32
-    """M_strat stratified samples per ray, from near_m to far_factor x measured depth."""
+    n_strat: int = 16
+    """M_strat stratified samples per ray, from near_m to far_factor x measured depth.
+    16 (NICE-SLAM: 32): on the synthetic room, 3 mapping steps with 16 + 16 samples
+    gave the mesh that 2 steps with 32 + 16 gave (1.99 / 1.82 cm against 1.97 / 1.85
+    cm, uniform pixels) at the same cost, and more steps pay off more than more samples."""
     n_surf: int = 16
     """M_surf samples within tau3_m of the surface."""
     tau3_m: float = 0.05
@@ -250,6 +261,11 @@ class TrackingConfig:
     sigma_geo_m: float = 0.01
     sigma_photo: float = 0.03
     max_points: int = 12000
+    reference: Literal["last", "oldest"] = "last"
+    """Keyframe each frame is aligned to: ``last``, the newest one; ``oldest``, the
+    oldest keyframe whose overlap with the predicted view is within
+    ``reference_ratio`` of the best (it carries the least drift)."""
+    reference_ratio: float = 0.9
     neural_iters: int = 0
     """Adam steps of the paper's tracking loss (L_g_var + lambda_pt L_p) after the
     pre-alignment; 0 keeps the pre-aligned pose. Off by default: on TUM fr1/rpy, 5 steps
@@ -267,11 +283,29 @@ class MappingConfig:
 
     every: int = 1
     """Run a mapping round every this many frames."""
-    iters: int = 10
-    first_iters: int = 150
-    """Iterations on the first frame, which has to build the map from nothing."""
+    iters: int = 2
+    """Steps per round. Measured on the synthetic static room (100 frames, seeds 0-2,
+    area sampling, 16 + 16 samples per ray): 2 steps per frame give mesh accuracy
+    1.80-1.96 cm and completion 1.80-1.86 cm; 3 steps 1.69-1.81 / 1.63-1.70 cm for 1.35x
+    the time (0.36 against 0.27 s per frame); 3 steps of 750 rays 1.85-1.89 / 1.79-1.85.
+    Many short rounds beat few long ones at equal cost (uniform sampling: every 4th
+    frame x 10 steps 1.98 / 1.99 cm against 1.86-2.07 / 1.84-1.87 for every frame x 2);
+    10 steps per frame (the old default) cost 4x the time."""
+    first_iters: int = 30
+    """Steps on the first frame, which builds the map from nothing (staged coarse to
+    fine; about 2 s at 640x480 on one core)."""
+    final_iters: int = 0
+    """Iterations on all keyframes together after the last frame (ours): a last pass
+    over the whole scene for the mesh; the trajectory does not depend on it."""
     n_rays: int = 1000
     """N pixels per iteration, spread over the selected keyframes."""
+    pixel_sampling: Literal["area", "uniform"] = "area"
+    """How a frame's pixels are drawn: ``area``, with probability proportional to
+    depth^2, evenly over the surface they see (ours); ``uniform``, every valid pixel
+    alike (NICE-SLAM). Measured on the synthetic static room (100 frames, 3 steps of
+    1000 rays per frame, five seeds): mesh accuracy 1.80 cm against 1.99 cm (three
+    seeds) uniform, completion 1.71 cm against 1.82 cm: most of the error sat on the
+    far walls, which uniform sampling starves."""
     keyframes: int = 5
     """K keyframes per round (the current frame included)."""
     lambda_p: float = 0.2
@@ -294,6 +328,26 @@ class MappingConfig:
     on TUM fr1/rpy it raised ATE RMSE from 2.66 cm to 3.55 cm (lr 5e-4) or 3.82 cm
     (lr 1e-4) and mapping time by half (measured with bench/bench_slam.py)."""
     lr_pose: float = 0.0005
+
+
+@dataclass
+class GraphConfig:
+    """Local pose graph over keyframes (ours, as DVO-SLAM): each new keyframe is also
+    aligned densely to older keyframes that overlap it, and the keyframe poses are
+    solved by Gauss-Newton over all these relative-pose constraints."""
+
+    enabled: bool = True
+    edges: int = 5
+    """Older keyframes (besides the tracking reference) a new keyframe is aligned to."""
+    min_overlap: float = 0.3
+    """Share of the new keyframe's points an older one must see to be a candidate."""
+    min_inlier_share: float = 0.3
+    """Alignments matching fewer of the new keyframe's pixels are not used."""
+    max_correction_m: float = 0.05
+    max_correction_deg: float = 3.0
+    """Alignments that move the new keyframe relative to the older one by more than
+    this (from where the graph puts it) are taken as failures and not used."""
+    iterations: int = 10
 
 
 @dataclass
@@ -340,6 +394,7 @@ class SlamConfig:
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     mapping: MappingConfig = field(default_factory=MappingConfig)
     keyframes: KeyframeConfig = field(default_factory=KeyframeConfig)
+    graph: GraphConfig = field(default_factory=GraphConfig)
     inpainting: InpaintConfig = field(default_factory=InpaintConfig)
 
 

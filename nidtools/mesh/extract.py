@@ -30,8 +30,8 @@ from nidtools.camera import PinholeCamera
 from nidtools.config import MeshConfig, config_from_yaml
 from nidtools.errors import ArtifactError
 from nidtools.slam.checkpoint import load_checkpoint
+from nidtools.slam.map_server import map_spec
 from nidtools.slam.neural_map import NeuralMap
-from nidtools.slam.system import map_spec
 
 MESH_SUFFIXES = (".ply", ".obj", ".glb")
 

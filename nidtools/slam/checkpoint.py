@@ -24,7 +24,10 @@ from nidtools.config import Config, config_to_yaml, to_dict
 from nidtools.errors import ArtifactError
 
 CKPT_FORMAT = "nidtools.slam-checkpoint"
-CKPT_VERSION = 1
+CKPT_VERSION = 2
+"""2: poses relative to keyframes, the pose graph's edges, the map's own generators.
+Version 1 is still read by extract-mesh and info, but cannot be resumed."""
+RESUMABLE_VERSION = 2
 
 #: slam config keys that may differ between a checkpoint and a resumed run.
 RESUMABLE_DIFFERENCES = {"checkpoint_every", "threads"}

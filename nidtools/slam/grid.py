@@ -95,11 +95,15 @@ class FeatureGrid(torch.nn.Module):
         w = (wx[:, :, None, None] * wy[:, None, :, None] * wz[:, None, None, :]).reshape(-1, 8)
         return idx, w
 
-    def grown(self, lo: np.ndarray, hi: np.ndarray) -> FeatureGrid:
+    def grown(
+        self, lo: np.ndarray, hi: np.ndarray, generator: torch.Generator | None = None
+    ) -> FeatureGrid:
         """A grid covering at least [lo, hi] and the current box, features kept in place.
 
         The new origin stays on this grid's vertex lattice, so old vertices map to
-        new vertices exactly.
+        new vertices exactly. New vertices get noise of the table's spread, drawn from
+        ``generator`` (pass one: torch's global generator would make a run depend on
+        whatever else drew from it).
         """
         lo = np.minimum(lo, self.origin)
         hi = np.maximum(hi, self.origin + self.extent_m)
@@ -108,7 +112,8 @@ class FeatureGrid(torch.nn.Module):
         new_dims = np.ceil((hi - new_origin) / self.voxel_m - 1e-9).astype(int)
         new = FeatureGrid(new_origin, self.voxel_m, tuple(new_dims), self.channels, 0.0)
         with torch.no_grad():
-            new.table.normal_(0, float(self.table.std()) if self.table.numel() > 1 else 0.01)
+            std = float(self.table.std()) if self.table.numel() > 1 else 0.01
+            new.table.normal_(0, std, generator=generator)
             old = self.table.view(*self.vertex_dims[::-1], self.channels)  # (z, y, x, C)
             nz, ny, nx = new.vertex_dims[::-1]
             view = new.table.view(nz, ny, nx, self.channels)

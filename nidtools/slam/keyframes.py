@@ -43,14 +43,10 @@ class Keyframe:
     dynamic_share: float = 0.0
     dynamic: np.ndarray | None = None
     """(H, W) bool mask of its moving objects, or None."""
-    valid_flat: np.ndarray = field(init=False, repr=False)
     voxels: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64), repr=False)
     """Keys of the coverage voxels its points fall in (for coverage-based selection)."""
 
     _block_ranges: dict = field(default_factory=dict, init=False, repr=False, compare=False)
-
-    def __post_init__(self) -> None:
-        self.valid_flat = np.flatnonzero(self.depth_m.reshape(-1) > 0)
 
     def depth_range_per_block(self, block: int) -> tuple[np.ndarray, np.ndarray]:
         """Nearest and farthest valid depth (m) of each block x block tile, cached.

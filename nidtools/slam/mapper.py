@@ -13,6 +13,7 @@ rounds; the oldest keyframe stays fixed so the map cannot drift as a whole.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +38,21 @@ class MapSource:
     T_world_cam: np.ndarray
     refine: bool = False
     """Whether this round may refine its pose."""
+    cdf: np.ndarray | None = None
+    """Cumulative sampling weights of ``valid_flat`` (see :func:`area_cdf`), or None to
+    draw every valid pixel alike."""
+
+
+def area_cdf(depth_m: np.ndarray, valid_flat: np.ndarray) -> np.ndarray:
+    """(len(valid_flat),) float64 cumulative ``depth^2`` over the valid pixels.
+
+    A pixel at depth z sees about z^2 times the surface a pixel at 1 m sees (facing the
+    camera), so drawing pixels with probability proportional to z^2 spreads the rays
+    evenly over the surface instead of over the image: far walls, which few pixels
+    cover, get their share (``slam.mapping.pixel_sampling: area``).
+    """
+    z = depth_m.reshape(-1)[valid_flat].astype(np.float64)
+    return np.cumsum(z * z)
 
 
 @dataclass
@@ -77,6 +93,9 @@ class Mapper:
     def _make_optimizer(self) -> torch.optim.Optimizer:
         grids = [g.table for g in self.nmap.grids.values()]
         decoders = [p for n, p in self.nmap.named_parameters() if not n.startswith("grids.")]
+        # Dense Adam on the grids: a lazy update of only the rows a step touched was
+        # measured too (as torch's SparseAdam): 15% faster on TUM fr1/rpy's map, 10%
+        # slower on the synthetic room, where a step touches most rows.
         return torch.optim.Adam(
             [
                 {"params": grids, "lr": self.cfg.lr_grid},
@@ -89,6 +108,12 @@ class Mapper:
         """After the grids grew (new tensors), start their optimiser afresh."""
         self.optimizer = self._make_optimizer()
 
+    def optimizer_state(self) -> dict:
+        return self.optimizer.state_dict()
+
+    def load_optimizer_state(self, state: dict) -> None:
+        self.optimizer.load_state_dict(state)
+
     def _sample(self, sources: list[MapSource], n_rays: int, rng: np.random.Generator):
         per = np.full(len(sources), n_rays // len(sources))
         per[: n_rays - per.sum()] += 1
@@ -97,7 +122,11 @@ class Mapper:
         for k, (src, n) in enumerate(zip(sources, per, strict=True)):
             # With replacement: a few hundred of ~10^5 pixels rarely repeat, and drawing
             # without replacement would permute the whole index array every step.
-            pick = src.valid_flat[rng.integers(0, src.valid_flat.size, int(n))]
+            if src.cdf is not None:  # by area: inverse transform of the cumulative weights
+                draw = np.searchsorted(src.cdf, rng.random(int(n)) * src.cdf[-1], side="right")
+                pick = src.valid_flat[np.minimum(draw, src.valid_flat.size - 1)]
+            else:
+                pick = src.valid_flat[rng.integers(0, src.valid_flat.size, int(n))]
             v, u = np.divmod(pick, W)
             us.append(u)
             vs.append(v)
@@ -120,8 +149,10 @@ class Mapper:
         first: bool,
         generator: torch.Generator,
         rng: np.random.Generator,
+        progress: Callable[[int, int], None] | None = None,
     ) -> MapRoundStats:
-        """Optimise the map (and refinable poses) for ``iterations`` steps."""
+        """Optimise the map (and refinable poses) for ``iterations`` steps; ``progress``
+        is called with (steps done, steps) after each step."""
         cfg, rc = self.cfg, self.render_cfg
         sources = [s for s in sources if s.valid_flat.size > 0]
         if not sources or iterations <= 0:
@@ -133,7 +164,9 @@ class Mapper:
         pose_opt = torch.optim.Adam([xi], lr=cfg.lr_pose) if use_poses else None
         l_g_sum = l_p_sum = 0.0
         n_l_p = skipped = 0
-        for levels, with_color in _stages(iterations, first):
+        for step, (levels, with_color) in enumerate(_stages(iterations, first)):
+            if progress is not None:
+                progress(step, iterations)
             u, v, depth, color, owner = self._sample(sources, cfg.n_rays, rng)
             if use_poses:
                 delta = se3_exp(xi * refine[:, None].float())
@@ -175,6 +208,8 @@ class Mapper:
             if pose_opt is not None:
                 pose_opt.step()
             l_g_sum += float(l_g.detach())
+        if progress is not None:
+            progress(iterations, iterations)
         done = iterations - skipped
         updates = []
         if use_poses:

@@ -5,9 +5,10 @@
   occupancy logit; the logits are summed over the active levels and squashed,
   ``o(x) = sigmoid(sum_l f^l(G^l(x)))`` (the paper's eq. 1 sums occupancies; summing
   logits keeps ``o`` in [0, 1], as NICE-SLAM's mid + fine levels do).
-* Colour: a grid at the fine resolution and a decoder ``g``, ``c(x) = sigmoid(g(C(x)))``
-  (eq. 2). It shares the fine level's corner indices, so the fine geometry and the
-  colour features are read by one fused gather.
+* Colour: a grid and a decoder ``g``, ``c(x) = sigmoid(g(C(x)))`` (eq. 2). The grid
+  sits on one geometry level's lattice (``MapSpec.color_level``: the mid one, 0.16 m,
+  NICE-SLAM's colour resolution) and shares its table, so that level's geometry and
+  the colour features are read by one fused gather.
 
 Decoders see features only (no positional input), as NICE-SLAM's do; no pretrained
 weights exist here, so everything is trained online from the first frame.
@@ -18,6 +19,7 @@ other, so growing the map keeps every level aligned.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -39,6 +41,8 @@ class MapSpec:
     feature_dims: tuple[int, int, int] = (8, 16, 16)
     color_dim: int = 16
     hidden: int = 32
+    color_level: str = "mid"
+    """The geometry level whose lattice (and table) the colour grid shares."""
 
 
 def _mlp(n_in: int, hidden: int, n_out: int, generator: torch.Generator) -> nn.Sequential:
@@ -70,7 +74,7 @@ class NeuralMap(nn.Module):
         top = np.ceil(np.asarray(hi, dtype=np.float64) / coarse) * coarse
         self.grids = nn.ModuleDict()
         for name, voxel, dim in zip(LEVELS, spec.voxel_m, spec.feature_dims, strict=True):
-            channels = dim + (spec.color_dim if name == "fine" else 0)
+            channels = dim + (spec.color_dim if name == spec.color_level else 0)
             dims = tuple(round(float(v)) for v in (top - origin) / voxel)
             self.grids[name] = FeatureGrid(origin, voxel, dims, channels, 0.01, gen)
         self.geo_decoders = nn.ModuleDict(
@@ -99,7 +103,14 @@ class NeuralMap(nn.Module):
 
     @classmethod
     def from_geometry(cls, spec: MapSpec, geometry: dict) -> NeuralMap:
-        """An uninitialised map shaped like ``geometry`` (load a state dict into it)."""
+        """An uninitialised map shaped like ``geometry`` (load a state dict into it).
+
+        The colour level is the one whose table has the colour channels (checkpoints
+        before ``color_level`` existed kept colour on the fine level)."""
+        dims = dict(zip(LEVELS, spec.feature_dims, strict=True))
+        for name, g in geometry.items():
+            if g["channels"] > dims[name]:
+                spec = dataclasses.replace(spec, color_level=name)
         g = geometry["coarse"]
         lo = np.asarray(g["origin"])
         nmap = cls(lo, lo + np.asarray(g["dims"]) * g["voxel_m"], spec)
@@ -119,7 +130,9 @@ class NeuralMap(nn.Module):
         """(N,) bool: points inside the map's box."""
         return self.grids["coarse"].contains(points)
 
-    def grow_to(self, lo: np.ndarray, hi: np.ndarray) -> bool:
+    def grow_to(
+        self, lo: np.ndarray, hi: np.ndarray, generator: torch.Generator | None = None
+    ) -> bool:
         """Extend every grid to cover [lo, hi]; True if anything grew.
 
         The new box is aligned to the coarse lattice; features already learnt are
@@ -132,7 +145,7 @@ class NeuralMap(nn.Module):
         lo = np.floor(np.minimum(lo, cur_lo) / coarse) * coarse
         hi = np.ceil(np.maximum(hi, cur_hi) / coarse) * coarse
         for name in LEVELS:
-            self.grids[name] = self.grids[name].grown(lo, hi)
+            self.grids[name] = self.grids[name].grown(lo, hi, generator)
         return True
 
     # ----------------------------------------------------------------- queries
@@ -140,35 +153,39 @@ class NeuralMap(nn.Module):
         self,
         points: torch.Tensor,
         levels: tuple[str, ...] = LEVELS,
-        fine_features: torch.Tensor | None = None,
+        color_level_features: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """(N,) summed occupancy logits at world points (N, 3) inside the box."""
+        """(N,) summed occupancy logits at world points (N, 3) inside the box.
+
+        ``color_level_features``: the colour level's gathered table rows, if read already.
+        """
         logit = torch.zeros(points.shape[0], dtype=points.dtype)
+        dims = dict(zip(LEVELS, self.spec.feature_dims, strict=True))
         for name in levels:
-            grid = self.grids[name]
-            if name == "fine" and fine_features is not None:
-                feat = fine_features[:, : self.spec.feature_dims[2]]
+            if name == self.spec.color_level and color_level_features is not None:
+                feat = color_level_features
             else:
+                grid = self.grids[name]
                 idx, w = grid.corners(points)
                 feat = interpolate(grid.table, idx, w)
-                if name == "fine":
-                    feat = feat[:, : self.spec.feature_dims[2]]
-            logit = logit + self.geo_decoders[name](feat).squeeze(-1)
+            logit = logit + self.geo_decoders[name](feat[:, : dims[name]]).squeeze(-1)
         return logit
 
     def query(
         self, points: torch.Tensor, levels: tuple[str, ...] = LEVELS, with_color: bool = True
     ) -> tuple[torch.Tensor, torch.Tensor | None]:
         """Occupancy logits (N,) and colours (N, 3) in [0, 1] (or None) at points (N, 3)."""
-        fine = None
-        if "fine" in levels or with_color:
-            grid = self.grids["fine"]
+        shared = None
+        level = self.spec.color_level
+        if with_color:  # that level's geometry and the colour in one gather
+            grid = self.grids[level]
             idx, w = grid.corners(points)
-            fine = interpolate(grid.table, idx, w)  # geometry and colour in one gather
-        logit = self.geometry_logits(points, levels, fine)
+            shared = interpolate(grid.table, idx, w)
+        logit = self.geometry_logits(points, levels, shared)
         rgb = None
         if with_color:
-            rgb = torch.sigmoid(self.color_decoder(fine[:, self.spec.feature_dims[2] :]))
+            geo_dim = self.spec.feature_dims[LEVELS.index(level)]
+            rgb = torch.sigmoid(self.color_decoder(shared[:, geo_dim:]))
         return logit, rgb
 
     def occupancy(self, points: torch.Tensor, levels: tuple[str, ...] = LEVELS) -> torch.Tensor:

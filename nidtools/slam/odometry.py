@@ -181,6 +181,10 @@ class AlignResult:
     """Share of the current frame's valid pixels (finest level) with a geometric match."""
     rmse_geo_m: float
     iterations: int
+    hessian: np.ndarray | None = None
+    """(6, 6) Gauss-Newton information of the finest level's last step, for the
+    left perturbation ``T_ref_cur <- exp(xi) T_ref_cur``, xi = (rho, phi); None if
+    no step was taken there."""
 
 
 @dataclass
@@ -220,6 +224,7 @@ def align(
     )
     total = 0
     inlier_share, rmse = 0.0, float("nan")
+    hessian = None
     for li in range(n_levels - 1, -1, -1):  # coarse to fine
         r_lvl, c_lvl = ref[li], cur[li]
         H, W = r_lvl.shape
@@ -286,10 +291,12 @@ def align(
             if not np.all(np.isfinite(xi)) or np.linalg.norm(xi) > 0.5:
                 break  # diverging: keep the last good estimate
             T = se3_exp(xi) @ T
+            if li == 0:
+                hessian = Hm
             inlier_share = float(geo_ok.sum()) / max(len(p), 1)
             rmse = (
                 float(np.sqrt(np.mean((r_g * cfg.sigma_geo_m) ** 2))) if r_g.size else float("nan")
             )
             if np.linalg.norm(xi[:3]) < 1e-5 and np.linalg.norm(xi[3:]) < 1e-5:
                 break
-    return AlignResult(orthonormalize_pose(T), inlier_share, rmse, total)
+    return AlignResult(orthonormalize_pose(T), inlier_share, rmse, total, hessian)

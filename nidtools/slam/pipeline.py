@@ -1,7 +1,9 @@
 """``nid slam``: ``frames.h5`` -> ``traj.txt`` + ``ckpt.pt`` + ``log.jsonl``.
 
 * ``traj.txt`` (TUM format) grows by one line per tracked frame and is flushed at
-  once, so a crash loses nothing already estimated. Poses are camera-to-world in
+  once, so a crash loses nothing already estimated; at the end it is replaced
+  (atomically) by the final estimate, every frame relative to its keyframe's pose as
+  the pose graph left it. Poses are camera-to-world in
   the ground truth's frame: the map's world *is* the ground truth's when the first
   frame has a pose; otherwise the first frame that has one anchors the output
   (frames before it are written once it is reached), and with no ground truth at all
@@ -11,22 +13,25 @@
   with seeded generators, so an interrupted and resumed run gives the same
   trajectory as an uninterrupted one (``deterministic`` also fixes the thread
   count and torch's algorithms).
-* ``log.jsonl``: one JSON record per frame (timings, losses, keyframes, skips).
+* ``log.jsonl``: one JSON record per frame (timings, losses, keyframes, skips),
+  written once the frame's mapping round has run.
 
-Tracking and mapping run one after the other, not in two threads: on this 2-core
-machine a mapping iteration takes 71 ms on 2 torch threads and 91 ms on 1, and
-tracking ~8% of a frame's time, so mapping on one core beside tracking on the
-other is slower than both in turn on two (and OpenMP threads of two concurrent
-torch users oversubscribe the cores, several times slower).
+Threads: ``slam.threads`` (0: the cores this process may use). With two or more,
+mapping runs in a process of its own beside tracking (threads - 1 torch threads; see
+:mod:`nidtools.slam.map_server` for why a process and not a thread), and this
+process tracks with one. With one, both run here, one after the other. The map
+and the trajectory are the same either way.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
 import resource
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -40,11 +45,13 @@ from nidtools.config import Config
 from nidtools.errors import ArtifactError
 from nidtools.geometry import invert_pose
 from nidtools.slam.checkpoint import (
+    RESUMABLE_VERSION,
     frames_fingerprint,
     load_checkpoint,
     save_checkpoint,
     slam_config_differences,
 )
+from nidtools.slam.map_server import keep_freed_memory
 from nidtools.slam.system import SlamSystem
 from nidtools.trajectory import format_tum_line
 
@@ -67,6 +74,11 @@ class SlamSummary:
     map_seconds: float
     inpaint_seconds: float
     peak_rss_mb: float
+    first_frame_s: float | None = None
+    """From the start to the first frame tracked and its map built (or the resumed
+    run's first frame), seconds."""
+    mapping_peak_rss_mb: float = 0.0
+    """Peak memory of the mapping process (0 when mapping ran in this one)."""
     resumed_from: int | None = None
     inpaint_filled_share: float | None = None
     """Mean share of the masked pixels inpainting filled, over frames with a mask."""
@@ -77,9 +89,17 @@ class SlamSummary:
         out = [
             f"tracked {self.tracked} of {self.frames} frames in {self.seconds:.1f} s "
             f"({self.seconds / max(self.tracked + self.skipped, 1):.2f} s per frame: tracking "
-            f"{self.track_seconds / n:.2f}, mapping {self.map_seconds / n:.2f}); "
-            f"{self.keyframes} keyframes; peak memory {self.peak_rss_mb:.0f} MB",
+            f"{self.track_seconds / n:.2f}, mapping {self.map_seconds / n:.2f}"
+            f"{' beside it' if self.mapping_peak_rss_mb else ''}); "
+            f"{self.keyframes} keyframes; peak memory {self.peak_rss_mb:.0f} MB"
+            + (
+                f" (+ {self.mapping_peak_rss_mb:.0f} MB mapping process)"
+                if self.mapping_peak_rss_mb
+                else ""
+            ),
         ]
+        if self.first_frame_s is not None:
+            out.append(f"first frame tracked and mapped {self.first_frame_s:.1f} s after the start")
         if self.inpaint_filled_share is not None:
             out.append(
                 f"inpainting filled {100 * self.inpaint_filled_share:.0f}% of the masked pixels "
@@ -102,6 +122,7 @@ class _TrajectoryWriter:
 
     def __init__(self, path: Path, header: str):
         self.path = path
+        self._header = header
         with atomic_output(path) as tmp:
             tmp.write_text(header)
         self._fh = open(path, "a")
@@ -111,6 +132,15 @@ class _TrajectoryWriter:
             return  # a NaN never reaches the trajectory
         self._fh.write(format_tum_line(timestamp_s, T_out_cam) + "\n")
         self._fh.flush()
+
+    def rewrite(self, lines: list[tuple[float, np.ndarray]]) -> None:
+        """Replace the file atomically with these (timestamp, pose) lines, e.g. once
+        the pose graph has moved the keyframes the earlier lines were relative to."""
+        self._fh.close()
+        body = "".join(format_tum_line(ts, T) + "\n" for ts, T in lines if np.all(np.isfinite(T)))
+        with atomic_output(self.path) as tmp:
+            tmp.write_text(self._header + body)
+        self._fh = open(self.path, "a")
 
     def close(self) -> None:
         self._fh.close()
@@ -161,11 +191,15 @@ def _inpainted_frame(frame, res, system, T_out_world):
     )
 
 
-def _configure_torch(config: Config, deterministic: bool) -> None:
-    threads = config.slam.threads or os.cpu_count() or 1
-    torch.set_num_threads(threads)
+def _configure_torch(config: Config, deterministic: bool) -> int:
+    """Set torch's threads for this process; returns the threads slam may use."""
+    threads = config.slam.threads or len(os.sched_getaffinity(0)) or 1
+    # With two or more, mapping runs in a process of its own (threads - 1 torch
+    # threads) and tracking here, whose own torch use is small.
+    torch.set_num_threads(1 if threads >= 2 else threads)
     if deterministic:
         torch.use_deterministic_algorithms(True, warn_only=True)
+    return threads
 
 
 def run_slam(
@@ -195,8 +229,9 @@ def run_slam(
     """
     t_start = time.perf_counter()
     out = Path(out_dir)
-    _configure_torch(config, deterministic)
-    with FramesReader(frames_path) as reader:
+    threads = _configure_torch(config, deterministic)
+    keep_freed_memory()
+    with FramesReader(frames_path) as reader, contextlib.ExitStack() as cleanup:
         n = len(reader)
         if n == 0:
             raise ArtifactError(f"{frames_path} holds no frames")
@@ -207,13 +242,22 @@ def run_slam(
             )
             cam = cam.undistorted()
         fingerprint = frames_fingerprint(reader.timestamps_s, n, cam.width, cam.height)
-        system = SlamSystem(cam, config.slam)
+        system = SlamSystem(
+            cam, config.slam, mapping_process=threads >= 2, mapping_threads=max(threads - 1, 1)
+        )
+        cleanup.callback(system.close)
         has_gt = reader.has_gt
         anchor_frame = int(np.argmax(has_gt)) if has_gt.any() else None
         T_out_world = np.eye(4)
         start = 0
         if resume is not None:
             ckpt = load_checkpoint(resume)
+            if int(ckpt["format_version"]) < RESUMABLE_VERSION:
+                raise ArtifactError(
+                    f"checkpoint {resume} was written by an older nidtools (format version "
+                    f"{ckpt['format_version']}), whose state this one cannot continue; run "
+                    "slam afresh (extract-mesh and info still read it)"
+                )
             if ckpt["frames_fingerprint"] != fingerprint:
                 raise ArtifactError(
                     f"checkpoint {resume} belongs to another sequence than {frames_path} "
@@ -241,8 +285,8 @@ def run_slam(
             raise ArtifactError(f"cannot write to {out}: {exc.strerror or exc}") from None
         pending: list[tuple[float, np.ndarray]] = []  # frames before the ground-truth anchor
         anchored = anchor_frame is None or anchor_frame == 0 or start > (anchor_frame or 0)
-        for i in sorted(system.poses):  # a resumed run rewrites what the checkpoint knew
-            traj.write(float(reader.timestamps_s[i]), T_out_world @ system.poses[i])
+        for i, T in system.poses.items():  # a resumed run rewrites what the checkpoint knew
+            traj.write(float(reader.timestamps_s[i]), T_out_world @ T)
         log_mode = "a" if resume is not None else "w"
         logf = open(out / LOG_FILENAME, log_mode)
         if resume is not None:
@@ -272,12 +316,31 @@ def run_slam(
                 cam,
             )
 
+        unlogged: deque = deque()  # results whose mapping round still runs
+        first_frame_s: float | None = None
+
+        def log_finished() -> None:
+            """Log records in frame order, each once its mapping round has run."""
+            while unlogged and unlogged[0].finished:
+                res = unlogged.popleft().finish()
+                stats["map"] += res.seconds.get("map", 0.0)
+                logf.write(json.dumps(res.log_record()) + "\n")
+            logf.flush()
+
+        def first_map_progress(done: int, total: int) -> None:
+            bar.set_postfix_str(f"building the map {done}/{total}")
+
+        system.map_progress = first_map_progress
+        if system.map.background and not system.has_map:
+            bar.set_postfix_str("starting the mapping process")
         try:
             for i in range(start, end):
                 frame = reader[i]
                 res = system.process(frame)
+                if first_frame_s is None and res.T_world_cam is not None:
+                    first_frame_s = time.perf_counter() - t_start
+                unlogged.append(res)
                 stats["track"] += res.seconds.get("track", 0.0)
-                stats["map"] += res.seconds.get("map", 0.0)
                 stats["inpaint"] += res.seconds.get("inpaint", 0.0)
                 if res.inpainted is not None:
                     fills.append(res.inpainted.filled_share)
@@ -300,15 +363,22 @@ def run_slam(
                             pending.append((frame.timestamp_s, res.T_world_cam))
                     if anchored:
                         traj.write(frame.timestamp_s, T_out_world @ res.T_world_cam)
-                logf.write(json.dumps(res.log_record()) + "\n")
-                logf.flush()
                 bar.update()
                 if stats["tracked"]:
                     bar.set_postfix(fps=f"{bar.n / max(bar.format_dict['elapsed'], 1e-9):.2f}")
                 if (i + 1) % max(config.slam.checkpoint_every, 1) == 0:
                     checkpoint()
-            for ts, T in pending:  # the ground truth never started: identity frame
-                traj.write(ts, T_out_world @ T)
+                log_finished()
+            final = system.finish_map() if end == n else None
+            system.map.drain()
+            log_finished()
+            if final is not None:
+                stats["map"] += final.result().seconds
+            pending.clear()  # the ground truth never started: identity frame
+            # The final estimate: every frame relative to its keyframe's refined pose.
+            traj.rewrite(
+                [(float(reader.timestamps_s[i]), T_out_world @ T) for i, T in system.poses.items()]
+            )
             if inpainted is not None:
                 inpainted.commit()
             checkpoint()
@@ -319,6 +389,7 @@ def run_slam(
             if inpainted is not None:
                 inpainted.discard()  # no-op after commit
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    mapping_peak = system.map.peak_rss_mb
     return SlamSummary(
         out_dir=out,
         frames=n,
@@ -326,11 +397,13 @@ def run_slam(
         skipped=stats["skipped"],
         keyframes=len(system.keyframes),
         seconds=time.perf_counter() - t_start,
+        first_frame_s=first_frame_s,
         track_seconds=stats["track"],
         map_seconds=stats["map"],
         inpaint_seconds=stats["inpaint"],
         inpaint_filled_share=float(np.mean(fills)) if fills else None,
         peak_rss_mb=peak,
+        mapping_peak_rss_mb=mapping_peak,
         resumed_from=start if resume is not None else None,
         skipped_reasons=reasons,
     )

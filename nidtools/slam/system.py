@@ -3,12 +3,18 @@
 The loop per frame (paper, Algorithm 1, with our tracking):
 
 1. drop the frame's dynamic pixels (the refined mask) and invalid depth;
-2. track it: dense pre-alignment to the last keyframe, optional neural refinement;
-3. insert it as a keyframe when its overlap with the last one is low (or too long
-   passed), growing the map's extent if it sees past it;
-4. every ``mapping.every`` frames, a mapping round on the current frame and
-   keyframes overlapping it, refining those keyframes' poses.
+2. track it: dense alignment to its reference keyframe (the last one), optional
+   neural refinement against the map;
+3. insert it as a keyframe when its overlap with the reference is low (or too long
+   passed); a new keyframe is also aligned to older keyframes that overlap it, and
+   all keyframe poses are solved as a pose graph (:mod:`nidtools.slam.posegraph`);
+4. every ``mapping.every`` frames, send a mapping round (the current frame and
+   keyframes overlapping it, at their current poses) to the map, which may run in a
+   process of its own (:mod:`nidtools.slam.map_server`): tracking does not wait for it.
 
+A frame's pose is stored relative to its reference keyframe, so when the graph
+moves keyframes, the frames tracked against them follow; :meth:`poses` gives the
+current estimate of all of them, which is what ``traj.txt`` ends up holding.
 Dynamic-scene parts (inpainting, mask-guided keyframes) slot in at 1 and 3.
 Everything the loop depends on is in :meth:`state_dict`, so a resumed run
 continues exactly where the checkpoint was taken.
@@ -17,6 +23,8 @@ continues exactly where the checkpoint was taken.
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,22 +33,31 @@ import torch
 from nidtools.artifacts.frames import PreprocessedFrame
 from nidtools.camera import PinholeCamera
 from nidtools.config import SlamConfig
+from nidtools.geometry import invert_pose
 from nidtools.slam.inpaint import InpaintResult, inpaint
 from nidtools.slam.keyframes import (
     Keyframe,
     backproject,
     coverage_voxels,
     needs_keyframe,
+    overlap_share,
     round_kind,
     select_by_coverage,
     select_by_overlap,
 )
-from nidtools.slam.mapper import Mapper, MapSource
-from nidtools.slam.neural_map import MapSpec, NeuralMap
+from nidtools.slam.map_server import LocalMap, RemoteMap, Reply, RoundRequest, RoundResult
+from nidtools.slam.odometry import Level, align
+from nidtools.slam.posegraph import Edge, information_from_hessian, optimize
 from nidtools.slam.tracker import Tracker
 
 MIN_VALID_SHARE = 0.01
 """Frames with less valid (static) depth than this are skipped."""
+MAP_STATE_KEYS = ("map", "map_geometry", "optimizer", "map_rng", "map_generator")
+"""Checkpoint entries the map server owns."""
+PYRAMID_CACHE = 6
+"""Keyframe pyramids kept for re-use (about 4 MB each at 640x480)."""
+OVERLAP_POINTS = 400
+"""Points of a view that overlap tests project (a regular subsample)."""
 VIEW_DEPTH_STRIDE = 8
 """Every tracked frame keeps its depth subsampled by this much, for extract-mesh's
 visibility culling (a 640x480 frame: 80x60 half floats, 9.6 kB)."""
@@ -65,6 +82,24 @@ class FrameResult:
     map_skipped_steps: int = 0
     track_loss: float | None = None
     seconds: dict[str, float] = field(default_factory=dict)
+    map_reply: Reply | None = field(default=None, repr=False)
+    """The frame's mapping round, which may still run beside tracking (see :meth:`finish`)."""
+
+    @property
+    def finished(self) -> bool:
+        """True once the frame's mapping round (if any) has run."""
+        return self.map_reply is None or self.map_reply.done
+
+    def finish(self) -> FrameResult:
+        """Wait for the frame's mapping round and take its figures (re-raises its error)."""
+        if self.map_reply is not None:
+            done: RoundResult = self.map_reply.result()
+            self.map_reply = None
+            self.map_depth_l1_m = done.stats.depth_l1_m
+            self.map_color_l1 = done.stats.color_l1
+            self.map_skipped_steps = done.stats.skipped_steps
+            self.seconds["map"] = done.seconds
+        return self
 
     def log_record(self) -> dict:
         rec = {
@@ -90,30 +125,132 @@ class FrameResult:
         return rec
 
 
-def map_spec(cfg: SlamConfig) -> MapSpec:
-    m = cfg.map
-    return MapSpec(tuple(m.voxel_m), tuple(m.feature_dims), m.color_dim, m.hidden)
-
-
 class SlamSystem:
     """Tracking and mapping over a stream of :class:`PreprocessedFrame`."""
 
-    def __init__(self, camera: PinholeCamera, cfg: SlamConfig):
+    def __init__(
+        self,
+        camera: PinholeCamera,
+        cfg: SlamConfig,
+        mapping_process: bool = False,
+        mapping_threads: int = 1,
+    ):
+        """
+        Args:
+            mapping_process: map in a process of its own beside tracking (see
+                :mod:`nidtools.slam.map_server`); ignored when the map feeds back into
+                tracking (neural tracking steps, keyframe poses refined by the map),
+                which needs each round finished before the next frame.
+            mapping_threads: torch threads of that process.
+        """
         self.camera = camera
         self.cfg = cfg
         self.rng = np.random.default_rng(cfg.seed)
+        """Tracking and keyframe selection for mapping (this process)."""
         self.generator = torch.Generator().manual_seed(cfg.seed)
+        feedback = cfg.tracking.neural_iters > 0 or cfg.mapping.refine_poses
+        self.map: LocalMap | RemoteMap = (
+            RemoteMap(camera, cfg, mapping_threads)
+            if mapping_process and not feedback
+            else LocalMap(camera, cfg)
+        )
+        self.has_map = False
+        self._grow: tuple[np.ndarray, np.ndarray] | None = None
+        """Box that new keyframes saw past the map, for the next round to grow it to."""
         self.tracker = Tracker(camera, cfg.tracking, cfg.render)
-        self.nmap: NeuralMap | None = None
-        self.mapper: Mapper | None = None
         self.keyframes: list[Keyframe] = []
-        self.poses: dict[int, np.ndarray] = {}
+        self.frame_refs: dict[int, tuple[int, np.ndarray]] = {}
+        """Per tracked frame: its reference keyframe and ``T_kf_frame``; its pose is
+        the keyframe's (refined) pose times that, see :meth:`pose`."""
+        self.edges: list[Edge] = []
+        """Pose-graph constraints between keyframes."""
+        self._pyramids: OrderedDict[int, list[Level]] = OrderedDict()
+        self._last_tracked: int | None = None
+        self._last_request: RoundRequest | None = None
+        self.map_progress: Callable[[int, int], None] | None = None
+        """Called with (iterations done, total) while the first round builds the map."""
         self.view_depths: dict[int, np.ndarray] = {}
         self.last_keyframe_frame = -1
         self.next_frame = 0
         self.map_rounds = 0
+        self.finalized = False
+        """Whether the after-the-last-frame mapping pass has run."""
+
+    # --------------------------------------------------------------- poses
+    def pose(self, frame_index: int) -> np.ndarray:
+        """(4, 4) current estimate of a tracked frame's ``T_world_cam``."""
+        k, T_kf_frame = self.frame_refs[frame_index]
+        return self.keyframes[k].T_world_cam @ T_kf_frame
+
+    @property
+    def poses(self) -> dict[int, np.ndarray]:
+        """Frame index -> current ``T_world_cam`` of every tracked frame, in order."""
+        return {i: self.pose(i) for i in sorted(self.frame_refs)}
 
     # --------------------------------------------------------------- helpers
+    def _keyframe_pyramid(self, k: int) -> list[Level]:
+        """The tracking pyramid of keyframe ``k`` (cached, least recently used out)."""
+        if k in self._pyramids:
+            self._pyramids.move_to_end(k)
+            return self._pyramids[k]
+        kf = self.keyframes[k]
+        pyr = self.tracker.pyramid(kf.color_rgb, kf.depth_m, kf.dynamic)
+        self._pyramids[k] = pyr
+        while len(self._pyramids) > PYRAMID_CACHE:
+            self._pyramids.popitem(last=False)
+        return pyr
+
+    def _view_sample(self, depth: np.ndarray, T_world_cam: np.ndarray) -> np.ndarray:
+        """(<= OVERLAP_POINTS, 3) world points of a view, for overlap tests."""
+        pts = backproject(depth, self.camera, T_world_cam, step=16)
+        return pts[:: max(1, len(pts) // OVERLAP_POINTS)]
+
+    def _choose_reference(self, depth: np.ndarray) -> None:
+        """Make the oldest keyframe that sees (nearly) as much of the predicted view as
+        the best one the tracking reference (``tracking.reference: oldest``)."""
+        pts = self._view_sample(depth, self.tracker.predict())
+        shares = np.array([overlap_share(pts, kf, self.camera) for kf in self.keyframes])
+        if shares.max() <= 0:
+            return
+        pick = int(np.flatnonzero(shares >= self.cfg.tracking.reference_ratio * shares.max())[0])
+        if pick != self.tracker.ref_keyframe:
+            self.tracker.set_reference(pick, self._keyframe_pyramid(pick))
+
+    def _connect_keyframe(self, new: int, ref: int, T_ref_new: np.ndarray, hessian) -> None:
+        """Pose-graph step for a new keyframe: its tracking edge, edges to older
+        keyframes that overlap it (dense alignment), then Gauss-Newton on all poses."""
+        gc = self.cfg.graph
+        if hessian is not None:
+            self.edges.append(
+                Edge(ref, new, T_ref_new, information_from_hessian(hessian, T_ref_new))
+            )
+        kf = self.keyframes[new]
+        pts = self._view_sample(kf.depth_m, kf.T_world_cam)
+        shares = [
+            (overlap_share(pts, self.keyframes[j], self.camera), j) for j in range(new) if j != ref
+        ]
+        candidates = sorted((s for s in shares if s[0] >= gc.min_overlap), reverse=True)
+        pyr_new = self._keyframe_pyramid(new)
+        added = 0
+        for _, j in candidates[: gc.edges]:
+            T_j_new = invert_pose(self.keyframes[j].T_world_cam) @ kf.T_world_cam
+            res = align(self._keyframe_pyramid(j), pyr_new, T_j_new, self.tracker.align_cfg)
+            if res.hessian is None or res.inlier_share < gc.min_inlier_share:
+                continue
+            d = invert_pose(T_j_new) @ res.T_ref_cur
+            angle = np.degrees(np.arccos(np.clip((np.trace(d[:3, :3]) - 1) / 2, -1, 1)))
+            if np.linalg.norm(d[:3, 3]) > gc.max_correction_m or angle > gc.max_correction_deg:
+                continue
+            self.edges.append(
+                Edge(j, new, res.T_ref_cur, information_from_hessian(res.hessian, res.T_ref_cur))
+            )
+            added += 1
+        if added == 0:
+            return  # a chain: the graph's optimum is where tracking put it
+        poses = {k: kf.T_world_cam for k, kf in enumerate(self.keyframes)}
+        for k, T in optimize(poses, self.edges, {0}, gc.iterations).items():
+            self.keyframes[k].T_world_cam = T
+
     def dynamic_mask(self, frame: PreprocessedFrame) -> np.ndarray:
         """(H, W) bool: the pixels this run treats as dynamic (none with use_masks off)."""
         if not self.cfg.use_masks or frame.mask is None:
@@ -154,16 +291,21 @@ class SlamSystem:
         kf.voxels = coverage_voxels(pts)
         self.keyframes.append(kf)
         self.last_keyframe_frame = frame.index
-        self.tracker.set_reference(len(self.keyframes) - 1, pyramid)
-        if self.cfg.map.bounds is None and self.nmap is not None:
+        k = len(self.keyframes) - 1
+        self._pyramids[k] = pyramid
+        self.tracker.set_reference(k, pyramid)
+        self.map.call("add_keyframe", k, kf.color_rgb, kf.depth_m)
+        if self.cfg.map.bounds is None and self.has_map:
             lo, hi = self._bounds_of(pts)
-            if self.nmap.grow_to(lo, hi):
-                self.mapper.rebuild_optimizer()
+            if self._grow is not None:
+                lo, hi = np.minimum(lo, self._grow[0]), np.maximum(hi, self._grow[1])
+            self._grow = (lo, hi)  # applied by the next mapping round, in its thread
 
-    def _map_round(
+    def _round_request(
         self, color: np.ndarray, depth: np.ndarray, T: np.ndarray, is_keyframe: bool, first: bool
-    ) -> tuple[float, float, int, str]:
-        """One mapping round; returns (depth L1, colour L1, skipped steps, selection kind)."""
+    ) -> tuple[RoundRequest, str]:
+        """A mapping round's request: its keyframes (coverage or overlap selection) with
+        their poses as they are now, and the current frame unless it is a keyframe."""
         cfg = self.cfg.mapping
         kind = round_kind(self.map_rounds, cfg.selection, cfg.coverage_period)
         self.map_rounds += 1
@@ -174,22 +316,23 @@ class SlamSystem:
             chosen = select_by_overlap(
                 current_points, self.keyframes, cfg.keyframes, self.camera, self.rng
             )
-        sources, owners = [], []
-        for i in chosen:
-            kf = self.keyframes[i]
-            sources.append(
-                MapSource(kf.color_rgb, kf.depth_m, kf.valid_flat, kf.T_world_cam, refine=i > 0)
-            )
-            owners.append(i)
-        if not is_keyframe:  # the current frame (inpainted), its pose held fixed
-            sources.append(MapSource(color, depth, np.flatnonzero(depth.reshape(-1) > 0), T))
-        iters = cfg.first_iters if first else cfg.iters
-        stats = self.mapper.round(sources, iters, first, self.generator, self.rng)
-        refined = [i for i, s in zip(owners, sources, strict=False) if s.refine]
-        for i, T_new in zip(refined, stats.pose_updates, strict=False):  # none if not refining
+        grow, self._grow = self._grow, None
+        req = RoundRequest(
+            keyframes=[(i, self.keyframes[i].T_world_cam.copy(), i > 0) for i in chosen],
+            # The current frame (inpainted) with its pose held fixed.
+            current=None if is_keyframe else (color, depth, T.copy()),
+            iterations=cfg.first_iters if first else cfg.iters,
+            first=first,
+            grow=grow,
+        )
+        return req, kind
+
+    def _apply_pose_updates(self, done: RoundResult) -> None:
+        """Keyframe poses the round refined (``mapping.refine_poses``: no mapping process)."""
+        refined = [k for k, _, refine in self._last_request.keyframes if refine]
+        for k, T_new in zip(refined, done.stats.pose_updates, strict=False):
             if np.all(np.isfinite(T_new)):
-                self.keyframes[i].T_world_cam = T_new
-        return stats.depth_l1_m, stats.color_l1, stats.skipped_steps, kind
+                self.keyframes[k].T_world_cam = T_new
 
     # --------------------------------------------------------------- the loop
     def process(self, frame: PreprocessedFrame) -> FrameResult:
@@ -204,7 +347,7 @@ class SlamSystem:
             result.skipped = "no valid static depth"
             return result
         pyramid = self.tracker.pyramid(frame.color_rgb, depth, mask)
-        first = self.nmap is None
+        first = not self.has_map
         if first:
             # The map's world is the ground truth's when the first frame has it.
             T = frame.T_world_cam.copy() if frame.T_world_cam is not None else np.eye(4)
@@ -213,14 +356,18 @@ class SlamSystem:
                 lo, hi = b[:3], b[3:]
             else:
                 lo, hi = self._bounds_of(backproject(depth, self.camera, T, step=8))
-            self.nmap = NeuralMap(lo, hi, map_spec(self.cfg), seed=self.cfg.seed)
-            self.mapper = Mapper(self.nmap, self.camera, self.cfg.mapping, self.cfg.render)
+            self.map.call("create", lo, hi)
+            self.has_map = True
             self._add_keyframe(frame, depth, T, pyramid, dynamic_share)
             result.keyframe = True
             result.seconds["track"] = time.perf_counter() - t0
+            self.frame_refs[frame.index] = (0, np.eye(4))
         else:
-            ref = self.keyframes[self.tracker.ref_keyframe]
-            neural = self.nmap if self.cfg.tracking.neural_iters > 0 else None
+            if self.cfg.tracking.reference == "oldest":
+                self._choose_reference(depth)
+            ref_index = self.tracker.ref_keyframe
+            ref = self.keyframes[ref_index]
+            neural = self.map.server.nmap if self.cfg.tracking.neural_iters > 0 else None
             track = self.tracker.track(
                 pyramid, ref.T_world_cam, neural, frame.color_rgb, depth, self.generator, self.rng
             )
@@ -236,8 +383,19 @@ class SlamSystem:
             ):
                 self._add_keyframe(frame, depth, T, pyramid, dynamic_share)
                 result.keyframe = True
+                new = len(self.keyframes) - 1
+                self.frame_refs[frame.index] = (new, np.eye(4))
+                if self.cfg.graph.enabled:
+                    t1 = time.perf_counter()
+                    self._connect_keyframe(new, ref_index, track.T_ref_cur, track.hessian)
+                    T = self.keyframes[new].T_world_cam
+                    if self._last_tracked is not None:  # the motion model in the new frame
+                        self.tracker.prev = self.pose(self._last_tracked)
+                    result.seconds["graph"] = time.perf_counter() - t1
+            else:
+                self.frame_refs[frame.index] = (ref_index, track.T_ref_cur)
         self.tracker.accept(T)
-        self.poses[frame.index] = T
+        self._last_tracked = frame.index
         self.view_depths[frame.index] = depth[::VIEW_DEPTH_STRIDE, ::VIEW_DEPTH_STRIDE].astype(
             np.float16
         )
@@ -259,23 +417,47 @@ class SlamSystem:
             color, map_depth = result.inpainted.color_rgb, result.inpainted.depth_m
             result.seconds["inpaint"] = time.perf_counter() - t1
         if first or frame.index % max(self.cfg.mapping.every, 1) == 0:
-            t1 = time.perf_counter()
-            (
-                result.map_depth_l1_m,
-                result.map_color_l1,
-                result.map_skipped_steps,
-                result.selection,
-            ) = self._map_round(color, map_depth, T, result.keyframe, first)
-            result.seconds["map"] = time.perf_counter() - t1
+            req, result.selection = self._round_request(color, map_depth, T, result.keyframe, first)
+            self._last_request = req
+            # The first round builds the map from nothing: waited for, with progress.
+            reply = self.map.call("round", req, progress=self.map_progress if first else None)
+            if first:
+                reply.result()
+            if self.cfg.mapping.refine_poses:  # LocalMap: done already
+                self._apply_pose_updates(reply.result())
+            result.map_reply = reply
         return result
+
+    def finish_map(self) -> Reply | None:
+        """After the last frame: ``mapping.final_iters`` steps on all keyframes at once
+        (once per run, however often it is resumed)."""
+        iters = self.cfg.mapping.final_iters
+        if self.finalized or iters <= 0 or not self.keyframes:
+            return None
+        self.finalized = True
+        grow, self._grow = self._grow, None
+        req = RoundRequest(
+            keyframes=[(k, kf.T_world_cam.copy(), False) for k, kf in enumerate(self.keyframes)],
+            current=None,
+            iterations=iters,
+            grow=grow,
+        )
+        return self.map.call("round", req)
+
+    def close(self) -> None:
+        """Stop the mapping process (if any) after what it was sent."""
+        self.map.close()
 
     # --------------------------------------------------------------- state
     def state_dict(self) -> dict:
-        """Everything needed to continue exactly: map, optimiser, keyframes, poses, RNGs."""
+        """Everything needed to continue exactly: map, optimiser, keyframes, poses, RNGs.
+
+        Waits for the mapping rounds still running."""
+        if self._grow is not None:  # the map a checkpoint holds covers every keyframe
+            self.map.call("grow", *self._grow)
+            self._grow = None
         return {
-            "map": None if self.nmap is None else self.nmap.state_dict(),
-            "map_geometry": None if self.nmap is None else self.nmap.geometry(),
-            "optimizer": None if self.mapper is None else self.mapper.optimizer.state_dict(),
+            **self.map.call("state").result(),
             "keyframes": [
                 {
                     "frame": k.frame,
@@ -290,6 +472,14 @@ class SlamSystem:
                 for k in self.keyframes
             ],
             "poses": {i: torch.from_numpy(T.copy()) for i, T in self.poses.items()},
+            "frame_refs": {
+                i: (k, torch.from_numpy(T.copy())) for i, (k, T) in self.frame_refs.items()
+            },
+            "edges": [
+                (e.i, e.j, torch.from_numpy(e.T_i_j.copy()), torch.from_numpy(e.information))
+                for e in self.edges
+            ],
+            "last_tracked": self._last_tracked,
             "view_depths": {i: torch.from_numpy(d.copy()) for i, d in self.view_depths.items()},
             "view_depth_stride": VIEW_DEPTH_STRIDE,
             "tracker": {
@@ -302,16 +492,14 @@ class SlamSystem:
             "last_keyframe_frame": self.last_keyframe_frame,
             "next_frame": self.next_frame,
             "map_rounds": self.map_rounds,
+            "finalized": self.finalized,
             "rng": self.rng.bit_generator.state,
             "torch_generator": self.generator.get_state(),
         }
 
     def load_state_dict(self, state: dict) -> None:
-        if state["map"] is not None:
-            self.nmap = NeuralMap.from_geometry(map_spec(self.cfg), state["map_geometry"])
-            self.nmap.load_state_dict(state["map"])
-            self.mapper = Mapper(self.nmap, self.camera, self.cfg.mapping, self.cfg.render)
-            self.mapper.optimizer.load_state_dict(state["optimizer"])
+        self.map.call("load", {k: state[k] for k in MAP_STATE_KEYS})
+        self.has_map = state["map"] is not None
         self.keyframes = []
         for k in state["keyframes"]:
             kf = Keyframe(
@@ -324,19 +512,24 @@ class SlamSystem:
                 None if k["dynamic"] is None else k["dynamic"].numpy(),
             )
             kf.voxels = k["voxels"].numpy()
+            self.map.call("add_keyframe", len(self.keyframes), kf.color_rgb, kf.depth_m)
             self.keyframes.append(kf)
-        self.poses = {int(i): T.numpy() for i, T in state["poses"].items()}
+        self.frame_refs = {int(i): (int(k), T.numpy()) for i, (k, T) in state["frame_refs"].items()}
+        self.edges = [
+            Edge(int(i), int(j), T.numpy(), info.numpy()) for i, j, T, info in state["edges"]
+        ]
+        self._last_tracked = state["last_tracked"]
+        self._pyramids.clear()
         self.view_depths = {int(i): d.numpy() for i, d in state["view_depths"].items()}
         tr = state["tracker"]
         self.tracker.prev = None if tr["prev"] is None else tr["prev"].numpy()
         self.tracker.velocity = tr["velocity"].numpy()
         if self.keyframes:
-            ref = self.keyframes[tr["ref_keyframe"]]
-            self.tracker.set_reference(
-                tr["ref_keyframe"], self.tracker.pyramid(ref.color_rgb, ref.depth_m, ref.dynamic)
-            )
+            k = int(tr["ref_keyframe"])
+            self.tracker.set_reference(k, self._keyframe_pyramid(k))
         self.last_keyframe_frame = state["last_keyframe_frame"]
         self.next_frame = state["next_frame"]
         self.map_rounds = state["map_rounds"]
+        self.finalized = bool(state["finalized"])
         self.rng.bit_generator.state = state["rng"]
         self.generator.set_state(state["torch_generator"])

@@ -32,10 +32,15 @@ from nidtools.slam.render import RayBatch, render, sample_depths
 @dataclass
 class TrackResult:
     T_world_cam: np.ndarray
+    T_ref_cur: np.ndarray
+    """The same pose relative to the reference keyframe (what the alignment measured)."""
     overlap: float
     """Share of the frame's valid pixels matched in the reference keyframe."""
     gn_iterations: int
     neural_loss: float | None
+    hessian: np.ndarray | None = None
+    """(6, 6) information of ``T_ref_cur`` from the alignment (see
+    :class:`~nidtools.slam.odometry.AlignResult`), or None."""
 
 
 class Tracker:
@@ -99,12 +104,15 @@ class Tracker:
         init = invert_pose(T_world_ref) @ self.predict()
         res = align(self.ref_pyramid, pyramid, init, self.align_cfg)
         T = orthonormalize_pose(T_world_ref @ res.T_ref_cur)
+        hessian = res.hessian
         if not np.all(np.isfinite(T)):
-            T = self.predict()
+            T, hessian = self.predict(), None
         loss = None
         if nmap is not None and self.cfg.neural_iters > 0:
             T, loss = self._refine(nmap, T, color_rgb, depth_m, generator, rng)
-        return TrackResult(T, res.inlier_share, res.iterations, loss)
+            hessian = None  # no longer what the alignment measured
+        T_ref_cur = orthonormalize_pose(invert_pose(T_world_ref) @ T)
+        return TrackResult(T, T_ref_cur, res.inlier_share, res.iterations, loss, hessian)
 
     def _refine(
         self,

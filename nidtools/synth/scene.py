@@ -1,9 +1,11 @@
-"""The synthetic world: a furnished room, walking people and a hand-held camera path.
+"""The synthetic world: a furnished room, walking people and the camera's path.
 
 World frame: z up, the floor at z = 0, metres. The room spans
 x in [-2.8, 2.8], y in [-2.4, 2.4], z in [0, 2.7]; the camera starts near x = -2
 looking along +x at a table, and the people walk across its view along lines
-parallel to y. Everything random is drawn from one ``numpy`` generator seeded by
+parallel to y. The furniture stands in the half x > 0.28; the camera moves in the
+free half (hand-held sway, fast turns in place, or a closed loop: see
+:func:`camera_path`). Everything random is drawn from one ``numpy`` generator seeded by
 ``SynthConfig.seed``, so a seed gives the same sequence on every machine.
 """
 
@@ -86,11 +88,34 @@ def _look_at(eye: np.ndarray, target: np.ndarray, roll: float) -> np.ndarray:
 
 
 def camera_path(cfg: SynthConfig, times_s: np.ndarray) -> np.ndarray:
-    """(N, 4, 4) T_world_cam of a smooth hand-held path at the given times.
+    """(N, 4, 4) T_world_cam (camera-to-world, OpenCV axes, world z up) at ``times_s`` (s).
 
-    The eye and the point looked at each follow a sum of slow sinusoids with random
-    phases; a slight roll oscillates on top. ``camera_speed`` scales the frequencies.
+    ``cfg.camera_motion`` picks the path; every random phase comes from ``cfg.seed``:
+
+    * ``handheld``: the eye and the point looked at each follow a sum of slow sinusoids
+      with random phases around ``CAMERA_START`` and ``LOOK_AT``; a slight roll
+      oscillates on top. ``camera_speed`` scales the frequencies.
+    * ``rotation`` (like TUM fr1/rpy): the eye jitters by a few cm around
+      ``CAMERA_START`` while the view turns fast about all three axes around the
+      direction towards ``LOOK_AT`` (see :func:`_rotation_path`). ``camera_speed``
+      scales the frequencies.
+    * ``loop``: one lap of a 6.7 m ellipse in the free half of the room, looking at the
+      table side and sweeping +-56 deg of yaw (see :func:`_loop_path`). The lap lasts
+      ``frames / fps``, so the pose at that time equals the pose at time 0;
+      ``camera_speed`` is unused.
     """
+    times = np.asarray(times_s, dtype=np.float64)
+    if cfg.camera_motion == "handheld":
+        return _handheld_path(cfg, times)
+    if cfg.camera_motion == "rotation":
+        return _rotation_path(cfg, times)
+    if cfg.camera_motion == "loop":
+        return _loop_path(cfg, times)
+    raise ValueError(f"unknown camera_motion {cfg.camera_motion!r}")
+
+
+def _handheld_path(cfg: SynthConfig, times_s: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) T_world_cam of the smooth hand-held path (``camera_motion: handheld``)."""
     rng = np.random.default_rng([cfg.seed, 1])
     phases = rng.uniform(0, 2 * np.pi, 8)
     w = 2 * np.pi * cfg.camera_speed * np.array([0.13, 0.17, 0.11, 0.19, 0.23, 0.15, 0.21, 0.09])
@@ -114,6 +139,128 @@ def camera_path(cfg: SynthConfig, times_s: np.ndarray) -> np.ndarray:
         roll = np.deg2rad(6.0) * np.sin(w[6] * t + phases[6])
         poses.append(_look_at(eye, target, roll))
     return np.stack(poses)
+
+
+#: ``rotation``: per angle, (amplitude deg, frequency Hz at camera_speed 1, shaken) of
+#: each sinusoid. The amplitudes of an angle sum to its bound (yaw 35, pitch 21, roll
+#: 26 deg); the fast "shaken" terms are scaled by a common burst envelope, so the
+#: angular speed comes in bursts (mean ~50 deg/s, peaks ~120-170 deg/s) as in fr1/rpy.
+_ROTATION_TERMS: dict[str, tuple[tuple[float, float, bool], ...]] = {
+    "yaw": ((21.0, 0.19, False), (6.0, 0.43, False), (8.0, 1.7, True)),
+    "pitch": ((12.0, 0.23, False), (4.0, 0.51, False), (5.0, 1.9, True)),
+    "roll": ((14.0, 0.15, False), (4.0, 0.39, False), (8.0, 1.5, True)),
+}
+_ROTATION_BURST_HZ = 0.3
+"""Bursts of shaking per second (the envelope sin^2(pi f t + phase))."""
+_ROTATION_JITTER_M = np.array([0.04, 0.04, 0.03])
+_ROTATION_JITTER_HZ = np.array([0.31, 0.37, 0.43])
+
+
+def _rotation_path(cfg: SynthConfig, times_s: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) T_world_cam of fast turns in place (``camera_motion: rotation``).
+
+    Yaw (about world z), pitch (elevation) and roll (about the viewing axis) are offsets
+    from the direction ``CAMERA_START`` -> ``LOOK_AT`` (12 deg down), each a sum of the
+    sinusoids in ``_ROTATION_TERMS`` with random phases; the eye moves by at most
+    ``_ROTATION_JITTER_M`` (3-4 cm) about ``CAMERA_START``. The view stays between 33
+    deg down and 9 deg up (never at the ceiling alone), on the furnished half of the
+    room; where it turns towards a far corner (5.2-5.5 m), up to ~10% of the image lies
+    past the sensor's 5 m (typically 3-5%).
+
+    Angular speed at ``camera_speed`` 1, over 200 frames at 30 fps: mean 51-58 deg/s,
+    peak 120-166 deg/s depending on the seed (fr1/rpy: mean 50, peak ~190).
+    """
+    rng = np.random.default_rng([cfg.seed, 3])
+    speed = cfg.camera_speed
+    phases = {k: rng.uniform(0, 2 * np.pi, len(v)) for k, v in _ROTATION_TERMS.items()}
+    burst_phase = rng.uniform(0, np.pi)
+    jitter_phases = rng.uniform(0, 2 * np.pi, 3)
+    base = LOOK_AT - CAMERA_START
+    yaw0 = np.arctan2(base[1], base[0])
+    pitch0 = np.arctan2(base[2], np.hypot(base[0], base[1]))
+    poses = []
+    for t in times_s:
+        burst = np.sin(np.pi * _ROTATION_BURST_HZ * speed * t + burst_phase) ** 2
+        angle = {
+            k: np.deg2rad(
+                sum(
+                    a * np.sin(2 * np.pi * f * speed * t + p) * (burst if shaken else 1.0)
+                    for (a, f, shaken), p in zip(terms, phases[k], strict=True)
+                )
+            )
+            for k, terms in _ROTATION_TERMS.items()
+        }
+        yaw, pitch = yaw0 + angle["yaw"], pitch0 + angle["pitch"]
+        eye = CAMERA_START + _ROTATION_JITTER_M * np.sin(
+            2 * np.pi * _ROTATION_JITTER_HZ * speed * t + jitter_phases
+        )
+        forward = np.array(
+            [np.cos(pitch) * np.cos(yaw), np.cos(pitch) * np.sin(yaw), np.sin(pitch)]
+        )
+        poses.append(_look_at(eye, eye + forward, angle["roll"]))
+    return np.stack(poses)
+
+
+#: ``loop``: the eye's ellipse (centre x, y and semi-axes along x, y; metres) in the
+#: room's free half (x < 0; the furniture stands at x > 0.28), 0.8-1.1 m from the walls.
+#: Its left end is ``CAMERA_START``; it is 6.69 m long.
+LOOP_CENTER = np.array([-1.2, 0.0])
+LOOP_SEMI_AXES = np.array([0.8, 1.3])
+LOOP_HEIGHT_M = 1.45
+#: ``loop``: the point looked at is (x, -LOOP_TARGET_Y_GAIN * eye y, z) plus a small
+#: wobble: on the table and the floor in front of it, on the side opposite the eye, so
+#: the view sweeps the furniture (+-56 deg of yaw) and stays within the sensor's range.
+LOOP_TARGET_XZ = np.array([1.0, 0.6])
+LOOP_TARGET_Y_GAIN = 1.5
+
+
+def _loop_angle(u: np.ndarray) -> np.ndarray:
+    """Ellipse angle (rad) at lap fraction ``u`` in [0, 1]: equal steps of ``u`` are
+    equal steps along the ellipse (constant speed), starting at angle pi (the eye at
+    ``CAMERA_START``) and going counter-clockwise seen from above."""
+    grid = np.linspace(np.pi, 3 * np.pi, 4097)
+    a, b = LOOP_SEMI_AXES
+    ds = np.hypot(a * np.sin(grid), b * np.cos(grid))
+    s = np.concatenate([[0.0], np.cumsum((ds[1:] + ds[:-1]) / 2)])
+    return np.interp(u, s / s[-1], grid)
+
+
+def _loop_path(cfg: SynthConfig, times_s: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) T_world_cam of one closed lap (``camera_motion: loop``).
+
+    The eye goes once around the ellipse ``LOOP_CENTER``/``LOOP_SEMI_AXES`` at constant
+    horizontal speed in ``frames / fps`` seconds (600 frames at 30 fps: 0.33 m/s),
+    starting at ``CAMERA_START``'s x, y, its height varying smoothly by +-8 cm about
+    ``LOOP_HEIGHT_M``. It looks at the table side of the room (see ``LOOP_TARGET_XZ``),
+    the target wobbling by 10-20 cm and the roll by +-3 deg, all with random phases:
+    the eye stays 0.8 m or more from every wall and piece of furniture, the view sees
+    10-30% furniture and over 90% of its pixels have depth within 0.4-5 m.
+    Every term is periodic in the lap fraction ``u = t / (frames / fps)`` taken modulo
+    1, so the pose at ``t = frames / fps`` is exactly the pose at 0.
+    """
+    rng = np.random.default_rng([cfg.seed, 4])
+    ph = rng.uniform(0, 2 * np.pi, 4)
+    u = np.mod(times_s / (cfg.frames / cfg.fps), 1.0)
+    phi = _loop_angle(u)
+    w = 2 * np.pi * u
+    eyes = np.stack(
+        [
+            LOOP_CENTER[0] + LOOP_SEMI_AXES[0] * np.cos(phi),
+            LOOP_CENTER[1] + LOOP_SEMI_AXES[1] * np.sin(phi),
+            LOOP_HEIGHT_M + 0.08 * np.sin(2 * w + ph[0]),
+        ],
+        axis=1,
+    )
+    targets = np.stack(
+        [
+            np.full_like(u, LOOP_TARGET_XZ[0]),
+            -LOOP_TARGET_Y_GAIN * eyes[:, 1] + 0.2 * np.sin(3 * w + ph[1]),
+            LOOP_TARGET_XZ[1] + 0.1 * np.sin(2 * w + ph[2]),
+        ],
+        axis=1,
+    )
+    rolls = np.deg2rad(3.0) * np.sin(4 * w + ph[3])
+    return np.stack([_look_at(e, g, r) for e, g, r in zip(eyes, targets, rolls, strict=True)])
 
 
 def build_scene(cfg: SynthConfig) -> Scene:

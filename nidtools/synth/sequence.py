@@ -70,6 +70,12 @@ def _check(cfg: SynthConfig) -> None:
         raise ConfigError("synth needs frames >= 1, width and height >= 8 and fps > 0")
     if cfg.actors < 0 or cfg.actor_speed_mps < 0:
         raise ConfigError("synth.actors and synth.actor_speed_mps must be non-negative")
+    if cfg.camera_motion == "loop" and cfg.actors > 0:
+        # The loop crosses the actors' walking lines: the eye would pass through them.
+        raise ConfigError(
+            "synth.camera_motion 'loop' passes where the actors walk: use --actors 0 "
+            "(as the synth-loop preset does)"
+        )
 
 
 def _png(path: Path, image: np.ndarray) -> None:

@@ -110,3 +110,23 @@ def test_map_geometry_round_trip(dims):
     pts = torch.rand(100, 3) * 3 - 1
     with torch.no_grad():
         torch.testing.assert_close(copy.occupancy(pts), nmap.occupancy(pts))
+
+
+def test_growth_draws_new_features_from_the_generator_it_is_given():
+    g = FeatureGrid(np.zeros(3), 0.25, (4, 4, 4), 2, generator=torch.Generator().manual_seed(0))
+    lo, hi = np.array([-0.5, 0.0, 0.0]), np.array([1.0, 1.0, 1.5])
+    a = g.grown(lo, hi, torch.Generator().manual_seed(7)).table
+    torch.rand(5)  # whatever else draws from torch's global generator
+    b = g.grown(lo, hi, torch.Generator().manual_seed(7)).table
+    torch.testing.assert_close(a, b, rtol=0, atol=0)
+
+
+def test_a_map_with_colour_on_the_fine_level_loads_and_queries_as_it_was_made():
+    """Checkpoints from before slam.map.color_level kept colour on the fine level."""
+    old = NeuralMap(np.zeros(3), np.full(3, 1.28), MapSpec(color_level="fine"), seed=3)
+    assert old.grids["fine"].channels == 32 and old.grids["mid"].channels == 16
+    new = NeuralMap.from_geometry(MapSpec(), old.geometry())  # today's default: mid
+    new.load_state_dict(old.state_dict())
+    pts = torch.rand(100, 3) * 1.28
+    for a, b in zip(old.query(pts), new.query(pts), strict=True):
+        torch.testing.assert_close(a, b)

@@ -136,10 +136,69 @@ def test_a_diverging_step_never_reaches_the_map_or_the_trajectory(
         return out
 
     monkeypatch.setattr(mapper, "render", sometimes_nan)
-    run_slam(synth_frames, tmp_path / "o", fast_config, progress=False, stop_after=6)
+    # One thread: the map lives in this process, where the patch is.
+    one_thread = resolve_config(overrides=[*FAST, "slam.threads=1"])
+    run_slam(synth_frames, tmp_path / "o", one_thread, progress=False, stop_after=6)
     records = [json.loads(line) for line in (tmp_path / "o" / "log.jsonl").read_text().splitlines()]
     assert sum(r["map_skipped_steps"] for r in records) > 0
     traj = read_tum_trajectory(tmp_path / "o" / "traj.txt")
     assert len(traj) == 6 and np.isfinite(traj.T_world_cam).all()
     state = load_checkpoint(tmp_path / "o" / "ckpt.pt")["state"]["map"]
     assert all(torch.isfinite(v).all() for v in state.values())
+
+
+def test_the_map_and_trajectory_do_not_depend_on_where_mapping_runs(
+    synth_frames, fast_config, tmp_path
+):
+    """One thread: the map in this process; two: in a mapping process beside tracking."""
+    for threads in (1, 2):
+        cfg = resolve_config(overrides=[*FAST, f"slam.threads={threads}"])
+        summary = run_slam(
+            synth_frames, tmp_path / str(threads), cfg, deterministic=True, progress=False
+        )
+        assert (summary.mapping_peak_rss_mb > 0) == (threads == 2)
+    a = (tmp_path / "1" / "traj.txt").read_text()
+    assert a == (tmp_path / "2" / "traj.txt").read_text()
+    map_a = load_checkpoint(tmp_path / "1" / "ckpt.pt")["state"]["map"]
+    map_b = load_checkpoint(tmp_path / "2" / "ckpt.pt")["state"]["map"]
+    assert map_a.keys() == map_b.keys()
+    assert all(torch.equal(map_a[k], map_b[k]) for k in map_a)
+
+
+def test_the_pose_graph_moves_keyframes_and_the_trajectory_follows(synth_frames, tmp_path):
+    # At 160x120 (80x60 at the finest level used) and with sensor noise, about 28% of
+    # a keyframe's pixels match another's within the gate: below the default 30%.
+    cfg = resolve_config(
+        overrides=[
+            *FAST,
+            "slam.keyframes.strategy=every",
+            "slam.keyframes.every_n=3",
+            "slam.graph.min_inlier_share=0.2",
+        ]
+    )
+    run_slam(synth_frames, tmp_path / "o", cfg, progress=False)
+    state = load_checkpoint(tmp_path / "o" / "ckpt.pt")["state"]
+    n_kf = len(state["keyframes"])
+    assert n_kf >= 5
+    assert len(state["edges"]) > n_kf - 1  # more than the tracking chain
+    # Keyframes no longer sit where tracking put them: frames follow them.
+    for i, (k, T_kf_frame) in state["frame_refs"].items():
+        expected = state["keyframes"][k]["T_world_cam"].numpy() @ T_kf_frame.numpy()
+        np.testing.assert_allclose(state["poses"][i].numpy(), expected, atol=1e-12)
+    est = read_tum_trajectory(tmp_path / "o" / "traj.txt")
+    np.testing.assert_allclose(
+        est.T_world_cam, np.stack([T.numpy() for T in state["poses"].values()]), atol=1e-6
+    )
+    res = evaluate_trajectory(est, _gt(synth_frames), resolve_config().evaluate)
+    assert res.ate_trans_m.rmse < 0.01
+
+
+def test_a_checkpoint_of_an_older_format_is_refused_for_resume(synth_frames, fast_config, tmp_path):
+    run_slam(synth_frames, tmp_path / "a", fast_config, progress=False, stop_after=3)
+    payload = torch.load(tmp_path / "a" / "ckpt.pt", weights_only=True)
+    payload["format_version"] = 1
+    torch.save(payload, tmp_path / "old.pt")
+    with pytest.raises(ArtifactError, match=r"older nidtools \(format version 1\).*afresh"):
+        run_slam(
+            synth_frames, tmp_path / "b", fast_config, resume=tmp_path / "old.pt", progress=False
+        )

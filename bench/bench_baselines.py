@@ -1,0 +1,319 @@
+"""``nid slam`` against Open3D's dense RGB-D SLAM, side by side, on real and synthetic data.
+
+    python bench/bench_baselines.py                        # every sequence
+    python bench/bench_baselines.py --only real            # the TUM segments of ../shared
+    python bench/bench_baselines.py --only rpy_first200 --only synth-loop
+    python bench/bench_baselines.py --set slam.graph.enabled=false   # nid with overrides
+    python bench/bench_baselines.py --cache /tmp/nidbench  # keep the sequences for reruns
+
+Sequences:
+
+* every TUM folder in ``../shared/data/tum`` with depth, ground truth and at least
+  ``--min-frames`` frames (fr1/rpy first 200, fr1/rpy from 600, fr1/xyz first 10;
+  shorter ones are listed as skipped);
+* ``nid synth`` rooms with different motion (static scenes, exact ground truth):
+  slow hand-held (300 frames, half the default camera speed), fast rotation in place
+  like fr1/rpy (``synth-rotation``, 200 frames) and one closed loop through the room
+  (``synth-loop``, 600 frames, returns to its start);
+* memory: nid's peak memory (tracking and mapping processes together) on the first
+  250, 500 and all 1000 frames of a 1000-frame loop (``--memory-frames``).
+
+nid runs as a user runs it: ``nid preprocess`` (the shared YOLO model on real frames
+when present, no segmentation on the synthetic ones), then ``nid slam`` with the
+default config (and ``--set`` overrides) in a fresh process. Open3D
+(``bench/open3d_slam.py``) runs as its own example runs it, on the raw files. Both
+trajectories are scored by ``nid evaluate`` (ATE RMSE after SE(3) alignment, equal to
+evo's to 1e-13, see tests/evaluate). s/frame is the SLAM loop's wall time per frame:
+``nid slam``'s own total (the mapping process's start included, Python's imports
+not) and Open3D's loop (image reading included). Sequences run one after another,
+never two timed jobs at once; check ``uptime`` first, since the machine may be shared.
+
+Open3D is a bench-only extra: ``pip install '.[bench]'`` (its wheel needs Debian's
+``libusb-1.0-0``). Without it the bench runs nid alone and says so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench._common import REPO, SHARED, nid
+
+TUM = SHARED / "data" / "tum"
+MODEL = SHARED / "models" / "yolov8n-seg_int8.onnx"
+
+
+@dataclass(frozen=True)
+class Sequence:
+    name: str
+    kind: str  # "real" or "synth"
+    synth_args: tuple[str, ...] = ()
+    path: Path | None = None  # real: the TUM folder
+
+
+SYNTH = [
+    Sequence(
+        "synth-handheld",
+        "synth",
+        ("--config", "synth-static", "--frames", "300", "--camera-speed", "0.5"),
+    ),
+    Sequence("synth-rotation", "synth", ("--config", "synth-rotation")),
+    Sequence("synth-loop", "synth", ("--config", "synth-loop")),
+]
+
+
+def real_sequences(min_frames: int) -> tuple[list[Sequence], list[str]]:
+    """TUM folders with depth and ground truth; and why others were left out."""
+    found, skipped = [], []
+    if not TUM.is_dir():
+        return [], [f"{TUM} is missing (see ../shared/data/README.md)"]
+    for d in sorted(TUM.iterdir()):
+        if not (d / "rgb.txt").is_file():
+            continue
+        if not (d / "depth.txt").is_file() or not (d / "groundtruth.txt").is_file():
+            skipped.append(f"{d.name}: no depth or no ground truth")
+            continue
+        n_depth = sum(1 for ln in (d / "depth.txt").read_text().splitlines() if ln[:1].isdigit())
+        if n_depth < min_frames:
+            skipped.append(f"{d.name}: {n_depth} depth frames (< {min_frames})")
+            continue
+        short = d.name.replace("rgbd_dataset_freiburg1_", "fr1_").replace(
+            "rgbd_dataset_freiburg3_", "fr3_"
+        )
+        found.append(Sequence(short, "real", path=d))
+    return found, skipped
+
+
+def have_open3d() -> str | None:
+    """None if Open3D imports, else the one line that says what to install."""
+    res = subprocess.run(
+        [sys.executable, "-c", "import open3d"], capture_output=True, text=True, cwd=REPO
+    )
+    if res.returncode == 0:
+        return None
+    hint = " (and Debian's libusb-1.0-0)" if "libusb" in res.stderr else ""
+    return f"Open3D is not installed: pip install '.[bench]'{hint}; running nid alone"
+
+
+def ate_cm(traj: Path, gt: Path, out: Path) -> float:
+    nid("evaluate", traj, "--gt", gt, "-o", out, "-q")
+    return 100 * json.loads(out.read_text())["trajectories"][0]["ate"]["trans_m"]["rmse"]
+
+
+def prepare(seq: Sequence, work: Path) -> tuple[Path, Path, Path]:
+    """(dataset folder, frames.h5, ground truth) of a sequence, made once per cache."""
+    data = seq.path if seq.kind == "real" else work / "data"
+    frames = work / "pre" / "frames.h5"
+    if seq.kind == "synth" and not (data / "rgb.txt").is_file():
+        nid("synth", data, *seq.synth_args, "-q")
+    if not frames.is_file():
+        if seq.kind == "real":
+            seg = ["--model", MODEL] if MODEL.exists() else ["--segmenter", "none"]
+        else:
+            seg = ["--segmenter", "none"]
+        nid("preprocess", data, "-o", work / "pre", "-q", *seg)
+    return data, frames, data / "groundtruth.txt"
+
+
+def run_nid(frames: Path, gt: Path, out: Path, sets: list[str]) -> dict:
+    summary = nid("slam", frames, "-o", out, *sets)
+    m = re.search(r"tracked (\d+) of (\d+) frames in ([\d.]+) s", summary)
+    tracked, seconds = int(m.group(1)), float(m.group(3))
+    total = tracked + sum(int(x) for x in re.findall(r"skipped (\d+) frames", summary))
+    peak = sum(float(x) for x in re.findall(r"([\d.]+) MB", summary.split("peak memory")[1]))
+    recs = [
+        json.loads(ln) for ln in (out / "log.jsonl").read_text().splitlines() if '"frame"' in ln
+    ]
+    parts = {
+        k: sum(r.get(f"t_{k}_s") or 0 for r in recs) / max(len(recs), 1)
+        for k in ("track", "graph", "map")
+    }
+    return {
+        "frames": total,
+        "tracked": tracked,
+        "seconds": seconds,
+        "s_per_frame": seconds / total,
+        "first_map_s": recs[0].get("t_map_s") or 0.0,
+        "first_frame_s": float(re.search(r"first frame tracked and mapped ([\d.]+) s", summary)[1]),
+        "peak_mb": peak,
+        "keyframes": int(re.search(r"(\d+) keyframes", summary).group(1)),
+        "ate_cm": ate_cm(out / "traj.txt", gt, out / "metrics.json"),
+        **{f"{k}_s": v for k, v in parts.items()},
+    }
+
+
+def run_open3d(data: Path, gt: Path, out: Path, reuse: bool) -> dict:
+    cached = out / "open3d.json"
+    if reuse and cached.is_file():
+        return json.loads(cached.read_text())
+    out.mkdir(parents=True, exist_ok=True)
+    res = subprocess.run(
+        [
+            sys.executable,
+            str(REPO / "bench" / "open3d_slam.py"),
+            str(data),
+            str(out / "traj.txt"),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+    )
+    if res.returncode != 0:
+        sys.exit(f"Open3D failed on {data}:\n{res.stderr}")
+    fig = json.loads(res.stdout.strip().splitlines()[-1])
+    fig["s_per_frame"] = fig["seconds"] / fig["frames"]
+    fig["ate_cm"] = ate_cm(out / "traj.txt", gt, out / "metrics.json")
+    cached.write_text(json.dumps(fig))
+    return fig
+
+
+def path_length_m(gt: Path, frames: Path) -> float:
+    """Length of the ground-truth path over the frames' time span."""
+    import numpy as np
+
+    from nidtools.artifacts.frames import FramesReader
+    from nidtools.trajectory import read_tum_trajectory
+
+    with FramesReader(frames) as r:
+        t0, t1 = float(r.timestamps_s[0]), float(r.timestamps_s[-1])
+    traj = read_tum_trajectory(gt)
+    keep = (traj.timestamps_s >= t0) & (traj.timestamps_s <= t1)
+    p = traj.T_world_cam[keep, :3, 3]
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--only", action="append", default=[], help="real, synth or a sequence name")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--cache", type=Path, help="keep the sequences here for reruns")
+    ap.add_argument(
+        "--reuse-open3d",
+        action="store_true",
+        help="take Open3D's figures from an earlier run in --cache (its times then come from"
+        " another moment of a shared machine: compare ATE only)",
+    )
+    ap.add_argument("--min-frames", type=int, default=10)
+    ap.add_argument("--json", type=Path, help="also write the figures here")
+    ap.add_argument(
+        "--memory-frames",
+        type=int,
+        default=1000,
+        help="frames of the memory run (a loop through the room at 640x480); 0 skips it",
+    )
+    args = ap.parse_args()
+    sets = [x for o in args.overrides for x in ("--set", o)]
+    real, skipped = real_sequences(args.min_frames)
+    seqs = [s for s in real + SYNTH if not args.only or s.kind in args.only or s.name in args.only]
+    missing = have_open3d()
+    if missing:
+        print(missing)
+    print(f"load average before: {os.getloadavg()[0]:.2f} (2 cores; run nothing else meanwhile)")
+    for why in skipped:
+        print(f"skipped {why}")
+    rows = []
+    with tempfile.TemporaryDirectory() as scratch:
+        root = args.cache or Path(scratch)
+        for seq in seqs:
+            work = root / seq.name
+            data, frames, gt = prepare(seq, work)
+            fig = {"name": seq.name, "kind": seq.kind, "path_m": path_length_m(gt, frames)}
+            fig["nid"] = run_nid(frames, gt, root / "runs" / seq.name, sets)
+            fig["open3d"] = (
+                None if missing else run_open3d(data, gt, work / "open3d", args.reuse_open3d)
+            )
+            rows.append(fig)
+            print_row(fig, header=len(rows) == 1)
+        print_footer(rows)
+        memory = None
+        if args.memory_frames and (not args.only or "memory" in args.only):
+            memory = memory_run(root / "memory", args.memory_frames, sets)
+    if args.json:
+        args.json.write_text(
+            json.dumps({"overrides": args.overrides, "rows": rows, "memory": memory}, indent=1)
+        )
+
+
+def memory_run(work: Path, frames: int, sets: list[str]) -> list[dict]:
+    """Peak memory of nid slam on the first quarter, half and all of a long sequence."""
+    seq = Sequence("memory", "synth", ("--config", "synth-loop", "--frames", str(frames)))
+    _, h5, gt = prepare(seq, work)
+    out = []
+    print(f"memory: nid slam on the first N frames of a {frames}-frame loop at 640x480")
+    for n in (frames // 4, frames // 2, frames):
+        fig = run_nid(h5, gt, work / f"run{n}", [*sets, "--end", str(n)])
+        fig["frames"] = n
+        out.append(fig)
+        print(
+            f"  {n:>5} frames: peak {fig['peak_mb']:.0f} MB (tracking + mapping processes), "
+            f"{fig['keyframes']} keyframes, {fig['s_per_frame']:.3f} s/frame, "
+            f"ATE {fig['ate_cm']:.2f} cm",
+            flush=True,
+        )
+    a, b = out[0], out[-1]
+    per_frame = (b["peak_mb"] - a["peak_mb"]) / max(b["frames"] - a["frames"], 1)
+    print(
+        f"  {per_frame * 1000:.0f} MB more per 1000 frames past the first {a['frames']}; "
+        f"{b['peak_mb'] / a['peak_mb']:.2f}x the memory for {b['frames'] / a['frames']:.0f}x "
+        "the frames"
+    )
+    return out
+
+
+def print_row(fig: dict, header: bool) -> None:
+    if header:
+        print(
+            f"{'sequence':<22}{'frames':>7}{'path m':>8} | {'nid ATE':>8}{'O3D ATE':>9}"
+            f"{'ratio':>7} | {'nid s/f':>8}{'O3D s/f':>8}{'ratio':>7} | {'track':>6}{'graph':>6}"
+            f"{'map':>6}{'init s':>7}{'1st s':>6}{'kf':>4}{'peak MB':>8}"
+        )
+    n, o = fig["nid"], fig["open3d"]
+    o_ate = f"{o['ate_cm']:>9.2f}" if o else f"{'-':>9}"
+    o_spf = f"{o['s_per_frame']:>8.3f}" if o else f"{'-':>8}"
+    r_ate = f"{n['ate_cm'] / o['ate_cm']:>7.2f}" if o else f"{'-':>7}"
+    r_spf = f"{n['s_per_frame'] / o['s_per_frame']:>7.2f}" if o else f"{'-':>7}"
+    print(
+        f"{fig['name']:<22}{n['frames']:>7}{fig['path_m']:>8.2f} | {n['ate_cm']:>8.2f}{o_ate}"
+        f"{r_ate} | {n['s_per_frame']:>8.3f}{o_spf}{r_spf} | {n['track_s']:>6.3f}"
+        f"{n['graph_s']:>6.3f}{n['map_s']:>6.3f}{n['first_map_s']:>7.2f}"
+        f"{n['first_frame_s']:>6.1f}{n['keyframes']:>4}"
+        f"{n['peak_mb']:>8.0f}",
+        flush=True,
+    )
+
+
+def print_footer(rows: list[dict]) -> None:
+    with_o3d = [r for r in rows if r["open3d"]]
+    if not with_o3d:
+        return
+    worst = max(with_o3d, key=lambda r: r["nid"]["ate_cm"] / r["open3d"]["ate_cm"])
+    ratio = worst["nid"]["ate_cm"] / worst["open3d"]["ate_cm"]
+    print(f"worst ATE ratio nid/Open3D: {ratio:.2f} ({worst['name']})")
+    for r in with_o3d:
+        if r["open3d"].get("tracking_failures"):
+            print(
+                f"Open3D's tracking failed on {r['open3d']['tracking_failures']} frames of "
+                f"{r['name']} (each kept the pose before it)"
+            )
+    print(
+        "ATE in cm (RMSE, SE(3)-aligned); s/f = seconds per frame of the SLAM loop; track/"
+        "graph/map = nid's seconds per frame in each part (mapping runs beside tracking);"
+        " init = the first frame's map building, 1st s = seconds from the start to the first"
+        " frame tracked and mapped; peak MB = nid's tracking + mapping processes"
+    )
+
+
+if __name__ == "__main__":
+    main()
