@@ -27,6 +27,17 @@ set_option = click.option(
 quiet_option = click.option("--quiet", "-q", is_flag=True, help="No progress bar or summary.")
 
 
+def threads_option(key: str) -> Callable:
+    """``--threads N``, stored as config ``key`` (0: what this process may use)."""
+    return click.option(
+        "--threads",
+        type=click.IntRange(min=0),
+        metavar="N",
+        help=f"CPU threads ({key}) [0: the CPUs this process may use, from its affinity, "
+        "cgroup quota and OMP_NUM_THREADS]. Give each of several parallel jobs its share.",
+    )
+
+
 def out_option(dest: str, help: str) -> Callable:
     """The required ``-o/--out PATH`` of a command that writes an artifact."""
     return click.option(

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from cli.common import common_options, report, with_logging
+from cli.common import common_options, report, threads_option, with_logging
 from nidtools.config import resolve_config
 
 
@@ -15,9 +15,12 @@ from nidtools.config import resolve_config
 @click.option("--frames", type=int, default=30, show_default=True, help="Frames to synthesise.")
 @click.option("--width", type=int, default=320, show_default=True, help="Image width.")
 @click.option("--height", type=int, default=240, show_default=True, help="Image height.")
+@threads_option("preprocess, slam and mesh .threads")
 @common_options
 @with_logging
-def demo(out_dir: Path, frames: int, width: int, height: int, configs, overrides, quiet) -> None:
+def demo(
+    out_dir: Path, frames: int, width: int, height: int, threads, configs, overrides, quiet
+) -> None:
     """Run the whole chain on a freshly synthesised dynamic sequence (no data needed).
 
     Writes OUT_DIR/sequence (the synthetic dataset with its ground truth) and the
@@ -31,6 +34,9 @@ def demo(out_dir: Path, frames: int, width: int, height: int, configs, overrides
         "synth.width": width,
         "synth.height": height,
         "synth.focal_px": 525.0 * width / 640.0,
+        "preprocess.threads": threads,
+        "slam.threads": threads,
+        "mesh.threads": threads,
     }
     config = resolve_config(configs or ("tum",), flags, overrides)
     result = run_demo(out_dir, config, progress=not quiet)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from cli.common import common_options, out_option, report, with_logging
+from cli.common import common_options, out_option, report, threads_option, with_logging
 from nidtools.config import resolve_config
 
 
@@ -19,14 +19,19 @@ from nidtools.config import resolve_config
     type=click.Choice(["visible", "frustum", "none"]),
     help="Remove geometry no camera saw [visible].",
 )
+@threads_option("mesh.threads")
 @common_options
 @with_logging
-def extract_mesh(ckpt: Path, out_path: Path, voxel, cull, configs, overrides, quiet) -> None:
+def extract_mesh(
+    ckpt: Path, out_path: Path, voxel, cull, threads, configs, overrides, quiet
+) -> None:
     """Marching cubes on the map in CKPT, coloured by the colour decoder, culled to what
     the cameras saw, in the same frame as traj.txt."""
     # Imported here, not at the top, so that `nid --help` stays fast.
     from nidtools.mesh import extract_mesh as run
 
-    config = resolve_config(configs, {"mesh.voxel_m": voxel, "mesh.cull": cull}, overrides)
+    config = resolve_config(
+        configs, {"mesh.voxel_m": voxel, "mesh.cull": cull, "mesh.threads": threads}, overrides
+    )
     summary = run(ckpt, out_path, config.mesh)
     report(summary.lines(), quiet)

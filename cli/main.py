@@ -8,6 +8,11 @@ import click
 
 from nidtools import __version__
 from nidtools.errors import NidError
+from nidtools.threads import prefer_passive_openmp
+
+# Before any command imports torch: idle OpenMP workers sleep rather than spin, so a
+# run beside other jobs does not burn their CPU time (nidtools/threads.py).
+prefer_passive_openmp()
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
@@ -27,6 +32,7 @@ def _register() -> None:
     from cli.info import info
     from cli.preprocess import preprocess
     from cli.slam import slam
+    from cli.summarize import summarize
     from cli.synth import synth
 
     nid.add_command(preprocess)
@@ -34,6 +40,7 @@ def _register() -> None:
     nid.add_command(extract_mesh)
     nid.add_command(info)
     nid.add_command(evaluate)
+    nid.add_command(summarize)
     nid.add_command(synth)
     nid.add_command(demo)
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from cli.common import common_options, out_option, report, with_logging
+from cli.common import common_options, out_option, report, threads_option, with_logging
 from nidtools.config import resolve_config
 
 
@@ -31,6 +31,7 @@ from nidtools.config import resolve_config
 @click.option("--start", type=int, help="First frame.")
 @click.option("--end", type=int, help="One past the last frame.")
 @click.option("--stride", type=int, help="Take every n-th frame.")
+@threads_option("preprocess.threads")
 @common_options
 @with_logging
 def preprocess(
@@ -42,6 +43,7 @@ def preprocess(
     start,
     end,
     stride,
+    threads,
     configs,
     overrides,
     quiet,
@@ -66,6 +68,7 @@ def preprocess(
         "dataset.start": start,
         "dataset.end": end,
         "dataset.stride": stride,
+        "preprocess.threads": threads,
     }
     if model and not segmenter:
         flags["preprocess.segmenter"] = "yolo"

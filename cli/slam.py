@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from cli.common import common_options, out_option, report, with_logging
+from cli.common import common_options, out_option, report, threads_option, with_logging
 from nidtools.config import resolve_config
 
 
@@ -30,6 +30,7 @@ from nidtools.config import resolve_config
     is_flag=True,
     help="Also write OUT/inpainted.h5, the frames with their dynamic regions repaired.",
 )
+@threads_option("slam.threads")
 @common_options
 @with_logging
 def slam(
@@ -39,6 +40,7 @@ def slam(
     deterministic: bool,
     end,
     save_inpainted: bool,
+    threads,
     configs,
     overrides,
     quiet,
@@ -59,7 +61,7 @@ def slam(
         from nidtools.slam.checkpoint import load_checkpoint
 
         base = config_from_yaml(load_checkpoint(resume)["config_yaml"])
-    config = resolve_config(configs, {}, overrides, base=base)
+    config = resolve_config(configs, {"slam.threads": threads}, overrides, base=base)
     summary = run_slam(
         frames,
         out_dir,

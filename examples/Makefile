@@ -1,15 +1,63 @@
-# A Make pipeline over several sequences; each stage reruns only when its inputs change.
-#   make -f examples/Makefile DATA=../shared/data/tum MODEL=yolov8n-seg.onnx
-# Files are the interface between stages, so any one can be rerun on its own.
+# The whole chain per sequence with Make: preprocess -> slam -> extract-mesh -> evaluate,
+# then one summary table over every sequence. Each file is rebuilt only when what it is
+# made from changes, so rerunning after an edit redoes only what it reaches.
+#
+#   make -f examples/Makefile DATA=data/tum MODEL=yolov8n-seg.onnx -j2
+#   make -f examples/Makefile DATA=data/tum PATTERN='rgbd_dataset_freiburg3_walking_*'
+#   make -f examples/Makefile DATA=data/tum run/rgbd_dataset_freiburg1_xyz/metrics.json
+#
+# Variables: DATA (a folder of sequence folders, any layout `nid preprocess` reads),
+# PATTERN (which of them), MODEL (YOLO-seg ONNX model; without it, no segmentation),
+# RUN (output folder), THREADS (each job's `nid --threads`: with -jN keep
+# N x THREADS <= your cores), NID (the nid command), SET (extra `--set KEY=VALUE ...`
+# for every stage). Ground truth: DATASET/groundtruth.txt, and DATASET/mesh_seen.ply for
+# the mesh metrics where it exists (`nid synth` sequences).
+#
+# Outputs: RUN/SEQ/{frames.h5,traj.txt,ckpt.pt,log.jsonl,mesh.ply,metrics.json},
+# RUN/summary.{csv,md,png}. A failed stage leaves nothing Make would take as built
+# (every nid write is atomic, and .DELETE_ON_ERROR removes a target whose recipe failed).
 
-DATA   ?= data/tum
-MODEL  ?= yolov8n-seg.onnx
-RUN    ?= run
-SEQS   ?= $(notdir $(wildcard $(DATA)/rgbd_dataset_*))
+DATA    ?= data/tum
+PATTERN ?= *
+MODEL   ?=
+RUN     ?= run
+THREADS ?= 1
+NID     ?= nid
+SET     ?=
 
-all: $(foreach s,$(SEQS),$(RUN)/$(s)/frames.h5)
+SEQS := $(sort $(notdir $(patsubst %/,%,$(wildcard $(DATA)/$(PATTERN)/))))
+ifeq ($(strip $(SEQS)),)
+$(error no sequence folder matches $(DATA)/$(PATTERN); set DATA=FOLDER (a folder of sequence folders) and PATTERN)
+endif
 
-$(RUN)/%/frames.h5: $(DATA)/%/rgb.txt $(MODEL)
-	nid preprocess $(DATA)/$* -o $(RUN)/$* --model $(MODEL) --quiet
+PREPROCESS_ARGS := $(if $(MODEL),--model $(MODEL),--segmenter none)
+SETS := $(foreach s,$(SET),--set $(s))
+GT_MESH = $(wildcard $(DATA)/$*/mesh_seen.ply)
 
-.PHONY: all
+.DELETE_ON_ERROR:
+.SECONDARY:
+.PHONY: all clean
+
+all: $(RUN)/summary.md
+
+# The dataset folder's files, so that a changed or added frame reruns its chain.
+$(RUN)/%/frames.h5: $(DATA)/% $(MODEL)
+	$(NID) preprocess $(DATA)/$* -o $(RUN)/$* $(PREPROCESS_ARGS) --threads $(THREADS) $(SETS) --quiet
+
+# One recipe makes all three (a pattern rule with several targets runs once for them).
+$(RUN)/%/traj.txt $(RUN)/%/ckpt.pt $(RUN)/%/log.jsonl: $(RUN)/%/frames.h5
+	$(NID) slam $< -o $(RUN)/$* --threads $(THREADS) $(SETS) --quiet
+
+$(RUN)/%/mesh.ply: $(RUN)/%/ckpt.pt
+	$(NID) extract-mesh $< -o $@ --threads $(THREADS) $(SETS) --quiet
+
+$(RUN)/%/metrics.json: $(RUN)/%/traj.txt $(RUN)/%/mesh.ply
+	$(NID) evaluate $< --gt $(DATA)/$*/groundtruth.txt \
+	  $(if $(GT_MESH),--mesh $(RUN)/$*/mesh.ply --gt-mesh $(GT_MESH)) -o $@ $(SETS) --quiet
+
+$(RUN)/summary.md: $(foreach s,$(SEQS),$(RUN)/$(s)/metrics.json $(RUN)/$(s)/log.jsonl)
+	$(NID) summarize $(addprefix $(RUN)/,$(SEQS)) --csv $(RUN)/summary.csv --md $@ \
+	  --plot $(RUN)/summary.png
+
+clean:
+	rm -rf $(RUN)

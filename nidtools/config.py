@@ -131,7 +131,7 @@ class YoloConfig:
     """Rewrite dynamically quantised convolutions (ConvInteger) to float Conv at load
     time, in memory: the same masks at several times the speed on a CPU."""
     threads: int = 0
-    """onnxruntime intra-op threads; 0 = one per core."""
+    """onnxruntime intra-op threads; 0 = the stage's (``preprocess.threads``)."""
 
 
 @dataclass
@@ -167,6 +167,9 @@ class PreprocessConfig:
     refine: RefineConfig = field(default_factory=RefineConfig)
     compression: int = 1
     """gzip level of the frames artifact (0-9); 1 is fast and already compact."""
+    threads: int = 0
+    """CPU threads (``--threads``); 0 = what this process may use (its CPU affinity,
+    cgroup quota and ``OMP_NUM_THREADS``; see :mod:`nidtools.threads`)."""
 
 
 # ----------------------------------------------------------------------------- synth
@@ -386,7 +389,9 @@ class SlamConfig:
     map; false is the static baseline that trusts every pixel."""
     seed: int = 0
     threads: int = 0
-    """torch threads; 0 = one per core."""
+    """CPU threads (``--threads``); 0 = what this process may use (its CPU affinity,
+    cgroup quota and ``OMP_NUM_THREADS``; see :mod:`nidtools.threads`). With two or
+    more, mapping runs in a process of its own beside tracking."""
     checkpoint_every: int = 50
     """Write ckpt.pt every this many frames (and at the end)."""
     map: MapConfig = field(default_factory=MapConfig)
@@ -413,6 +418,8 @@ class MeshConfig:
     visibility_margin_m: float = 0.05
     chunk: int = 262144
     """Points per decoder query, to bound memory."""
+    threads: int = 0
+    """CPU threads (``--threads``); 0 = what this process may use."""
 
 
 # -------------------------------------------------------------------------- evaluate

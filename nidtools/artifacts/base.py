@@ -27,6 +27,19 @@ _TRACKED_PACKAGES = (
 )
 
 
+def current_umask() -> int:
+    """This process's umask, read without changing it where the OS allows."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)  # elsewhere: set and restore (not thread-safe, but brief)
+    os.umask(mask)
+    return mask
+
+
 class AtomicFile:
     """A temporary file beside ``final_path`` that becomes ``final_path`` on :meth:`commit`.
 
@@ -52,6 +65,9 @@ class AtomicFile:
         self.tmp_path = Path(tmp_name)
 
     def commit(self) -> None:
+        # mkstemp makes the file 0600; the artifact gets the mode a plain open() would
+        # give it (0666 less the umask), so other users and containers can read it.
+        os.chmod(self.tmp_path, 0o666 & ~current_umask())
         os.replace(self.tmp_path, self.final_path)
 
     def discard(self) -> None:

@@ -107,7 +107,8 @@ class FramesWriter:
     Per-frame images are deflate-compressed on worker threads (``zlib`` releases the
     GIL, so this overlaps the caller's work) and stored with HDF5 direct chunk
     writes; the file is an ordinary gzip-filtered HDF5 that any reader decodes.
-    At most ``_MAX_PENDING`` frames wait for their compression, so memory stays flat.
+    At most ``_MAX_PENDING`` frames wait for their compression, so memory stays flat;
+    ``workers`` compression threads (the stage's thread budget, at most 2).
     """
 
     _MAX_PENDING = 3
@@ -119,6 +120,7 @@ class FramesWriter:
         attrs: dict[str, Any],
         compression: int = 1,
         expected_frames: int = 0,
+        workers: int = 2,
     ):
         self.path = Path(path)
         self.camera = camera
@@ -135,7 +137,9 @@ class FramesWriter:
         self._n_det = 0
         self._closed = False
         self._pending: deque = deque()
-        self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="nid-deflate")
+        self._pool = ThreadPoolExecutor(
+            max_workers=max(1, workers), thread_name_prefix="nid-deflate"
+        )
         try:
             self._create_layout(attrs, expected_frames)
         except BaseException:

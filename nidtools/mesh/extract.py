@@ -32,6 +32,7 @@ from nidtools.errors import ArtifactError
 from nidtools.slam.checkpoint import load_checkpoint
 from nidtools.slam.map_server import map_spec
 from nidtools.slam.neural_map import NeuralMap
+from nidtools.threads import limit_threads, resolve_threads
 
 MESH_SUFFIXES = (".ply", ".obj", ".glb")
 
@@ -128,6 +129,7 @@ def extract_mesh(ckpt_path: Path, out_path: Path, cfg: MeshConfig) -> MeshSummar
             f"{out_path}: the mesh format comes from the extension, "
             f"one of {', '.join(MESH_SUFFIXES)}"
         )
+    limit_threads(resolve_threads(cfg.threads))
     payload = load_checkpoint(ckpt_path)
     state = payload["state"]
     if state["map"] is None:

@@ -18,6 +18,7 @@ from nidtools.prefetch import prefetch
 from nidtools.preprocess.depth_revision import revise_depth
 from nidtools.preprocess.refine import refine_mask
 from nidtools.preprocess.segmenter import build_segmenter
+from nidtools.threads import limit_threads, resolve_threads
 from nidtools.timing import StageTimer
 
 FRAMES_FILENAME = "frames.h5"
@@ -86,9 +87,11 @@ def run_preprocess(
     """
     t0 = time.perf_counter()
     pcfg = config.preprocess
+    threads = resolve_threads(pcfg.threads)
+    limit_threads(threads)
     seq = open_sequence(Path(dataset_dir), config.dataset)
     seq.check_depth_scale(config.dataset.max_depth_scale_check_m)
-    segmenter = build_segmenter(pcfg, seq.root, seq.undistorter)
+    segmenter = build_segmenter(pcfg, seq.root, seq.undistorter, threads)
     rev = pcfg.depth_revision
     out_path = Path(out_dir) / FRAMES_FILENAME
     attrs = {
@@ -114,7 +117,9 @@ def run_preprocess(
     )
     timer = StageTimer()
     try:
-        with FramesWriter(out_path, seq.camera, attrs, pcfg.compression, len(seq)) as writer:
+        with FramesWriter(
+            out_path, seq.camera, attrs, pcfg.compression, len(seq), workers=min(threads, 2)
+        ) as writer:
             frames = prefetch(seq.__getitem__, len(seq), ahead=3)
             for frame in timer.timed_iter(frames, "read"):
                 raw = frame.depth_m

@@ -12,7 +12,7 @@ Each is a callable ``segmenter(color_rgb, name) -> Segmentation``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Protocol
 
@@ -99,9 +99,16 @@ class MaskFileSegmenter:
 
 
 def build_segmenter(
-    cfg: PreprocessConfig, dataset_root: Path, undistorter: Undistorter | None = None
+    cfg: PreprocessConfig,
+    dataset_root: Path,
+    undistorter: Undistorter | None = None,
+    threads: int = 1,
 ) -> Segmenter:
-    """The segmenter ``cfg`` asks for, loaded and checked before any frame is processed."""
+    """The segmenter ``cfg`` asks for, loaded and checked before any frame is processed.
+
+    ``threads``: the stage's thread budget, what the network uses unless
+    ``preprocess.yolo.threads`` says otherwise.
+    """
     if cfg.segmenter == "none":
         return NoSegmenter()
     if cfg.segmenter == "masks":
@@ -120,4 +127,5 @@ def build_segmenter(
             "segmenter 'yolo' needs a model: pass --model FILE (an Ultralytics YOLO-seg ONNX "
             "export) or choose --segmenter masks or none"
         )
-    return YoloSegmenter(Path(cfg.yolo.model), cfg.yolo)
+    yolo_cfg = replace(cfg.yolo, threads=cfg.yolo.threads or threads)
+    return YoloSegmenter(Path(cfg.yolo.model), yolo_cfg)

@@ -300,6 +300,10 @@ class YoloSegmenter:
         options.log_severity_level = 3
         if cfg.threads > 0:
             options.intra_op_num_threads = cfg.threads
+        options.inter_op_num_threads = 1
+        # Idle pool threads sleep instead of spinning: a spinning pool takes the CPU
+        # from the work of a job beside it (nidtools/threads.py).
+        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
         try:
             self._session = ort.InferenceSession(
                 model.SerializeToString(), options, providers=["CPUExecutionProvider"]

@@ -41,6 +41,7 @@ from nidtools.camera import PinholeCamera
 from nidtools.config import SlamConfig
 from nidtools.slam.mapper import Mapper, MapRoundStats, MapSource, area_cdf
 from nidtools.slam.neural_map import MapSpec, NeuralMap
+from nidtools.threads import limit_threads
 
 
 def map_spec(cfg: SlamConfig) -> MapSpec:
@@ -245,7 +246,7 @@ def _serve(requests: mp.Queue, replies: mp.Queue, camera: dict, cfg: SlamConfig,
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when to stop
     _die_with_parent()
     keep_freed_memory()
-    torch.set_num_threads(threads)
+    limit_threads(threads)
     server = MapServer(PinholeCamera.from_dict(camera), cfg)
     warm_up()  # while the caller reads its first frame
     parent = mp.parent_process()

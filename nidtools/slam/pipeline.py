@@ -28,7 +28,6 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
-import os
 import resource
 import time
 from collections import deque
@@ -53,6 +52,7 @@ from nidtools.slam.checkpoint import (
 )
 from nidtools.slam.map_server import keep_freed_memory
 from nidtools.slam.system import SlamSystem
+from nidtools.threads import limit_threads, resolve_threads
 from nidtools.trajectory import format_tum_line
 
 log = logging.getLogger("nidtools")
@@ -192,11 +192,11 @@ def _inpainted_frame(frame, res, system, T_out_world):
 
 
 def _configure_torch(config: Config, deterministic: bool) -> int:
-    """Set torch's threads for this process; returns the threads slam may use."""
-    threads = config.slam.threads or len(os.sched_getaffinity(0)) or 1
+    """Set this process's threads; returns the threads slam may use."""
+    threads = resolve_threads(config.slam.threads)
     # With two or more, mapping runs in a process of its own (threads - 1 torch
     # threads) and tracking here, whose own torch use is small.
-    torch.set_num_threads(1 if threads >= 2 else threads)
+    limit_threads(1 if threads >= 2 else threads)
     if deterministic:
         torch.use_deterministic_algorithms(True, warn_only=True)
     return threads
@@ -320,11 +320,18 @@ def run_slam(
         first_frame_s: float | None = None
 
         def log_finished() -> None:
-            """Log records in frame order, each once its mapping round has run."""
+            """Log records in frame order, each once its mapping round has run.
+
+            ``t_wall_s``: seconds from this run's start (a resume restarts it) until
+            the frame was tracked and its mapping round done, so the last record over
+            the frames it covers is the run's time per frame.
+            """
             while unlogged and unlogged[0].finished:
                 res = unlogged.popleft().finish()
                 stats["map"] += res.seconds.get("map", 0.0)
-                logf.write(json.dumps(res.log_record()) + "\n")
+                record = res.log_record()
+                record["t_wall_s"] = round(time.perf_counter() - t_start, 3)
+                logf.write(json.dumps(record) + "\n")
             logf.flush()
 
         def first_map_progress(done: int, total: int) -> None:

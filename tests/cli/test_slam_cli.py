@@ -2,6 +2,8 @@
 
 import pytest
 
+from nidtools.config import config_from_yaml
+from nidtools.slam.checkpoint import load_checkpoint
 from nidtools.trajectory import read_tum_trajectory
 from tests.cli.helpers import assert_one_line_error, run_nid
 from tests.slam.conftest import FAST
@@ -18,10 +20,15 @@ def _sets():
 
 def test_slam_then_extract_mesh(capsys, synth_frames, tmp_path):
     out = tmp_path / "run"
-    code, stdout, err = run_nid(capsys, "slam", synth_frames, "-o", out, "--end", "6", *_sets())
+    code, stdout, err = run_nid(
+        capsys, "slam", synth_frames, "-o", out, "--end", "6", "--threads", "1", *_sets()
+    )
     assert code == 0, err
     assert "tracked 6 of 16 frames" in stdout and "s per frame" in stdout
     assert len(read_tum_trajectory(out / "traj.txt")) == 6
+    # --threads is the config's slam.threads, stored with the run.
+    stored = config_from_yaml(load_checkpoint(out / "ckpt.pt")["config_yaml"])
+    assert stored.slam.threads == 1
     # Resume takes the checkpoint's config without it being given again.
     code, stdout, err = run_nid(
         capsys, "slam", synth_frames, "-o", out, "--resume", out / "ckpt.pt", "--end", "2"
@@ -30,8 +37,9 @@ def test_slam_then_extract_mesh(capsys, synth_frames, tmp_path):
     assert "resumed at frame 6" in stdout
     assert len(read_tum_trajectory(out / "traj.txt")) == 8
     code, stdout, err = run_nid(
-        capsys, "extract-mesh", out / "ckpt.pt", "-o", out / "mesh.obj", "--voxel", "0.04"
-    )
+        capsys, "extract-mesh", out / "ckpt.pt", "-o", out / "mesh.obj", "--voxel", "0.04",
+        "--threads", "1",
+    )  # fmt: skip
     assert code == 0, err
     assert (out / "mesh.obj").stat().st_size > 1000 and "faces" in stdout
     code, stdout, _ = run_nid(capsys, "info", out / "mesh.obj")
@@ -51,3 +59,9 @@ def test_bad_input_is_one_line(capsys, synth_frames, tmp_path):
     assert_one_line_error(code, err, "does not exist")
     code, _, err = run_nid(capsys, "extract-mesh", synth_frames, "-o", tmp_path / "m.stl")
     assert_one_line_error(code, err, "extension")
+
+
+def test_threads_must_not_be_negative(capsys, synth_frames, tmp_path):
+    for command in (["slam", synth_frames], ["extract-mesh", tmp_path / "c.pt"]):
+        code, _, err = run_nid(capsys, *command, "-o", tmp_path / "o.ply", "--threads", "-1")
+        assert code == 2 and "--threads" in err

@@ -1,0 +1,138 @@
+"""``nid slam`` beside other jobs: how much slower than alone.
+
+    python bench/bench_contention.py                 # 20 frames, 320x240
+    python bench/bench_contention.py --frames 40 --repeats 3 --json out.json
+
+What ``make -j`` and Snakemake meet on their first run. On one synthetic sequence
+(``nid synth``, static room, preprocessed once), each case runs ``nid slam`` as a user
+runs it, in fresh processes, and times the whole command (start-up included):
+
+* ``busy``: default threads, with one busy process beside it (``python -c 'while 1:
+  pass'``), against the same alone: bar <= 2.5x;
+* ``busy, --threads 1``: the same with one thread;
+* ``pair, --threads 1``: two ``nid slam --threads 1`` jobs started together; the later
+  to finish against one alone: bar <= 1.3x.
+
+Each ratio's two sides are measured back to back (alternating, ``--repeats`` times,
+medians), so slow drifts of a shared machine cancel. Check ``uptime`` first: other
+load on the machine is a competing job this bench does not know about.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench._common import REPO, nid
+
+BARS = {"busy": 2.5, "pair, --threads 1": 1.3}
+
+
+def _slam_cmd(frames_h5: Path, out: Path, threads: int | None) -> list[str]:
+    cmd = [sys.executable, "-m", "cli.main", "slam", str(frames_h5), "-o", str(out), "--quiet"]
+    # --set rather than --threads: the same bench runs on older checkouts for a baseline.
+    return cmd if threads is None else [*cmd, "--set", f"slam.threads={threads}"]
+
+
+def _run_timed(cmds: list[list[str]]) -> float:
+    """Start every command at once; seconds until the last one ends."""
+    t0 = time.perf_counter()
+    procs = [subprocess.Popen(c, cwd=REPO, stderr=subprocess.PIPE, text=True) for c in cmds]
+    for p, c in zip(procs, cmds, strict=True):
+        _, err = p.communicate()
+        if p.returncode != 0:
+            sys.exit(f"{' '.join(c)} failed:\n{err}")
+    return time.perf_counter() - t0
+
+
+class _Busy:
+    """One process that spins on a CPU for as long as the block runs."""
+
+    def __enter__(self):
+        self.proc = subprocess.Popen([sys.executable, "-c", "while 1: pass"])
+        time.sleep(0.5)  # let it take its CPU
+        return self
+
+    def __exit__(self, *exc):
+        self.proc.kill()
+        self.proc.wait()
+
+
+def _case(frames_h5: Path, work: Path, name: str, threads, busy: bool, jobs: int) -> float:
+    cmds = [_slam_cmd(frames_h5, work / f"{name}-{i}", threads) for i in range(jobs)]
+    if busy:
+        with _Busy():
+            return _run_timed(cmds)
+    return _run_timed(cmds)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--frames", type=int, default=20)
+    ap.add_argument("--width", type=int, default=320)
+    ap.add_argument("--height", type=int, default=240)
+    ap.add_argument("--repeats", type=int, default=1, help="measurements per side [1]")
+    ap.add_argument("--json", type=Path, help="also write the figures here")
+    args = ap.parse_args()
+
+    print(
+        f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}, "
+        f"{len(os.sched_getaffinity(0))} CPUs; {args.frames} frames {args.width}x{args.height}"
+    )
+    with tempfile.TemporaryDirectory(prefix="nid-contention-") as tmp:
+        work = Path(tmp)
+        seq = work / "seq"
+        nid(
+            "synth",
+            seq,
+            "--frames",
+            args.frames,
+            "--width",
+            args.width,
+            "--height",
+            args.height,
+            "--actors",
+            0,
+            "--quiet",
+        )
+        nid("preprocess", seq, "-o", work / "pre", "--segmenter", "none", "--quiet")
+        frames_h5 = work / "pre" / "frames.h5"
+        _case(frames_h5, work, "warm", 1, False, 1)  # page cache, .pyc files
+
+        # (name, threads, jobs beside a busy process?, jobs) of each side of a ratio
+        ratios = {
+            "busy": ((None, False, 1), (None, True, 1)),
+            "busy, --threads 1": ((1, False, 1), (1, True, 1)),
+            "pair, --threads 1": ((1, False, 1), (1, False, 2)),
+        }
+        rows = {}
+        for name, (base, test) in ratios.items():
+            t_base, t_test = [], []
+            for r in range(args.repeats):
+                t_base.append(_case(frames_h5, work, f"b{r}", *base))
+                t_test.append(_case(frames_h5, work, f"t{r}", *test))
+            alone, beside = statistics.median(t_base), statistics.median(t_test)
+            rows[name] = {"alone_s": alone, "contended_s": beside, "ratio": beside / alone}
+            bar = BARS.get(name)
+            verdict = "" if bar is None else ("  ok" if beside / alone <= bar else "  over")
+            bar_text = f"(bar <= {bar})" if bar else ""
+            print(
+                f"{name:20s} alone {alone:6.1f} s   contended {beside:6.1f} s   "
+                f"{beside / alone:5.2f}x {bar_text}{verdict}",
+                flush=True,
+            )
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()

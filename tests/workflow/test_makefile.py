@@ -1,0 +1,50 @@
+"""examples/Makefile: the whole chain per sequence, loud when DATA matches nothing."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from nidtools.evaluate.summary import read_csv
+from tests.workflow.test_snakefile import nid_command
+
+REPO = Path(__file__).resolve().parents[2]
+MAKEFILE = REPO / "examples" / "Makefile"
+
+pytestmark = pytest.mark.skipif(shutil.which("make") is None, reason="no make")
+
+
+def make(tmp_path: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
+    cmd = ["make", "-f", str(MAKEFILE), "-C", str(tmp_path), f"NID={nid_command()}", *args]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if check and res.returncode != 0:
+        pytest.fail(f"make failed:\n{res.stdout[-3000:]}\n{res.stderr[-3000:]}")
+    return res
+
+
+def test_no_matching_sequence_fails_loudly(tmp_path):
+    (tmp_path / "empty").mkdir()
+    res = make(tmp_path, "DATA=empty", check=False)
+    assert res.returncode != 0
+    assert "no sequence folder matches empty/*" in res.stderr
+
+
+@pytest.mark.slow
+def test_the_chain_runs_per_sequence_in_parallel_and_reruns_nothing(tmp_path):
+    for name, seed in (("a", 0), ("b", 1)):
+        subprocess.run(
+            [nid_command(), "synth", tmp_path / "data" / name, "--frames", "4", "--width",
+             "128", "--height", "96", "--actors", "0", "--seed", str(seed), "-q"],
+            check=True,
+        )  # fmt: skip
+    make(tmp_path, "DATA=data", "-j2")
+    rows = read_csv(tmp_path / "run" / "summary.csv")
+    assert [r["sequence"] for r in rows] == ["a", "b"]
+    assert all(float(r["ate_cm"]) >= 0 and float(r["accuracy_cm"]) > 0 for r in rows)
+    for name in ("frames.h5", "traj.txt", "ckpt.pt", "log.jsonl", "mesh.ply", "metrics.json"):
+        assert (tmp_path / "run" / "a" / name).exists(), name
+    res = make(tmp_path, "DATA=data", "-q", check=False)
+    assert res.returncode == 0  # -q: 0 means everything is up to date
