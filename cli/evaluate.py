@@ -104,6 +104,7 @@ def evaluate(
     JSON next to the numbers.
     """
     # Imported here, not at the top, so that `nid --help` stays fast.
+    from nidtools.artifacts.base import check_writable
     from nidtools.evaluate import run_evaluate
 
     flags = {
@@ -124,6 +125,9 @@ def evaluate(
     config = resolve_config(configs, flags, overrides)
     if plot_png is not None and not estimates:
         raise EvaluationError("--plot draws trajectories: give estimated trajectories and --gt")
+    for path in (out_json, plot_png):
+        if path is not None:
+            check_writable(path)  # before the work, not after
     result = run_evaluate(config, estimates, gt, mesh, gt_mesh, gt_traj, frames)
     lines = result.lines()
     if out_json is not None:

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 
 import click
 
 from nidtools import __version__
-from nidtools.errors import NidError
+from nidtools.errors import Interrupted, NidError
 from nidtools.threads import prefer_passive_openmp
 
 # Before any command imports torch: idle OpenMP workers sleep rather than spin, so a
@@ -48,8 +50,25 @@ def _register() -> None:
 _register()
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the process is, so that every atomic write discards its
+    temporary file as on Ctrl-C (``nid slam`` handles it itself: it checkpoints)."""
+
+
+_terminated = False  # click turns the KeyboardInterrupt into Abort; this remembers why
+
+
+def _raise_terminated(signum, frame) -> None:
+    global _terminated
+    _terminated = True
+    raise Terminated
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Console entry point; exits with 0, 1 (error), 2 (usage) or 130 (Ctrl-C)."""
+    """Console entry point; exits with 0, 1 (error), 2 (usage), 130 (Ctrl-C) or 143
+    (SIGTERM)."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _raise_terminated)
     try:
         nid.main(args=argv, prog_name="nid", standalone_mode=False)
     except click.exceptions.Exit as exc:
@@ -58,13 +77,20 @@ def main(argv: list[str] | None = None) -> None:
         exc.show()
         sys.exit(exc.exit_code)
     except click.exceptions.Abort:
-        click.echo("interrupted", err=True)
-        sys.exit(130)
-    except KeyboardInterrupt:
         click.echo("interrupted; nothing partial was left behind", err=True)
-        sys.exit(130)
+        sys.exit(143 if _terminated else 130)
+    except KeyboardInterrupt as exc:
+        click.echo("interrupted; nothing partial was left behind", err=True)
+        sys.exit(143 if isinstance(exc, Terminated) or _terminated else 130)
+    except Interrupted as exc:
+        click.echo(f"interrupted: {exc}", err=True)
+        sys.exit(exc.exit_code)
     except NidError as exc:
         click.echo(f"error: {exc}", err=True)
+        sys.exit(1)
+    except OSError as exc:  # what no stage foresaw: a lost mount, a full disk
+        where = f"{exc.filename}: " if exc.filename else ""
+        click.echo(f"error: {where}{exc.strerror or exc}", err=True)
         sys.exit(1)
 
 

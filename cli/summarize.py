@@ -35,6 +35,7 @@ def summarize(run_dirs, csv_path, md_path, plot_path, variants: bool, quiet: boo
     nid summarize results/fr1_xyz/default results/fr1_xyz/no_masks --variants --plot t.png
     """
     # Imported here, not at the top, so that `nid --help` stays fast.
+    from nidtools.artifacts.base import check_writable
     from nidtools.evaluate.summary import (
         collect,
         markdown_text,
@@ -45,6 +46,9 @@ def summarize(run_dirs, csv_path, md_path, plot_path, variants: bool, quiet: boo
 
     if len(set(map(str, run_dirs))) != len(run_dirs):
         raise ConfigError("a run folder is given twice")
+    for path in (csv_path, md_path, plot_path):
+        if path is not None:
+            check_writable(path)
     rows = collect(list(run_dirs), variants=variants)
     if csv_path:
         write_csv(rows, csv_path)

@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from nidtools.artifacts.lock import output_lock
 from nidtools.config import Config
 from nidtools.evaluate import run_evaluate
 from nidtools.mesh import extract_mesh
@@ -56,6 +57,12 @@ def run_demo(out_dir: Path, config: Config, progress: bool = True) -> DemoReport
     ``config.synth`` sets the sequence; ``config.preprocess`` is used with the
     segmenter forced to ``masks`` on the generator's ``masks/``.
     """
+    with output_lock(Path(out_dir), "nid demo"):
+        return _run_demo(out_dir=out_dir, config=config, progress=progress)
+
+
+def _run_demo(out_dir: Path, config: Config, progress: bool = True) -> DemoReport:
+
     out = Path(out_dir)
     report = DemoReport(out)
     seq_dir = out / "sequence"

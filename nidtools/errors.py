@@ -34,3 +34,14 @@ class EvaluationError(NidError):
 
 class ShapeError(NidError, ValueError):
     """An array has the wrong shape; the message names the actual and expected shape."""
+
+
+class Interrupted(NidError):
+    """A run stopped by SIGINT or SIGTERM at a clean point; the message says how to go on.
+
+    ``exit_code`` is the shell's for the signal (130 for SIGINT, 143 for SIGTERM).
+    """
+
+    def __init__(self, message: str, exit_code: int):
+        super().__init__(message)
+        self.exit_code = exit_code

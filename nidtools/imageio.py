@@ -14,6 +14,14 @@ from nidtools.errors import DatasetError
 cv2.setLogLevel(0) if hasattr(cv2, "setLogLevel") else None
 
 
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_PNG_IEND = b"IEND\xaeB`\x82"  # the last chunk's type and CRC: every PNG ends so
+
+
+def _is_truncated_png(buf: np.ndarray) -> bool:
+    return bytes(buf[:8]) == _PNG_SIGNATURE and bytes(buf[-8:]) != _PNG_IEND
+
+
 def _imread(path: Path, flags: int, what: str) -> np.ndarray:
     if not path.is_file():
         raise DatasetError(f"{what} {path} does not exist")
@@ -21,6 +29,9 @@ def _imread(path: Path, flags: int, what: str) -> np.ndarray:
         buf = np.fromfile(path, dtype=np.uint8)
     except OSError as exc:
         raise DatasetError(f"cannot read {what} {path}: {exc.strerror}") from None
+    if _is_truncated_png(buf):
+        # Caught before decoding: libpng would print its own line to stderr first.
+        raise DatasetError(f"{what} {path} is a truncated PNG (an interrupted copy?)")
     image = cv2.imdecode(buf, flags) if buf.size else None
     if image is None:
         raise DatasetError(f"{what} {path} is not a readable image (truncated or corrupt?)")

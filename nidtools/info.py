@@ -9,6 +9,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from nidtools.artifacts.frames import open_h5
 from nidtools.errors import ArtifactError
 
 
@@ -146,7 +147,7 @@ def describe(path: Path) -> list[str]:
     if not path.is_file():
         raise ArtifactError(f"{path} does not exist")
     if h5py.is_hdf5(path):
-        with h5py.File(path, "r") as h5:
+        with open_h5(path, "HDF5 artifact") as h5:
             fmt = h5.attrs.get("format")
         fmt = fmt.decode() if isinstance(fmt, bytes) else fmt
         if fmt == "nidtools.frames":
@@ -171,7 +172,7 @@ def stored_config(path: Path) -> str:
     if not path.is_file():
         raise ArtifactError(f"{path} does not exist")
     if h5py.is_hdf5(path):
-        with h5py.File(path, "r") as h5:
+        with open_h5(path, "HDF5 artifact") as h5:
             text = h5.attrs.get("config_yaml")
         if text is not None:
             return text.decode() if isinstance(text, bytes) else str(text)

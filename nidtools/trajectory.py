@@ -20,6 +20,10 @@ from nidtools.geometry import pose_from_quat_xyzw, quat_xyzw_from_rotmat
 log = logging.getLogger("nidtools")
 
 
+#: Largest magnitude a pose value may have (metres, or a rotation entry) to be evaluated.
+MAX_ABS_POSE_VALUE = 1e6
+
+
 @dataclass(frozen=True)
 class Trajectory:
     """Timestamped camera poses.
@@ -211,18 +215,30 @@ def read_trajectory(
         )
     rows = _numeric_rows(path, TRAJECTORY_FORMATS[fmt], what)
     finite = np.isfinite(rows).all(axis=1)
-    if not finite.all():
-        if not finite.any():
-            raise DatasetError(f"{what} {path}: every pose has NaN or inf values")
-        log.warning(
-            "%s %s: dropped %d of %d poses with NaN or inf values (the first is pose %d)",
-            what,
-            path,
-            int((~finite).sum()),
-            len(rows),
-            int(np.argmin(finite)) + 1,
-        )
-        rows = rows[finite]
+    # Pose values (not TUM's timestamps) beyond 1e6 (1000 km; unit quaternions and
+    # rotations are <= 1) are garbage: their squares overflow any statistic.
+    values = rows[:, 1:] if fmt == "tum" else rows
+    sane = finite & (np.abs(np.where(np.isfinite(values), values, 0.0)) <= MAX_ABS_POSE_VALUE).all(
+        axis=1
+    )
+    if not sane.all():
+        if not sane.any():
+            raise DatasetError(
+                f"{what} {path}: every pose has NaN or inf values, or absurd values "
+                f"(beyond {MAX_ABS_POSE_VALUE:g}); nothing to evaluate"
+            )
+        for mask, why in ((~finite, "NaN or inf values"), (finite & ~sane, "absurd values")):
+            if mask.any():
+                log.warning(
+                    "%s %s: dropped %d of %d poses with %s (the first is pose %d)",
+                    what,
+                    path,
+                    int(mask.sum()),
+                    len(rows),
+                    why if why != "absurd values" else f"values beyond {MAX_ABS_POSE_VALUE:g}",
+                    int(np.argmax(mask)) + 1,
+                )
+        rows = rows[sane]
     if fmt == "tum":
         return _tum_from_rows(rows, path, what, allow_duplicates=True), fmt
     if fmt == "replica":

@@ -54,8 +54,12 @@ class AtomicFile:
         self.final_path = Path(final_path)
         try:
             self.final_path.parent.mkdir(parents=True, exist_ok=True)
+            # The PID in the name lets a later run tell a dead writer's leftovers
+            # (nidtools/artifacts/lock.py) from a live one's.
             fd, tmp_name = tempfile.mkstemp(
-                prefix=f".{self.final_path.name}.", suffix=".tmp", dir=self.final_path.parent
+                prefix=f".{self.final_path.name}.{os.getpid()}.",
+                suffix=".tmp",
+                dir=self.final_path.parent,
             )
         except OSError as exc:
             raise ArtifactError(
@@ -80,14 +84,35 @@ def atomic_output(final_path: Path) -> Iterator[Path]:
 
     On any exception (or Ctrl-C) the temporary file is removed and ``final_path`` is
     left as it was.
+
+    Raises:
+        ArtifactError: writing failed at the OS level (a full disk, a lost mount):
+            ``cannot write PATH: No space left on device``.
     """
     atomic = AtomicFile(final_path)
     try:
         yield atomic.tmp_path
         atomic.commit()
+    except OSError as exc:
+        atomic.discard()
+        raise write_error(atomic.final_path, exc) from None
     except BaseException:
         atomic.discard()
         raise
+
+
+def check_writable(path: Path) -> None:
+    """Fail now, before any work, if ``path`` could not be written later.
+
+    Raises:
+        ArtifactError: its folder cannot be created or written.
+    """
+    AtomicFile(Path(path)).discard()
+
+
+def write_error(path: Path, exc: OSError) -> ArtifactError:
+    """``cannot write PATH: REASON`` for an OS-level write failure."""
+    return ArtifactError(f"cannot write {path}: {exc.strerror or exc}")
 
 
 def check_format(

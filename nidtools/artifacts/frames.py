@@ -43,7 +43,7 @@ import numpy as np
 import yaml
 
 from nidtools import __version__
-from nidtools.artifacts.base import AtomicFile, check_format, package_versions
+from nidtools.artifacts.base import AtomicFile, check_format, package_versions, write_error
 from nidtools.camera import PinholeCamera
 from nidtools.errors import ArtifactError
 from nidtools.geometry import check_shape
@@ -201,7 +201,18 @@ class FramesWriter:
             root[key] = value
 
     def append(self, frame: PreprocessedFrame) -> None:
-        """Queue one frame (its ``index`` is ignored; frames are numbered in order)."""
+        """Queue one frame (its ``index`` is ignored; frames are numbered in order).
+
+        Raises:
+            ArtifactError: a write failed (e.g. a full disk); the file is discarded.
+        """
+        try:
+            self._append(frame)
+        except OSError as exc:
+            self.discard()
+            raise write_error(self.path, exc) from None
+
+    def _append(self, frame: PreprocessedFrame) -> None:
         if self._closed:
             raise ArtifactError(f"{self.path} is already closed")
         H, W = self.camera.height, self.camera.width
@@ -258,7 +269,19 @@ class FramesWriter:
         return self._n
 
     def commit(self) -> None:
-        """Finish the file and move it into place (once; later calls do nothing)."""
+        """Finish the file and move it into place (once; later calls do nothing).
+
+        Raises:
+            ArtifactError: a write failed (e.g. a full disk); the file is discarded.
+        """
+        try:
+            self._commit()
+        except OSError as exc:
+            self._closed = False  # so that discard runs
+            self.discard()
+            raise write_error(self.path, exc) from None
+
+    def _commit(self) -> None:
         if self._closed:
             return
         while self._pending:
@@ -302,7 +325,8 @@ def open_h5(path: Path, what: str) -> h5py.File:
     try:
         return h5py.File(path, "r", rdcc_nbytes=4 << 20)
     except OSError as exc:
-        raise ArtifactError(f"cannot open {what} {path}: {exc}") from None
+        why = "it is truncated (an interrupted copy?)" if "truncated" in str(exc) else str(exc)
+        raise ArtifactError(f"cannot open {what} {path}: {why}") from None
 
 
 def _attr_str(value: Any) -> Any:

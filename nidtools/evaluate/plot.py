@@ -33,8 +33,8 @@ def plot_trajectories(results: list[TrajectoryResult], path: Path) -> None:
     gt_all = np.concatenate([r.positions_gt for r in results])
     spread = np.ptp(gt_all, axis=0)
     a, b = sorted(np.argsort(spread)[1:])  # drop the axis of least spread
-    fig = Figure(figsize=(8, 9), layout="constrained")
-    top, bottom = fig.subplots(2, 1, height_ratios=[2, 1])
+    fig = Figure(figsize=(8, 11), layout="constrained")
+    top, bottom, rot_ax = fig.subplots(3, 1, height_ratios=[2, 1, 1])
     longest = max(results, key=lambda r: r.matches.matched)
     by_index = any(r.matches.mode == "index" for r in results)
     t0 = min(float(r.times_s[0]) for r in results)
@@ -51,6 +51,9 @@ def plot_trajectories(results: list[TrajectoryResult], path: Path) -> None:
         )
         x = np.arange(r.matches.matched) if by_index else r.times_s - t0
         bottom.plot(x, 100 * r.ate_errors_m, lw=1.0, label=r.name)
+        if r.ate_rot_errors_deg is not None:
+            free = " (fit leaves it free)" if r.rotation_degenerate else ""
+            rot_ax.plot(x, r.ate_rot_errors_deg, lw=1.0, label=f"{r.name}{free}")
     top.set_xlabel(f"{_AXES[a]} [m]")
     top.set_ylabel(f"{_AXES[b]} [m]")
     top.set_aspect("equal", adjustable="datalim")
@@ -62,8 +65,14 @@ def plot_trajectories(results: list[TrajectoryResult], path: Path) -> None:
     bottom.set_xlabel("pair (frame)" if by_index else "time [s]")
     bottom.set_ylabel("translational ATE [cm]")
     bottom.grid(True, alpha=0.3)
-    if len(results) > 1:
+    rot_ax.set_xlabel(bottom.get_xlabel())
+    rot_ax.set_ylabel("rotational ATE [deg]")
+    rot_ax.grid(True, alpha=0.3)
+    if any(r.rotation_degenerate for r in results):
+        rot_ax.set_title("the alignment leaves the rotation free: see RPE", fontsize="small")
+    if len(results) > 1 or any(r.rotation_degenerate for r in results):
         bottom.legend(fontsize="small")
+        rot_ax.legend(fontsize="small")
     path = Path(path)
     with atomic_output(path) as tmp:
         fig.savefig(tmp, format="png", dpi=120)

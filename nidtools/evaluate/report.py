@@ -137,6 +137,9 @@ class EvaluationReport:
                 + f"  {rot.rmse:8.3f} {rot.mean:8.3f}"
                 + (f"  {r.alignment.scale:.4f}" if cfg.align == "sim3" else "")
             )
+        for r in results:
+            if r.rotation_degenerate:
+                out.append(f"note: {r.name}: {r.rotation_note}")
         unit = "frames" if cfg.delta_unit == "f" else "s"
         out.append(
             f"RPE, delta {cfg.delta:g} {unit}, {resolved_pairs(cfg)} pairs: "

@@ -240,17 +240,71 @@ class TrajectoryResult:
     positions_gt: np.ndarray
     positions_est: np.ndarray
     ate_errors_m: np.ndarray
+    ate_rot_errors_deg: np.ndarray | None = None
+    rotation_fit_deg: float | None = None
+    """1-sigma uncertainty of the fitted rotation (:func:`rotation_fit_uncertainty_deg`)."""
+
+    @property
+    def rotation_degenerate(self) -> bool:
+        """The fit leaves the rotation free: the rotation ATE is not the tracker's error."""
+        return self.rotation_fit_deg is not None and self.rotation_fit_deg > DEGENERATE_ROTATION_DEG
+
+    @property
+    def rotation_note(self) -> str:
+        if not self.rotation_degenerate:
+            return ""
+        return (
+            f"rotation ATE unreliable: the positions are nearly collinear, so the "
+            f"{self.alignment.mode} fit leaves the roll about the path free (it pins the "
+            f"angle to +-{self.rotation_fit_deg:.0f} deg only); read the RPE rotation, or use "
+            "--align origin or none"
+        )
 
     def to_dict(self) -> dict:
+        alignment = self.alignment.to_dict()
+        if self.rotation_fit_deg is not None:
+            alignment["rotation_fit_deg"] = self.rotation_fit_deg
+            alignment["degenerate"] = self.rotation_degenerate
+            if self.rotation_degenerate:
+                alignment["note"] = self.rotation_note
         return {
             "estimate": self.name,
             "format": self.format,
             "poses": self.matches.to_dict(),
-            "alignment": self.alignment.to_dict(),
+            "alignment": alignment,
             "ate": {"trans_m": self.ate_trans_m.to_dict(), "rot_deg": self.ate_rot_deg.to_dict()},
             "rpe": self.rpe.to_dict() if self.rpe else None,
             **({"rpe_note": self.rpe_note} if self.rpe_note else {}),
         }
+
+
+#: A position fit leaves a rotation free beyond this (degrees): its rotation ATE misleads.
+DEGENERATE_ROTATION_DEG = 5.0
+
+
+def rotation_fit_uncertainty_deg(
+    positions_gt: np.ndarray, ate_rmse_m: float, mode: str
+) -> float | None:
+    """How well an SE(3)/Sim(3) fit on positions pins the rotation, degrees (1 sigma).
+
+    The fit sees positions only: a rotation about the path's main axis moves points by
+    their spread across that axis. With K pairs of residual RMS ``e`` and RMS spread
+    ``s`` along the positions' second principal axis, the angle is known to about
+    ``e / (s sqrt(K))`` rad. On a short, nearly straight path (covariance close to rank
+    <= 1) that is tens of degrees, and the rotation ATE reads the free roll, not the
+    tracker (fr1/xyz, 9 frames: 82.8 deg of ATE at 0.38 deg of RPE). ``None`` for
+    alignments that do not fit a rotation to positions (``origin``, ``none``).
+    """
+    if mode not in ("se3", "sim3"):
+        return None
+    centred = positions_gt - positions_gt.mean(axis=0)
+    k = len(centred)
+    spread = np.linalg.svd(centred, compute_uv=False) / np.sqrt(max(k, 1))
+    second = float(spread[1]) if len(spread) > 1 else 0.0
+    if second <= 1e-12 or spread[0] <= 1e-12:
+        return 180.0  # all on a line (or a point): a rotation is free
+    sigma = np.degrees(max(ate_rmse_m, 1e-12) / (second * np.sqrt(k)))
+    return float(min(sigma, 180.0))
 
 
 def resolved_pairs(cfg: EvaluateConfig) -> str:
@@ -368,4 +422,8 @@ def evaluate_trajectory(
         positions_gt=T_gt[:, :3, 3].copy(),
         positions_est=T_al[:, :3, 3].copy(),
         ate_errors_m=trans,
+        ate_rot_errors_deg=rot,
+        rotation_fit_deg=rotation_fit_uncertainty_deg(
+            T_gt[:, :3, 3], float(np.sqrt(np.mean(trans**2))), alignment.mode
+        ),
     )

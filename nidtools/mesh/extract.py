@@ -25,7 +25,7 @@ import torch
 import trimesh
 from skimage.measure import marching_cubes
 
-from nidtools.artifacts.base import atomic_output
+from nidtools.artifacts.base import atomic_output, check_writable
 from nidtools.camera import PinholeCamera
 from nidtools.config import MeshConfig, config_from_yaml
 from nidtools.errors import ArtifactError
@@ -129,6 +129,7 @@ def extract_mesh(ckpt_path: Path, out_path: Path, cfg: MeshConfig) -> MeshSummar
             f"{out_path}: the mesh format comes from the extension, "
             f"one of {', '.join(MESH_SUFFIXES)}"
         )
+    check_writable(out_path)  # before the minutes of work, not after
     limit_threads(resolve_threads(cfg.threads))
     payload = load_checkpoint(ckpt_path)
     state = payload["state"]

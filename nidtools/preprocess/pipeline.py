@@ -12,6 +12,7 @@ import numpy as np
 from tqdm import tqdm
 
 from nidtools.artifacts.frames import FramesWriter, PreprocessedFrame
+from nidtools.artifacts.lock import output_lock
 from nidtools.config import Config, config_to_yaml
 from nidtools.datasets import open_sequence
 from nidtools.prefetch import prefetch
@@ -85,6 +86,16 @@ def run_preprocess(
     Raises:
         NidError subclasses for bad input (see :mod:`nidtools.errors`).
     """
+    with output_lock(Path(out_dir), "nid preprocess"):
+        return _run_preprocess(
+            dataset_dir=dataset_dir, out_dir=out_dir, config=config, progress=progress
+        )
+
+
+def _run_preprocess(
+    dataset_dir: Path, out_dir: Path, config: Config, progress: bool = True
+) -> PreprocessSummary:
+
     t0 = time.perf_counter()
     pcfg = config.preprocess
     threads = resolve_threads(pcfg.threads)

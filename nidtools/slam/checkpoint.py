@@ -10,6 +10,7 @@ only tensors and plain data, never pickled objects.
 from __future__ import annotations
 
 import hashlib
+import io
 from pathlib import Path
 from typing import Any
 
@@ -61,8 +62,12 @@ def save_checkpoint(
         "T_out_world": torch.from_numpy(np.asarray(T_out_world, dtype=np.float64).copy()),
         "state": state,
     }
+    # Serialised in memory first, then written with a plain write: a full disk is then
+    # an OSError (ENOSPC) that atomic_output reports, not torch's opaque RuntimeError.
+    buffer = io.BytesIO()
+    torch.save(payload, buffer)
     with atomic_output(Path(path)) as tmp:
-        torch.save(payload, tmp)
+        tmp.write_bytes(buffer.getbuffer())
 
 
 def load_checkpoint(path: Path) -> dict[str, Any]:

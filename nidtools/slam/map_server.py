@@ -243,7 +243,10 @@ class LocalMap:
 def _serve(requests: mp.Queue, replies: mp.Queue, camera: dict, cfg: SlamConfig, threads: int):
     """The mapping process: answer requests in order until ``None`` arrives, or until
     the parent is gone (killed: it never sends ``None``)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when to stop
+    # The parent decides when to stop (it checkpoints first), also when a scheduler
+    # signals the whole process group; it dies with the parent (SIGKILL) in any case.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     _die_with_parent()
     keep_freed_memory()
     limit_threads(threads)

@@ -29,6 +29,8 @@ import contextlib
 import json
 import logging
 import resource
+import signal
+import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -40,8 +42,9 @@ from tqdm import tqdm
 
 from nidtools.artifacts.base import atomic_output
 from nidtools.artifacts.frames import FramesReader
+from nidtools.artifacts.lock import output_lock
 from nidtools.config import Config
-from nidtools.errors import ArtifactError
+from nidtools.errors import ArtifactError, Interrupted
 from nidtools.geometry import invert_pose
 from nidtools.slam.checkpoint import (
     RESUMABLE_VERSION,
@@ -115,6 +118,26 @@ class SlamSummary:
             f"{self.out_dir / LOG_FILENAME}"
         )
         return out
+
+
+def _drop_superseded_records(log_path: Path, start: int) -> None:
+    """Before a resume at ``start``: drop the records of frames >= ``start`` (they are
+    redone), so the log holds one record per frame; rewritten atomically."""
+    try:
+        lines = log_path.read_text().splitlines()
+    except FileNotFoundError:
+        return
+    kept = []
+    for line in lines:
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            continue  # a line cut by a kill
+        if isinstance(rec, dict) and int(rec.get("frame", -1)) >= start:
+            continue
+        kept.append(line + "\n")
+    with atomic_output(log_path) as tmp:
+        tmp.write_text("".join(kept))
 
 
 class _TrajectoryWriter:
@@ -191,6 +214,34 @@ def _inpainted_frame(frame, res, system, T_out_world):
     )
 
 
+class _StopRequest:
+    """While active, SIGINT and SIGTERM (what kill, Docker, SLURM and Snakemake send) ask
+    the frame loop to stop at the next frame boundary and checkpoint; a second signal
+    stops at once (KeyboardInterrupt). Only in the main thread, where Python allows
+    signal handlers; elsewhere the signals keep their handlers."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.signum: int | None = None
+        self._previous: dict[int, object] = {}
+
+    def _handle(self, signum, frame) -> None:
+        if self.signum is not None:
+            raise KeyboardInterrupt
+        self.signum = signum
+
+    def __enter__(self) -> _StopRequest:
+        if threading.current_thread() is threading.main_thread():
+            for sig in self.SIGNALS:
+                self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+
 def _configure_torch(config: Config, deterministic: bool) -> int:
     """Set this process's threads; returns the threads slam may use."""
     threads = resolve_threads(config.slam.threads)
@@ -232,6 +283,7 @@ def run_slam(
     threads = _configure_torch(config, deterministic)
     keep_freed_memory()
     with FramesReader(frames_path) as reader, contextlib.ExitStack() as cleanup:
+        cleanup.enter_context(output_lock(out, "nid slam"))
         n = len(reader)
         if n == 0:
             raise ArtifactError(f"{frames_path} holds no frames")
@@ -287,8 +339,9 @@ def run_slam(
         anchored = anchor_frame is None or anchor_frame == 0 or start > (anchor_frame or 0)
         for i, T in system.poses.items():  # a resumed run rewrites what the checkpoint knew
             traj.write(float(reader.timestamps_s[i]), T_out_world @ T)
-        log_mode = "a" if resume is not None else "w"
-        logf = open(out / LOG_FILENAME, log_mode)
+        if resume is not None:
+            _drop_superseded_records(out / LOG_FILENAME, start)
+        logf = open(out / LOG_FILENAME, "a" if resume is not None else "w")
         if resume is not None:
             logf.write(json.dumps({"resumed_at_frame": start}) + "\n")
         end = n if stop_after is None else min(n, start + stop_after)
@@ -340,6 +393,9 @@ def run_slam(
         system.map_progress = first_map_progress
         if system.map.background and not system.has_map:
             bar.set_postfix_str("starting the mapping process")
+        stop = _StopRequest()
+        cleanup.enter_context(stop)
+        stopped_after: int | None = None
         try:
             for i in range(start, end):
                 frame = reader[i]
@@ -376,7 +432,10 @@ def run_slam(
                 if (i + 1) % max(config.slam.checkpoint_every, 1) == 0:
                     checkpoint()
                 log_finished()
-            final = system.finish_map() if end == n else None
+                if stop.signum is not None:
+                    stopped_after = i + 1  # a frame boundary: checkpoint and stop
+                    break
+            final = system.finish_map() if end == n and stopped_after is None else None
             system.map.drain()
             log_finished()
             if final is not None:
@@ -386,7 +445,7 @@ def run_slam(
             traj.rewrite(
                 [(float(reader.timestamps_s[i]), T_out_world @ T) for i, T in system.poses.items()]
             )
-            if inpainted is not None:
+            if inpainted is not None and stopped_after is None:
                 inpainted.commit()
             checkpoint()
         finally:
@@ -395,6 +454,13 @@ def run_slam(
             logf.close()
             if inpainted is not None:
                 inpainted.discard()  # no-op after commit
+    if stopped_after is not None:
+        name = signal.Signals(stop.signum).name
+        raise Interrupted(
+            f"stopped by {name} after frame {stopped_after} of {n}; the checkpoint is written: "
+            f"continue with `nid slam {frames_path} -o {out} --resume {ckpt_path}`",
+            128 + stop.signum,
+        )
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     mapping_peak = system.map.peak_rss_mb
     return SlamSummary(

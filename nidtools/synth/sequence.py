@@ -26,6 +26,7 @@ import numpy as np
 from tqdm import tqdm
 
 from nidtools.artifacts.base import atomic_output
+from nidtools.artifacts.lock import output_lock
 from nidtools.camera import PinholeCamera
 from nidtools.config import Config, SynthConfig, config_to_yaml
 from nidtools.errors import ArtifactError, ConfigError
@@ -122,6 +123,12 @@ def run_synth(out_dir: Path, config: Config, progress: bool = True) -> SynthSumm
     The text files (``rgb.txt``, ``groundtruth.txt``, ...) are written last and
     atomically, so an interrupted run never looks like a complete dataset.
     """
+    with output_lock(Path(out_dir), "nid synth"):
+        return _run_synth(out_dir=out_dir, config=config, progress=progress)
+
+
+def _run_synth(out_dir: Path, config: Config, progress: bool = True) -> SynthSummary:
+
     cfg = config.synth
     _check(cfg)
     t0 = time.perf_counter()

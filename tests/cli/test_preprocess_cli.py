@@ -1,5 +1,9 @@
 """``nid preprocess`` and ``nid info`` end to end, and every bad input the issue names."""
 
+import subprocess
+import sys
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -124,9 +128,24 @@ def test_truncated_png_midway_leaves_no_artifact_and_keeps_the_old_one(capsys, t
     rec = open_sequence(tiny_tum).records[4]
     rec.color_path.write_bytes(rec.color_path.read_bytes()[:300])
     code, _, err = run_nid(capsys, "preprocess", tiny_tum, "-o", out, "--segmenter", "none", "-q")
-    assert_one_line_error(code, err, "not a readable image")
+    assert_one_line_error(code, err, "is a truncated PNG")
     assert (out / "frames.h5").read_bytes() == before
     assert _leftovers(out) == ["frames.h5"]
+
+
+def test_a_truncated_png_gives_no_libpng_line(capfd, tiny_tum, tmp_path):
+    rec = open_sequence(tiny_tum).records[1]
+    rec.color_path.write_bytes(rec.color_path.read_bytes()[:300])
+    code = subprocess.run(
+        [sys.executable, "-m", "cli.main", "preprocess", tiny_tum, "-o", tmp_path / "out",
+         "--segmenter", "none", "-q"],
+        cwd=Path(__file__).resolve().parents[2], capture_output=True, text=True,
+    )  # fmt: skip
+    assert code.returncode == 1
+    assert code.stderr.splitlines() == [
+        f"error: colour image {rec.color_path} is a truncated PNG (an interrupted copy?)"
+    ]
+    assert not (tmp_path / "out").exists()  # a failed run leaves no empty folder
 
 
 @pytest.mark.parametrize(
@@ -144,7 +163,7 @@ def test_bad_depth_images(capsys, tiny_tum, tmp_path, image, match):
         capsys, "preprocess", tiny_tum, "-o", tmp_path / "out", "--segmenter", "none"
     )
     assert_one_line_error(code, err, match)
-    assert _leftovers(tmp_path / "out") == []
+    assert not (tmp_path / "out").exists()
 
 
 def test_wrong_depth_scale(capsys, tiny_tum, tmp_path):

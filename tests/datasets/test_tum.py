@@ -118,7 +118,7 @@ def test_truncated_png_is_a_clear_error(tiny_tum):
     path = _first_depth(tiny_tum)
     path.write_bytes(path.read_bytes()[:200])
     seq = open_sequence(tiny_tum)
-    with pytest.raises(DatasetError, match="not a readable image"):
+    with pytest.raises(DatasetError, match="is a truncated PNG"):
         seq[0]
 
 
