@@ -11,7 +11,9 @@ runs it, in fresh processes, and times the whole command (start-up included):
   pass'``), against the same alone: bar <= 2.5x;
 * ``busy, --threads 1``: the same with one thread;
 * ``pair, --threads 1``: two ``nid slam --threads 1`` jobs started together; the later
-  to finish against one alone: bar <= 1.3x.
+  to finish against one alone: bar <= 1.3x;
+* ``extract-mesh busy`` and ``preprocess busy`` (60 frames of fr1/rpy with the shared
+  YOLO model when ``../shared`` has them): the other stages beside a busy process.
 
 Each ratio's two sides are measured back to back (alternating, ``--repeats`` times,
 medians), so slow drifts of a shared machine cancel. Check ``uptime`` first: other
@@ -32,7 +34,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench._common import REPO, nid
+from bench._common import REPO, SHARED, nid
+
+MODEL = SHARED / "models" / "yolov8n-seg_int8.onnx"
 
 BARS = {"busy": 2.5, "pair, --threads 1": 1.3}
 
@@ -67,8 +71,13 @@ class _Busy:
         self.proc.wait()
 
 
-def _case(frames_h5: Path, work: Path, name: str, threads, busy: bool, jobs: int) -> float:
-    cmds = [_slam_cmd(frames_h5, work / f"{name}-{i}", threads) for i in range(jobs)]
+def _nid_cmd(*args) -> list[str]:
+    return [sys.executable, "-m", "cli.main", *map(str, args)]
+
+
+def _timed_case(make_cmd, work: Path, name: str, threads, busy: bool, jobs: int) -> float:
+    """Seconds for ``jobs`` copies of ``make_cmd(out, threads)`` started together."""
+    cmds = [make_cmd(work / f"{name}-{i}", threads) for i in range(jobs)]
     if busy:
         with _Busy():
             return _run_timed(cmds)
@@ -106,20 +115,40 @@ def main() -> None:
         )
         nid("preprocess", seq, "-o", work / "pre", "--segmenter", "none", "--quiet")
         frames_h5 = work / "pre" / "frames.h5"
-        _case(frames_h5, work, "warm", 1, False, 1)  # page cache, .pyc files
 
-        # (name, threads, jobs beside a busy process?, jobs) of each side of a ratio
+        def slam(out: Path, threads) -> list[str]:
+            return _slam_cmd(frames_h5, out, threads)
+
+        _timed_case(slam, work, "warm", 1, False, 1)  # page cache, .pyc files; its ckpt below
+
+        def mesh(out: Path, threads) -> list[str]:
+            return _nid_cmd("extract-mesh", work / "warm-0" / "ckpt.pt", "-o", f"{out}.ply", "-q")
+
+        preprocess_input = ["--segmenter", "none"]
+        real = SHARED / "data" / "tum" / "rgbd_dataset_freiburg1_rpy_first200"
+        if MODEL.exists() and real.is_dir():  # the network is what runs thread pools here
+            preprocess_input = ["--model", MODEL, "--end", 60]
+
+        def preprocess(out: Path, threads) -> list[str]:
+            src = real if "--model" in preprocess_input else seq
+            return _nid_cmd("preprocess", src, "-o", out, *preprocess_input, "-q")
+
+        # name: (command, (threads, beside a busy process?, jobs) of each side of the ratio)
         ratios = {
-            "busy": ((None, False, 1), (None, True, 1)),
-            "busy, --threads 1": ((1, False, 1), (1, True, 1)),
-            "pair, --threads 1": ((1, False, 1), (1, False, 2)),
+            "busy": (slam, (None, False, 1), (None, True, 1)),
+            "busy, --threads 1": (slam, (1, False, 1), (1, True, 1)),
+            "pair, --threads 1": (slam, (1, False, 1), (1, False, 2)),
+            "extract-mesh busy": (mesh, (None, False, 1), (None, True, 1)),
+            "preprocess busy": (preprocess, (None, False, 1), (None, True, 1)),
         }
+        if "--model" in preprocess_input:
+            print("preprocess: 60 frames of fr1/rpy with the shared YOLO model")
         rows = {}
-        for name, (base, test) in ratios.items():
+        for name, (make_cmd, base, test) in ratios.items():
             t_base, t_test = [], []
             for r in range(args.repeats):
-                t_base.append(_case(frames_h5, work, f"b{r}", *base))
-                t_test.append(_case(frames_h5, work, f"t{r}", *test))
+                t_base.append(_timed_case(make_cmd, work, f"b{r}-{len(rows)}", *base))
+                t_test.append(_timed_case(make_cmd, work, f"t{r}-{len(rows)}", *test))
             alone, beside = statistics.median(t_base), statistics.median(t_test)
             rows[name] = {"alone_s": alone, "contended_s": beside, "ratio": beside / alone}
             bar = BARS.get(name)

@@ -30,6 +30,11 @@ from nidtools.config import resolve_config
     is_flag=True,
     help="Also write OUT/inpainted.h5, the frames with their dynamic regions repaired.",
 )
+@click.option(
+    "--save-masks",
+    is_flag=True,
+    help="Also write OUT/masks.h5, the dynamic masks used (segmenter and motion parts).",
+)
 @threads_option("slam.threads")
 @common_options
 @with_logging
@@ -40,6 +45,7 @@ def slam(
     deterministic: bool,
     end,
     save_inpainted: bool,
+    save_masks: bool,
     threads,
     configs,
     overrides,
@@ -71,5 +77,6 @@ def slam(
         progress=not quiet,
         stop_after=end,
         save_inpainted=save_inpainted,
+        save_masks=save_masks,
     )
     report(summary.lines(), quiet)

@@ -17,6 +17,11 @@ from nidtools.config import resolve_config
 @click.option("--height", type=int, help="Image height [480].")
 @click.option("--actors", type=int, help="Walking people; 0 for a static scene [2].")
 @click.option("--actor-speed", type=float, help="Walking speed, m/s [1.0; ~0.1 for 'sitting'].")
+@click.option(
+    "--objects",
+    type=int,
+    help="Boxes pushed across the floor: movers that are not people [0; synth-objects: 1].",
+)
 @click.option("--camera-speed", type=float, help="Scale of the camera path's speed [1.0].")
 @click.option(
     "--motion",
@@ -35,6 +40,7 @@ def synth(
     height,
     actors,
     actor_speed,
+    objects,
     camera_speed,
     motion,
     seed,
@@ -59,6 +65,7 @@ def synth(
         "synth.height": height,
         "synth.actors": actors,
         "synth.actor_speed_mps": actor_speed,
+        "synth.objects": objects,
         "synth.camera_speed": camera_speed,
         "synth.camera_motion": motion,
         "synth.seed": seed,

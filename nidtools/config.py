@@ -193,6 +193,14 @@ class SynthConfig:
     actor_distance_m: list[float] = field(default_factory=lambda: [1.3, 2.2])
     """Distance of each actor's walking line from the camera's start (cycled); closer
     actors cover more of the frame (1.0-1.5 m: 20-40% in many frames)."""
+    objects: int = 0
+    """Boxes pushed back and forth across the floor: movers that are not people, so a
+    segmenter that knows only people misses them (their masks are in ``masks/``, not
+    in ``masks_people/``)."""
+    object_speed_mps: float = 0.4
+    object_distance_m: list[float] = field(default_factory=lambda: [1.75])
+    """Distance of each object's line from the camera's start (cycled), between the
+    default people's lines."""
     camera_speed: float = 1.0
     """Scales how fast the hand-held camera path moves (1 = about 0.25 m/s, 30 deg/s)."""
     camera_amplitude_m: float = 0.35
@@ -381,6 +389,46 @@ class InpaintConfig:
 
 
 @dataclass
+class MotionConfig:
+    """Geometric motion masks (``nidtools/slam/motion.py``): pixels in front of the
+    static surface the last keyframes saw join the frame's dynamic mask.
+
+    Off by default for now. Measured (60 frames at 320x240, no segmentation; ATE cm):
+    synth-objects 53.6 without masks, 0.61 with motion masks (0.39 with ground-truth
+    masks), mask IoU 0.85; synth-walking 0.84 (0.33), IoU 0.78; the static room: nothing
+    flagged, the trajectory unchanged. Real fr1/rpy-200: 2.1% of the pixels flagged,
+    ATE 1.83 against 1.81, but 0.10 s per frame more tracking time (s/frame 0.31 against
+    0.26), which is over the budget of a default. Without the hysteresis (weak_ratio 0)
+    the synthetic cases come within 1.2x of ground truth but fr1/rpy has 9% flagged.
+    """
+
+    enabled: bool = False
+    keyframes: int = 2
+    """Keyframes whose static depth predicts the frame: the tracking reference and the
+    ones before it."""
+    sigmas: float = 3.0
+    """A pixel is in front when nearer than predicted by this many noise sigmas
+    (Kinect model, both depths' noise) ..."""
+    min_margin_m: float = 0.06
+    """... and by at least this much."""
+    min_region_share: float = 0.002
+    """Connected regions smaller than this share of the frame are dropped."""
+    grow_steps: int = 40
+    """Pixels (at the detection's resolution) a region grows over continuous depth."""
+    weak_ratio: float = 0.35
+    """Growth goes only over pixels in front by this share of the threshold (or that no
+    keyframe predicts): hysteresis, so a false seed cannot spread over a static surface."""
+    edge_ratio: float = 0.04
+    """Relative depth jump that stops the growth (a depth edge)."""
+    stride: int = 2
+    """Detection runs on every stride-th pixel (the mask is upsampled)."""
+    max_retracks: int = 1
+    """Times a frame is tracked again without what motion found."""
+    retrack_share: float = 0.005
+    """Track again only when motion adds at least this share of the frame."""
+
+
+@dataclass
 class SlamConfig:
     """``nid slam``."""
 
@@ -401,6 +449,7 @@ class SlamConfig:
     keyframes: KeyframeConfig = field(default_factory=KeyframeConfig)
     graph: GraphConfig = field(default_factory=GraphConfig)
     inpainting: InpaintConfig = field(default_factory=InpaintConfig)
+    motion: MotionConfig = field(default_factory=MotionConfig)
 
 
 @dataclass

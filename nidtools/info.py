@@ -137,6 +137,27 @@ def describe_checkpoint(path: Path) -> list[str]:
     return lines
 
 
+def describe_masks(path: Path) -> list[str]:
+    """Summary of a ``masks.h5`` (``nid slam --save-masks``)."""
+    from nidtools.artifacts.masks import MOTION, SEGMENTER, read_masks
+
+    frames, codes = read_masks(path)
+    n = len(frames)
+    lines = [f"{path}: dynamic masks of nid slam, {n} frames"]
+    if n:
+        h, w = codes.shape[1:]
+        seg = (codes == SEGMENTER).mean(axis=(1, 2))
+        mot = (codes == MOTION).mean(axis=(1, 2))
+        lines += [
+            f"  {w}x{h}, frames {int(frames[0])}-{int(frames[-1])}",
+            f"  segmenter: {100 * seg.mean():.2f}% of a frame on average "
+            f"({int((seg > 0).sum())} frames with any)",
+            f"  motion only: {100 * mot.mean():.2f}% of a frame on average "
+            f"({int((mot > 0).sum())} frames with any)",
+        ]
+    return lines
+
+
 def describe(path: Path) -> list[str]:
     """Summary lines of a nidtools artifact or result file.
 
@@ -152,6 +173,8 @@ def describe(path: Path) -> list[str]:
         fmt = fmt.decode() if isinstance(fmt, bytes) else fmt
         if fmt == "nidtools.frames":
             return describe_frames(path)
+        if fmt == "nidtools.masks":
+            return describe_masks(path)
         raise ArtifactError(f"{path} is an HDF5 file but not a nidtools artifact (format {fmt!r})")
     suffix = path.suffix.lower()
     if suffix == ".pt":

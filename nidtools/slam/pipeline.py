@@ -43,7 +43,8 @@ from tqdm import tqdm
 from nidtools.artifacts.base import atomic_output
 from nidtools.artifacts.frames import FramesReader
 from nidtools.artifacts.lock import output_lock
-from nidtools.config import Config
+from nidtools.artifacts.masks import MASKS_FILENAME, MasksWriter
+from nidtools.config import Config, config_to_yaml
 from nidtools.errors import ArtifactError, Interrupted
 from nidtools.geometry import invert_pose
 from nidtools.slam.checkpoint import (
@@ -194,8 +195,8 @@ def _inpainted_writer(out: Path, camera, config: Config, frames_path: Path):
 def _inpainted_frame(frame, res, system, T_out_world):
     from nidtools.artifacts.frames import PreprocessedFrame
 
-    static = system.static_depth(frame)
-    mask = system.dynamic_mask(frame)
+    mask = res.mask if res.mask is not None else np.zeros(frame.depth_m.shape, dtype=bool)
+    static = np.where(mask, np.float32(0), system.static_depth(frame))
     rep = res.inpainted
     color = frame.color_rgb if rep is None else rep.color_rgb
     depth = static if rep is None else rep.depth_m
@@ -262,6 +263,7 @@ def run_slam(
     progress: bool = True,
     stop_after: int | None = None,
     save_inpainted: bool = False,
+    save_masks: bool = False,
 ) -> SlamSummary:
     """Run tracking and mapping over a frames artifact.
 
@@ -273,6 +275,8 @@ def run_slam(
         stop_after: process at most this many frames in this call (then checkpoint and
             return), for tests and staged runs.
         save_inpainted: also write ``inpainted.h5`` (see :func:`_inpainted_writer`).
+        save_masks: also write ``masks.h5``, the dynamic masks used for the frames of
+            this call (segmenter and motion parts apart; :mod:`nidtools.artifacts.masks`).
 
     Raises:
         ArtifactError: unreadable or foreign frames file or checkpoint, a checkpoint
@@ -348,6 +352,15 @@ def run_slam(
         stats = {"tracked": 0, "skipped": 0, "track": 0.0, "map": 0.0, "inpaint": 0.0}
         fills: list[float] = []
         inpainted = _inpainted_writer(out, cam, config, frames_path) if save_inpainted else None
+        masks = None
+        if save_masks:
+            masks = MasksWriter(
+                out / MASKS_FILENAME,
+                cam.width,
+                cam.height,
+                {"config_yaml": config_to_yaml(config), "source": str(frames_path)},
+            )
+            cleanup.callback(masks.discard)  # a no-op after commit
         reasons: dict[str, int] = {}
         bar = tqdm(
             total=end - start,
@@ -409,6 +422,8 @@ def run_slam(
                     fills.append(res.inpainted.filled_share)
                 if inpainted is not None and res.T_world_cam is not None:
                     inpainted.append(_inpainted_frame(frame, res, system, T_out_world))
+                if masks is not None and res.T_world_cam is not None:
+                    masks.append(frame.index, system.dynamic_mask(frame), res.mask)
                 if res.T_world_cam is None:
                     stats["skipped"] += 1
                     reasons[res.skipped] = reasons.get(res.skipped, 0) + 1
@@ -447,6 +462,8 @@ def run_slam(
             )
             if inpainted is not None and stopped_after is None:
                 inpainted.commit()
+            if masks is not None:
+                masks.commit()
             checkpoint()
         finally:
             bar.close()

@@ -46,6 +46,7 @@ from nidtools.slam.keyframes import (
     select_by_overlap,
 )
 from nidtools.slam.map_server import LocalMap, RemoteMap, Reply, RoundRequest, RoundResult
+from nidtools.slam.motion import motion_mask
 from nidtools.slam.odometry import Level, align
 from nidtools.slam.posegraph import Edge, information_from_hessian, optimize
 from nidtools.slam.tracker import Tracker
@@ -74,6 +75,11 @@ class FrameResult:
     skipped: str = ""
     keyframe: bool = False
     dynamic_share: float = 0.0
+    """Share of the frame treated as dynamic (segmenter and motion masks together)."""
+    motion_share: float = 0.0
+    """Share of the frame that only the motion masks found (not the segmenter)."""
+    mask: np.ndarray | None = field(default=None, repr=False)
+    """(H, W) bool: the final dynamic mask, when it has any pixel."""
     overlap: float = float("nan")
     inpainted: InpaintResult | None = None
     selection: str = ""
@@ -108,6 +114,7 @@ class FrameResult:
             "skipped": self.skipped or None,
             "keyframe": self.keyframe,
             "dynamic_share": round(self.dynamic_share, 4),
+            "motion_share": round(self.motion_share, 4),
             "overlap": None if np.isnan(self.overlap) else round(self.overlap, 4),
             "inpaint_masked": None if self.inpainted is None else self.inpainted.masked,
             "inpaint_filled_share": (
@@ -276,8 +283,8 @@ class SlamSystem:
         T: np.ndarray,
         pyramid,
         dynamic_share: float,
+        mask: np.ndarray,
     ) -> None:
-        mask = self.dynamic_mask(frame)
         kf = Keyframe(
             frame.index,
             frame.timestamp_s,
@@ -334,6 +341,42 @@ class SlamSystem:
             if np.all(np.isfinite(T_new)):
                 self.keyframes[k].T_world_cam = T_new
 
+    def _motion_views(self, ref_index: int) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(static depth, pose) of the keyframes that predict the frame for motion masks."""
+        first = max(ref_index - self.cfg.motion.keyframes + 1, 0)
+        return [(kf.depth_m, kf.T_world_cam) for kf in self.keyframes[first : ref_index + 1]]
+
+    def _motion_and_retrack(self, frame, track, mask, depth, pyramid, ref_index, neural):
+        """Add the motion mask (:mod:`nidtools.slam.motion`) to the segmenter's and track
+        the frame again without it, while that adds pixels (``slam.motion``).
+
+        Returns (track, union mask, static depth, pyramid, the motion-only mask).
+        """
+        mc = self.cfg.motion
+        views = self._motion_views(ref_index)
+        depth = np.where(mask, np.float32(0), self.static_depth(frame))
+        measured = np.nan_to_num(frame.depth_m, nan=0.0, posinf=0.0, neginf=0.0)
+        segmenter = mask
+        motion = np.zeros_like(mask)
+        ref = self.keyframes[ref_index]
+        for attempt in range(mc.max_retracks + 1):
+            found = motion_mask(measured, track.T_world_cam, views, self.camera, mc) & ~segmenter
+            added = np.count_nonzero(found & ~motion)
+            motion |= found
+            if added < mc.retrack_share * mask.size or attempt == mc.max_retracks:
+                break
+            mask = segmenter | motion
+            depth = np.where(mask, np.float32(0), depth)
+            pyramid = self.tracker.pyramid(frame.color_rgb, depth, mask)
+            track = self.tracker.track(
+                pyramid, ref.T_world_cam, neural, frame.color_rgb, depth, self.generator, self.rng
+            )
+        if motion.any():
+            mask = segmenter | motion
+            depth = np.where(mask, np.float32(0), depth)
+            pyramid = self.tracker.pyramid(frame.color_rgb, depth, mask)
+        return track, mask, depth, pyramid, motion
+
     # --------------------------------------------------------------- the loop
     def process(self, frame: PreprocessedFrame) -> FrameResult:
         """Track (and map) one frame; frames must come in order."""
@@ -341,6 +384,7 @@ class SlamSystem:
         self.next_frame = frame.index + 1
         depth = self.static_depth(frame)
         mask = self.dynamic_mask(frame)
+        segmenter_mask = mask
         dynamic_share = float(mask.mean())
         result = FrameResult(frame.index, frame.timestamp_s, None, dynamic_share=dynamic_share)
         if np.count_nonzero(depth) < MIN_VALID_SHARE * depth.size:
@@ -358,7 +402,7 @@ class SlamSystem:
                 lo, hi = self._bounds_of(backproject(depth, self.camera, T, step=8))
             self.map.call("create", lo, hi)
             self.has_map = True
-            self._add_keyframe(frame, depth, T, pyramid, dynamic_share)
+            self._add_keyframe(frame, depth, T, pyramid, dynamic_share, mask)
             result.keyframe = True
             result.seconds["track"] = time.perf_counter() - t0
             self.frame_refs[frame.index] = (0, np.eye(4))
@@ -368,20 +412,49 @@ class SlamSystem:
             ref_index = self.tracker.ref_keyframe
             ref = self.keyframes[ref_index]
             neural = self.map.server.nmap if self.cfg.tracking.neural_iters > 0 else None
+            if self.cfg.motion.enabled:
+                # Movers the segmenter missed, seen from the predicted pose, are kept out
+                # of the first alignment already: they would pull it off.
+                t1 = time.perf_counter()
+                guess = self._motion_views(ref_index)
+                pre = (
+                    motion_mask(
+                        np.nan_to_num(frame.depth_m, nan=0.0, posinf=0.0, neginf=0.0),
+                        self.tracker.predict(),
+                        guess,
+                        self.camera,
+                        self.cfg.motion,
+                    )
+                    & ~mask
+                )
+                if pre.any():
+                    mask = mask | pre
+                    depth = np.where(pre, np.float32(0), depth)
+                    pyramid = self.tracker.pyramid(frame.color_rgb, depth, mask)
+                result.seconds["motion"] = time.perf_counter() - t1
             track = self.tracker.track(
                 pyramid, ref.T_world_cam, neural, frame.color_rgb, depth, self.generator, self.rng
             )
+            if self.cfg.motion.enabled:
+                t1 = time.perf_counter()
+                track, mask, depth, pyramid, motion = self._motion_and_retrack(
+                    frame, track, segmenter_mask, depth, pyramid, ref_index, neural
+                )
+                result.motion_share = float(motion.mean())
+                dynamic_share = float(mask.mean())
+                result.dynamic_share = dynamic_share
+                result.seconds["motion"] += time.perf_counter() - t1
             T = track.T_world_cam
             result.overlap = track.overlap
             result.track_loss = track.neural_loss
-            result.seconds["track"] = time.perf_counter() - t0
+            result.seconds["track"] = time.perf_counter() - t0 - result.seconds.get("motion", 0.0)
             if needs_keyframe(
                 dynamic_share,
                 track.overlap,
                 frame.index - self.last_keyframe_frame,
                 self.cfg.keyframes,
             ):
-                self._add_keyframe(frame, depth, T, pyramid, dynamic_share)
+                self._add_keyframe(frame, depth, T, pyramid, dynamic_share, mask)
                 result.keyframe = True
                 new = len(self.keyframes) - 1
                 self.frame_refs[frame.index] = (new, np.eye(4))
@@ -400,6 +473,7 @@ class SlamSystem:
             np.float16
         )
         result.T_world_cam = T
+        result.mask = mask if mask.any() else None
         color, map_depth = frame.color_rgb, depth
         ic = self.cfg.inpainting
         if ic.enabled and mask.any() and not first:

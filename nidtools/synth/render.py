@@ -32,6 +32,8 @@ class Render:
         depth_m: (H, W) float32 z-depth (along the optical axis), exact; inf where no hit.
         cos_incidence: (H, W) float32 |normal . ray|, for the sensor model.
         dynamic_mask: (H, W) bool, pixels where an actor is the nearest surface.
+        people_mask: (H, W) bool, the part of ``dynamic_mask`` that is people (not
+            pushed objects): what a person-only segmenter could find.
         static_box: (H, W) int index of the static box hit by the actor-free ray (-1 none).
         static_face: (H, W) int face of that box; static_uv: (H, W, 2) its surface coords.
         static_depth_m, static_color: the same view without actors.
@@ -41,6 +43,7 @@ class Render:
     depth_m: np.ndarray
     cos_incidence: np.ndarray
     dynamic_mask: np.ndarray
+    people_mask: np.ndarray
     static_color: np.ndarray
     static_depth_m: np.ndarray
     static_cos_incidence: np.ndarray
@@ -126,6 +129,7 @@ class Renderer:
         t = np.full(n, np.inf)
         color = np.zeros((n, 3))
         normal = np.zeros((n, 3))
+        person = np.zeros(n, dtype=bool)
         for actor in self.scene.actors:
             for shape in actor.shapes(t_s):
                 idx = self._rays_in_view(shape, T_world_cam)
@@ -141,7 +145,8 @@ class Renderer:
                 t[sel] = hit.t[closer]
                 normal[sel] = hit.normal[closer]
                 color[sel] = sample(self.scene.textures[shape.texture], hit.uv_m[closer])
-        return t, normal, self._shade(color, normal)
+                person[sel] = actor.kind == "person"
+        return t, normal, self._shade(color, normal), person
 
     def render(self, T_world_cam: np.ndarray, t_s: float) -> Render:
         """Render the view of camera pose ``T_world_cam`` (4, 4) at time ``t_s``."""
@@ -149,7 +154,7 @@ class Renderer:
         R, o = T_world_cam[:3, :3], T_world_cam[:3, 3]
         d = self._dirs_cam @ R.T
         t_st, n_st, uv, face, box_id, c_st = self._static(o, d, T_world_cam)
-        t_ac, n_ac, c_ac = self._actors(o, d, t_s, T_world_cam)
+        t_ac, n_ac, c_ac, person = self._actors(o, d, t_s, T_world_cam)
         dyn = t_ac < t_st
         t = np.where(dyn, t_ac, t_st)
         normal = np.where(dyn[:, None], n_ac, n_st)
@@ -161,6 +166,7 @@ class Renderer:
             depth_m=(t * self._z_per_t).reshape(H, W).astype(np.float32),
             cos_incidence=cos_dyn.reshape(H, W).astype(np.float32),
             dynamic_mask=dyn.reshape(H, W),
+            people_mask=(dyn & person).reshape(H, W),
             static_color=c_st.reshape(H, W, 3).astype(np.float32),
             static_depth_m=(t_st * self._z_per_t).reshape(H, W).astype(np.float32),
             static_cos_incidence=cos_st.reshape(H, W).astype(np.float32),

@@ -41,6 +41,7 @@ class Actor:
     phase: float
     texture: int
     head_texture: int
+    kind: str = "person"
 
     def position(self, t_s: float) -> np.ndarray:
         """(3,) floor point under the actor at time ``t_s``."""
@@ -66,10 +67,38 @@ class Actor:
 
 
 @dataclass
+class PushedBox:
+    """A box pushed back and forth along the floor between ``start`` and ``end``, with the
+    same smooth speed profile as :class:`Actor`: a mover that is not a person."""
+
+    start: np.ndarray
+    end: np.ndarray
+    speed_mps: float
+    half: np.ndarray  # (3,) half extents, metres
+    yaw: float
+    phase: float
+    texture: int
+    kind: str = "object"
+
+    position = Actor.position
+
+    @property
+    def height_m(self) -> float:
+        return float(2 * self.half[2])
+
+    @property
+    def radius_m(self) -> float:
+        return float(np.linalg.norm(self.half[:2]))
+
+    def shapes(self, t_s: float) -> list[Box]:
+        return [Box(self.position(t_s) + [0, 0, self.half[2]], self.half, self.yaw, self.texture)]
+
+
+@dataclass
 class Scene:
     boxes: list[Box]  # boxes[0] is the room (rays hit it from inside)
     textures: list[Texture]
-    actors: list[Actor]
+    actors: list[Actor | PushedBox]  # people first, then objects
     room_face_textures: tuple[int, ...]  # per room face (2 * axis + side)
 
 
@@ -334,6 +363,22 @@ def build_scene(cfg: SynthConfig) -> Scene:
                 phase=rng.uniform(0.25, 0.45) + k / cfg.actors,  # staggered: one is in view
                 texture=tex("cloth", 0.6),
                 head_texture=tex("cloth", 0.3),
+            )
+        )
+    object_distances = cfg.object_distance_m or [1.75]
+    for k in range(cfg.objects):
+        x = CAMERA_START[0] + object_distances[k % len(object_distances)]
+        half_len = min(0.75 * (x - CAMERA_START[0]) + 0.4, 2.0)
+        direction = -1 if k % 2 == 0 else 1  # against the first person
+        actors.append(
+            PushedBox(
+                start=np.array([x, -half_len * direction, 0.0]),
+                end=np.array([x, half_len * direction, 0.0]),
+                speed_mps=cfg.object_speed_mps * rng.uniform(0.85, 1.15),
+                half=np.array([0.17, 0.24, 0.22]) * rng.uniform(0.9, 1.1, 3),
+                yaw=float(rng.uniform(-0.2, 0.2)),
+                phase=rng.uniform(0.3, 0.45) + k / max(cfg.objects, 1),
+                texture=tex("box", 0.5),
             )
         )
     return Scene(boxes, textures, actors, room_faces)

@@ -6,8 +6,11 @@ Output folder::
     rgb/*.png, depth/*.png                the sensor's frames (16-bit depth, 5000 per metre)
     intrinsics.yaml                       the camera (read by the TUM reader)
     masks/*.png                           255 where an actor is the nearest surface, else 0
+    masks_people/*.png                    the same for people only (with --objects): what a
+                                          person-only segmenter could find
     static/rgb/*.png, static/depth/*.png  the same views without actors, exact depth
     actors.txt                            per frame and actor: timestamp id x y z height radius
+                                          kind (person, or object: a pushed box)
     mesh.ply                              the static scene (cells of ~5 cm)
     mesh_seen.ply                         its cells seen by the camera within the sensor range
     synth.yaml                            the resolved config that made all this
@@ -69,13 +72,13 @@ def synth_camera(cfg: SynthConfig) -> PinholeCamera:
 def _check(cfg: SynthConfig) -> None:
     if cfg.frames < 1 or cfg.width < 8 or cfg.height < 8 or cfg.fps <= 0:
         raise ConfigError("synth needs frames >= 1, width and height >= 8 and fps > 0")
-    if cfg.actors < 0 or cfg.actor_speed_mps < 0:
-        raise ConfigError("synth.actors and synth.actor_speed_mps must be non-negative")
-    if cfg.camera_motion == "loop" and cfg.actors > 0:
+    if cfg.actors < 0 or cfg.actor_speed_mps < 0 or cfg.objects < 0 or cfg.object_speed_mps < 0:
+        raise ConfigError("synth.actors, synth.objects and their speeds must be non-negative")
+    if cfg.camera_motion == "loop" and (cfg.actors > 0 or cfg.objects > 0):
         # The loop crosses the actors' walking lines: the eye would pass through them.
         raise ConfigError(
             "synth.camera_motion 'loop' passes where the actors walk: use --actors 0 "
-            "(as the synth-loop preset does)"
+            "--objects 0 (as the synth-loop preset does)"
         )
 
 
@@ -134,7 +137,8 @@ def _run_synth(out_dir: Path, config: Config, progress: bool = True) -> SynthSum
     t0 = time.perf_counter()
     out = Path(out_dir)
     try:
-        for sub in ("rgb", "depth", "masks", "static/rgb", "static/depth"):
+        subs = ["rgb", "depth", "masks", "static/rgb", "static/depth"]
+        for sub in subs + (["masks_people"] if cfg.objects else []):
             (out / sub).mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ArtifactError(f"cannot write to {out}: {exc.strerror or exc}") from None
@@ -170,6 +174,10 @@ def _run_synth(out_dir: Path, config: Config, progress: bool = True) -> SynthSum
             png.write(out / "rgb" / f"{name}.png", _to_u8(color))
             png.write(out / "depth" / f"{name}.png", _to_u16(depth))
             png.write(out / "masks" / f"{name}.png", view.dynamic_mask.astype(np.uint8) * 255)
+            if cfg.objects:
+                png.write(
+                    out / "masks_people" / f"{name}.png", view.people_mask.astype(np.uint8) * 255
+                )
             png.write(out / "static" / "rgb" / f"{name}.png", _to_u8(view.static_color))
             png.write(out / "static" / "depth" / f"{name}.png", _to_u16(static_depth))
             in_range = (static_depth >= cfg.min_range_m) & (static_depth <= cfg.max_range_m)
@@ -180,7 +188,7 @@ def _run_synth(out_dir: Path, config: Config, progress: bool = True) -> SynthSum
                 p = actor.position(float(t))
                 actor_lines.append(
                     f"{name} {k} {p[0]:.5f} {p[1]:.5f} {p[2]:.5f} "
-                    f"{actor.height_m:.4f} {actor.radius_m:.4f}"
+                    f"{actor.height_m:.4f} {actor.radius_m:.4f} {actor.kind}"
                 )
             shares.append(float(view.dynamic_mask.mean()))
             bar.update()
@@ -202,8 +210,8 @@ def _run_synth(out_dir: Path, config: Config, progress: bool = True) -> SynthSum
         tmp.write_text("# resolved config of `nid synth`\n" + config_to_yaml(config))
     with atomic_output(out / "actors.txt") as tmp:
         tmp.write_text(
-            "# timestamp actor_id x y z_floor height_m radius_m (world, metres)\n"
-            + "".join(line + "\n" for line in actor_lines)
+            "# timestamp actor_id x y z_floor height_m radius_m kind (world, metres; kind: "
+            "person or object)\n" + "".join(line + "\n" for line in actor_lines)
         )
     write_tum_trajectory(
         out / "groundtruth.txt",

@@ -125,3 +125,32 @@ def test_noise_model_is_kinect_like(tmp_path):
     assert 0.002 < missing.mean() < 0.3  # some holes, not many
     assert (frame.depth_m[exact > 5.0] == 0).all()  # past the range
     assert (exact > 5.0).any()
+
+
+def test_pushed_objects_are_movers_that_only_the_all_movers_mask_has(tmp_path):
+    root, _ = _synth(tmp_path, frames=8, width=160, height=120, noise="false", actors=0, objects=1)
+    seq = open_sequence(root, DatasetConfig(layout="tum", depth_scale=5000.0))
+    centroids = []
+    for frame in seq:
+        mask = cv2.imread(str(root / "masks" / f"{frame.name}.png"), cv2.IMREAD_UNCHANGED) > 0
+        people = cv2.imread(str(root / "masks_people" / f"{frame.name}.png"), cv2.IMREAD_UNCHANGED)
+        assert not people.any()  # no people in this scene: a person segmenter finds nothing
+        static_d = (
+            cv2.imread(str(root / "static" / "depth" / f"{frame.name}.png"), cv2.IMREAD_UNCHANGED)
+            / 5000.0
+        )
+        assert mask.any() and (frame.depth_m[mask] < static_d[mask] + 1e-4).all()  # in front
+        centroids.append(np.argwhere(mask).mean(axis=0))
+    # It moves across the view (the camera sways much less than that).
+    assert np.abs(np.diff(np.array(centroids)[:, 1])).sum() > 3
+    kinds = {line.split()[-1] for line in (root / "actors.txt").read_text().splitlines()[1:]}
+    assert kinds == {"object"}
+
+
+def test_the_objects_preset_has_a_person_and_an_object(tmp_path):
+    cfg = resolve_config(["synth-objects"], overrides=["synth.frames=4", "synth.width=96",
+                                                       "synth.height=72"])  # fmt: skip
+    run_synth(tmp_path / "s", cfg, progress=False)
+    kinds = [line.split()[-1] for line in (tmp_path / "s" / "actors.txt").read_text().splitlines()]
+    assert kinds[1:3] == ["person", "object"]
+    assert len(list((tmp_path / "s" / "masks_people").glob("*.png"))) == 4

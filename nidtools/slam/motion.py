@@ -1,0 +1,158 @@
+"""Geometric motion masks: pixels that stand in front of the static scene the keyframes saw.
+
+A segmentation network finds the movers it knows, in the frames where it finds them; it
+misses people it does not detect (occluded, small, cut by the border) and every mover
+outside its classes (a pushed box, a chair, a door). The geometric check, after
+DynaSLAM's multi-view test and the residual segmentation of StaticFusion/ReFusion:
+
+1. The static depth of the last keyframes (their dynamic pixels already removed) is
+   forward-warped into the tracked frame, keeping the nearest surface per pixel (a
+   z-buffer), at half resolution.
+2. A pixel is *in front* when its measured depth is nearer than the predicted one by
+   more than the sensor's noise allows: ``k * sqrt(2) * sigma(z)`` with the Kinect model
+   ``sigma(z) = 0.0012 + 0.0019 (z - 0.4)^2`` m (Nguyen et al. 2012), and at least
+   ``min_margin_m``. Only points in front count: background that a mover uncovered
+   (it walked away) lies *behind* the keyframe's surface and is never flagged, and
+   where no keyframe saw anything there is no prediction and no flag.
+3. Slivers of pose error at depth edges are removed by a morphological opening and a
+   minimum region size (connected components); what is left grows, a few pixels at a
+   time, over neighbours of continuous depth up to the depth edges around it, so the
+   whole mover is masked, not only the part that moved off the background.
+
+The result joins the segmenter's mask; the frame is then tracked again without it (see
+:meth:`nidtools.slam.system.SlamSystem.process`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import cv2
+import numpy as np
+
+from nidtools.camera import PinholeCamera
+from nidtools.config import MotionConfig
+from nidtools.geometry import invert_pose
+
+_KERNEL = np.ones((3, 3), np.uint8)
+
+
+def depth_sigma_m(z_m: np.ndarray) -> np.ndarray:
+    """Axial noise (1 sigma, metres) of a Kinect-like sensor at depth ``z_m``."""
+    return 0.0012 + 0.0019 * (z_m - 0.4) ** 2
+
+
+def predict_depth(
+    views: list[tuple[np.ndarray, np.ndarray]], T_world_cam: np.ndarray, camera: PinholeCamera
+) -> np.ndarray:
+    """(h, w) float32 depth of the nearest static surface the ``views`` saw, seen from
+    ``T_world_cam`` by ``camera``; 0 where none. ``views``: (depth (h, w), T_world_view)
+    pairs at ``camera``'s resolution, dynamic pixels 0."""
+    h, w = camera.height, camera.width
+    pred = np.full(h * w, np.inf, dtype=np.float32)
+    T_cam_world = invert_pose(T_world_cam)
+    for depth, T_world_view in views:
+        v, u = np.nonzero(depth > 0)
+        if v.size == 0:
+            continue
+        z = depth[v, u].astype(np.float64)
+        p_view = np.stack([(u - camera.cx) * z / camera.fx, (v - camera.cy) * z / camera.fy, z], 1)
+        T = T_cam_world @ T_world_view
+        p = p_view @ T[:3, :3].T + T[:3, 3]
+        zc = p[:, 2]
+        ok = zc > 1e-3
+        uc = np.rint(camera.fx * p[ok, 0] / zc[ok] + camera.cx).astype(np.int64)
+        vc = np.rint(camera.fy * p[ok, 1] / zc[ok] + camera.cy).astype(np.int64)
+        zc = zc[ok].astype(np.float32)
+        inside = (uc >= 0) & (uc < w) & (vc >= 0) & (vc < h)
+        idx, zc = vc[inside] * w + uc[inside], zc[inside]
+        # The z-buffer: written far to near, so the nearest surface per pixel stays
+        # (a sort is many times faster than np.minimum.at).
+        order = np.argsort(-zc, kind="stable")
+        idx, zc = idx[order], zc[order]
+        pred[idx] = np.minimum(pred[idx], zc)
+    pred = pred.reshape(h, w)
+    # Forward warping leaves one-pixel holes where the view magnifies (the camera moved
+    # closer); each takes the nearest surface around it (a 3x3 min filter), which can
+    # only lower the prediction, so it never adds a flag.
+    holes = ~np.isfinite(pred)
+    pred = np.where(holes, cv2.erode(pred, _KERNEL, borderType=cv2.BORDER_REPLICATE), pred)
+    pred[~np.isfinite(pred)] = 0
+    return pred
+
+
+def motion_mask(
+    depth_m: np.ndarray,
+    T_world_cam: np.ndarray,
+    views: list[tuple[np.ndarray, np.ndarray]],
+    camera: PinholeCamera,
+    cfg: MotionConfig,
+) -> np.ndarray:
+    """(H, W) bool: pixels of ``depth_m`` in front of the static surface ``views`` saw.
+
+    Args:
+        depth_m: (H, W) the frame's measured depth (all pixels), metres, 0 invalid.
+        T_world_cam: the frame's tracked pose.
+        views: (static depth (H, W), T_world_view) of keyframes, dynamic pixels 0.
+        camera: the frame's camera (H, W).
+        cfg: thresholds (``slam.motion``).
+    """
+    H, W = depth_m.shape
+    s = max(int(cfg.stride), 1)
+    small = _subsampled(camera, s)
+    d = depth_m[::s, ::s]
+    pred = predict_depth([(vd[::s, ::s], T) for vd, T in views], T_world_cam, small)
+    tau = np.maximum(cfg.sigmas * np.sqrt(2.0) * depth_sigma_m(pred), cfg.min_margin_m)
+    front = (d > 0) & (pred > 0) & (d < pred - tau)
+    front = cv2.morphologyEx(front.astype(np.uint8), cv2.MORPH_OPEN, _KERNEL).astype(bool)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(front.astype(np.uint8), connectivity=8)
+    min_px = cfg.min_region_share * d.size
+    keep = np.zeros(n, dtype=bool)
+    keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= min_px
+    mask = keep[labels]
+    if mask.any():
+        # Hysteresis: seeds grow only over pixels that are also in front, by a smaller
+        # margin, or that no keyframe predicts; a static surface around a false seed
+        # matches its prediction, so the seed cannot spread over it.
+        weak = (d > 0) & ((pred <= 0) | (d < pred - cfg.weak_ratio * tau))
+        mask = _grow_to_depth_edges(mask, d, weak, cfg.grow_steps, cfg.edge_ratio)
+    if s == 1:
+        return mask
+    full = np.repeat(np.repeat(mask, s, axis=0), s, axis=1)[:H, :W]
+    out = np.zeros((H, W), dtype=bool)
+    out[: full.shape[0], : full.shape[1]] = full
+    return out
+
+
+def _subsampled(camera: PinholeCamera, s: int) -> PinholeCamera:
+    """The camera of ``image[::s, ::s]``: pixel (u, v) there is (s u, s v) here."""
+    if s == 1:
+        return camera
+    return replace(
+        camera,
+        width=-(-camera.width // s),
+        height=-(-camera.height // s),
+        fx=camera.fx / s,
+        fy=camera.fy / s,
+        cx=camera.cx / s,
+        cy=camera.cy / s,
+    )
+
+
+def _grow_to_depth_edges(
+    mask: np.ndarray, depth: np.ndarray, allowed: np.ndarray, steps: int, edge_ratio: float
+) -> np.ndarray:
+    """Grow ``mask`` by up to ``steps`` pixels over ``allowed`` neighbours whose depth
+    continues the masked neighbour's (within ``edge_ratio`` of it); invalid depth next
+    to the region (the sensor's holes at a mover's silhouette) joins it too."""
+    valid = depth > 0
+    for _ in range(steps):
+        near = cv2.dilate(np.where(mask, depth, 0).astype(np.float32), _KERNEL)
+        ring = (near > 0) & ~mask
+        if not ring.any():
+            break
+        ok = ring & (~valid | (allowed & (np.abs(depth - near) <= edge_ratio * near)))
+        if not ok.any():
+            break
+        mask = mask | ok
+    return mask
