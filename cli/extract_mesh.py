@@ -33,5 +33,5 @@ def extract_mesh(
     config = resolve_config(
         configs, {"mesh.voxel_m": voxel, "mesh.cull": cull, "mesh.threads": threads}, overrides
     )
-    summary = run(ckpt, out_path, config.mesh)
+    summary = run(ckpt, out_path, config.mesh, progress=not quiet)
     report(summary.lines(), quiet)

@@ -57,6 +57,7 @@ def preprocess(
     # Imported here, not at the top, so that `nid --help` stays fast.
     from nidtools.datasets import detect_layout, preset_for
     from nidtools.preprocess import run_preprocess
+    from nidtools.preprocess.models import choose_model
 
     if not configs:
         preset = preset_for(dataset_dir, detect_layout(dataset_dir))
@@ -75,5 +76,7 @@ def preprocess(
     if masks_dir and not segmenter:
         flags["preprocess.segmenter"] = "masks"
     config = resolve_config(configs, flags, overrides)
+    # --model, NID_MODEL, the config, the per-user model folder; none: no segmentation.
+    choose_model(config, str(model) if model else None, segmenter_given=segmenter == "yolo")
     summary = run_preprocess(dataset_dir, out_dir, config, progress=not quiet)
     report([f"config: {', '.join(config.presets) or 'defaults'}", *summary.lines()], quiet)

@@ -81,6 +81,13 @@ def tiny_tum(tmp_path: Path) -> Path:
 
 
 @pytest.fixture(autouse=True)
+def _no_user_models(tmp_path_factory, monkeypatch):
+    """Tests never see the user's own model folder or NID_MODEL."""
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path_factory.mktemp("xdg")))
+    monkeypatch.delenv("NID_MODEL", raising=False)
+
+
+@pytest.fixture(autouse=True)
 def _nidtools_logs_propagate():
     """Let caplog see nidtools' warnings even after a CLI test installed its handler."""
     log = logging.getLogger("nidtools")

@@ -29,6 +29,7 @@ from nidtools.artifacts.base import atomic_output, check_writable
 from nidtools.camera import PinholeCamera
 from nidtools.config import MeshConfig, config_from_yaml
 from nidtools.errors import ArtifactError
+from nidtools.progress import Progress
 from nidtools.slam.checkpoint import load_checkpoint
 from nidtools.slam.map_server import map_spec
 from nidtools.slam.neural_map import NeuralMap
@@ -53,8 +54,13 @@ class MeshSummary:
         ]
 
 
-def occupancy_volume(nmap: NeuralMap, voxel_m: float, chunk: int) -> tuple[np.ndarray, np.ndarray]:
-    """(nx, ny, nz) float32 occupancy on the lattice ``lo + voxel_m * (i, j, k)``, and ``lo``."""
+def occupancy_volume(
+    nmap: NeuralMap, voxel_m: float, chunk: int, on_slab=None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(nx, ny, nz) float32 occupancy on the lattice ``lo + voxel_m * (i, j, k)``, and ``lo``.
+
+    ``on_slab(done, total)``, if given, is called after each chunk of x slices.
+    """
     lo, hi = nmap.bounds
     axes = [np.arange(lo[k], hi[k] + 1e-9, voxel_m) for k in range(3)]
     shape = tuple(len(a) for a in axes)
@@ -69,6 +75,8 @@ def occupancy_volume(nmap: NeuralMap, voxel_m: float, chunk: int) -> tuple[np.nd
             )
             occ = nmap.occupancy(torch.from_numpy(pts.astype(np.float32)))
             vol[i0 : i0 + len(xs)] = occ.numpy().reshape(len(xs), shape[1], shape[2])
+            if on_slab is not None:
+                on_slab(min(i0 + per_slab, shape[0]), shape[0])
     return vol, lo
 
 
@@ -115,8 +123,13 @@ def seen_vertices(
     return keep
 
 
-def extract_mesh(ckpt_path: Path, out_path: Path, cfg: MeshConfig) -> MeshSummary:
+def extract_mesh(
+    ckpt_path: Path, out_path: Path, cfg: MeshConfig, progress: bool = False
+) -> MeshSummary:
     """Extract, colour, cull and write the mesh of a slam checkpoint.
+
+    ``progress``: a bar (or, off a terminal, a line now and then) over the occupancy
+    queries, the bulk of the time, then marching cubes, culling, colour and writing.
 
     Raises:
         ArtifactError: unreadable checkpoint, an unknown output extension, a map with
@@ -140,12 +153,29 @@ def extract_mesh(ckpt_path: Path, out_path: Path, cfg: MeshConfig) -> MeshSummar
     nmap.load_state_dict(state["map"])
     nmap.eval()
     camera = PinholeCamera.from_dict(payload["camera"])
-    vol, lo = occupancy_volume(nmap, cfg.voxel_m, cfg.chunk)
-    if not (vol.min() < cfg.level < vol.max()):
-        raise ArtifactError(f"the map in {ckpt_path} has no surface at occupancy {cfg.level}")
+    n_slices = len(np.arange(nmap.bounds[0][0], nmap.bounds[1][0] + 1e-9, cfg.voxel_m))
+    steps = ("marching cubes", "culling", "colour", "writing")
+    with Progress(n_slices + len(steps), "extract-mesh", "step", enabled=progress) as bar:
+        bar.set_postfix_str("occupancy")
+
+        def on_slab(done: int, total: int) -> None:
+            bar.update(done - bar.n)
+
+        vol, lo = occupancy_volume(nmap, cfg.voxel_m, cfg.chunk, on_slab)
+        if not (vol.min() < cfg.level < vol.max()):
+            raise ArtifactError(f"the map in {ckpt_path} has no surface at occupancy {cfg.level}")
+        return _mesh_from_volume(vol, lo, nmap, payload, camera, cfg, out_path, t0, bar, steps)
+
+
+def _mesh_from_volume(vol, lo, nmap, payload, camera, cfg, out_path, t0, bar, steps):
+    """The rest of :func:`extract_mesh`: marching cubes, culling, colour, writing."""
+    bar.set_postfix_str(steps[0])
     verts, faces, _, _ = marching_cubes(vol, cfg.level, spacing=(cfg.voxel_m,) * 3)
     verts = verts.astype(np.float64) + lo
     n_faces = len(faces)
+    bar.update()
+    bar.set_postfix_str(steps[1])
+    state = payload["state"]
     if cfg.cull != "none":
         poses = {int(i): T.numpy() for i, T in state["poses"].items()}
         depths = (
@@ -157,9 +187,13 @@ def extract_mesh(ckpt_path: Path, out_path: Path, cfg: MeshConfig) -> MeshSummar
             verts, poses, camera, cfg, depths, int(state.get("view_depth_stride", 8))
         )
         faces = faces[keep[faces].all(axis=1)]
+    bar.update()
+    bar.set_postfix_str(steps[2])
     mesh = trimesh.Trimesh(verts, faces, process=False)
     mesh.remove_unreferenced_vertices()
     mesh.visual.vertex_colors = vertex_colors(nmap, np.asarray(mesh.vertices), cfg.chunk)
+    bar.update()
+    bar.set_postfix_str(steps[3])
     T_out = payload["T_out_world"].numpy()
     mesh.apply_transform(T_out)
     try:
@@ -167,6 +201,7 @@ def extract_mesh(ckpt_path: Path, out_path: Path, cfg: MeshConfig) -> MeshSummar
             mesh.export(tmp, file_type=out_path.suffix.lower()[1:])
     except OSError as exc:
         raise ArtifactError(f"cannot write {out_path}: {exc.strerror or exc}") from None
+    bar.update()
     return MeshSummary(
         out_path, len(mesh.vertices), len(mesh.faces), n_faces, time.perf_counter() - t0
     )

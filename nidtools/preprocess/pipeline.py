@@ -9,7 +9,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from nidtools.artifacts.frames import FramesWriter, PreprocessedFrame
 from nidtools.artifacts.lock import output_lock
@@ -19,6 +18,7 @@ from nidtools.prefetch import prefetch
 from nidtools.preprocess.depth_revision import revise_depth
 from nidtools.preprocess.refine import refine_mask
 from nidtools.preprocess.segmenter import build_segmenter
+from nidtools.progress import Progress
 from nidtools.threads import limit_threads, resolve_threads
 from nidtools.timing import StageTimer
 
@@ -118,14 +118,8 @@ def _run_preprocess(
     }
     dyn_share, removed_share = [], []
     det_counts: Counter = Counter()
-    # disable=None: a bar only on a terminal, never mixed into logs or captured stderr.
-    bar = tqdm(
-        total=len(seq),
-        unit="frame",
-        desc="preprocess",
-        disable=None if progress else True,
-        leave=False,
-    )
+    # A bar on a terminal, a line every NID_PROGRESS_SECONDS in a log (nidtools/progress.py).
+    bar = Progress(len(seq), "preprocess", "frame", enabled=progress)
     timer = StageTimer()
     try:
         with FramesWriter(

@@ -38,7 +38,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from nidtools.artifacts.base import atomic_output
 from nidtools.artifacts.frames import FramesReader
@@ -47,6 +46,7 @@ from nidtools.artifacts.masks import MASKS_FILENAME, MasksWriter
 from nidtools.config import Config, config_to_yaml
 from nidtools.errors import ArtifactError, Interrupted
 from nidtools.geometry import invert_pose
+from nidtools.progress import Progress
 from nidtools.slam.checkpoint import (
     RESUMABLE_VERSION,
     frames_fingerprint,
@@ -362,13 +362,7 @@ def run_slam(
             )
             cleanup.callback(masks.discard)  # a no-op after commit
         reasons: dict[str, int] = {}
-        bar = tqdm(
-            total=end - start,
-            unit="frame",
-            desc="slam",
-            disable=None if progress else True,
-            leave=False,
-        )
+        bar = Progress(end - start, "slam", "frame", enabled=progress)
         ckpt_path = out / CKPT_FILENAME
 
         def checkpoint() -> None:
@@ -443,7 +437,7 @@ def run_slam(
                         traj.write(frame.timestamp_s, T_out_world @ res.T_world_cam)
                 bar.update()
                 if stats["tracked"]:
-                    bar.set_postfix(fps=f"{bar.n / max(bar.format_dict['elapsed'], 1e-9):.2f}")
+                    bar.set_postfix_str(f"fps={bar.n / max(bar.elapsed_s, 1e-9):.2f}")
                 if (i + 1) % max(config.slam.checkpoint_every, 1) == 0:
                     checkpoint()
                 log_finished()

@@ -26,13 +26,13 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from tqdm import tqdm
 
 from nidtools.artifacts.base import atomic_output
 from nidtools.artifacts.lock import output_lock
 from nidtools.camera import PinholeCamera
 from nidtools.config import Config, SynthConfig, config_to_yaml
 from nidtools.errors import ArtifactError, ConfigError
+from nidtools.progress import Progress
 from nidtools.synth.mesh import SeenCells, scene_mesh
 from nidtools.synth.render import Renderer
 from nidtools.synth.scene import build_scene, camera_path
@@ -151,13 +151,7 @@ def _run_synth(out_dir: Path, config: Config, progress: bool = True) -> SynthSum
     rng = np.random.default_rng([cfg.seed, 2])
     rgb_lines, depth_lines, actor_lines, shares = [], [], [], []
     png = _PngWriter()
-    bar = tqdm(
-        total=cfg.frames,
-        unit="frame",
-        desc="synth",
-        disable=None if progress else True,
-        leave=False,
-    )
+    bar = Progress(cfg.frames, "synth", "frame", enabled=progress)
     try:
         for t, T in zip(times, poses, strict=True):
             view = renderer.render(T, float(t))

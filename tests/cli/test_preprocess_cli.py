@@ -205,7 +205,9 @@ def test_model_with_wrong_outputs(capsys, tiny_tum, tmp_path):
 
 
 def test_yolo_without_model_and_bad_override(capsys, tiny_tum, tmp_path):
-    code, _, err = run_nid(capsys, "preprocess", tiny_tum, "-o", tmp_path / "out")
+    code, _, err = run_nid(
+        capsys, "preprocess", tiny_tum, "-o", tmp_path / "out", "--segmenter", "yolo"
+    )
     assert_one_line_error(code, err, "needs a model")
     code, _, err = run_nid(
         capsys, "preprocess", tiny_tum, "-o", tmp_path / "out", "--set", "preprocess.refine.size=3"
@@ -227,3 +229,32 @@ def test_info_on_foreign_and_missing_files(capsys, tmp_path):
     (tmp_path / "x.bin").write_bytes(b"123")
     code, _, err = run_nid(capsys, "info", tmp_path / "x.bin")
     assert_one_line_error(code, err, "not a known nidtools artifact")
+
+
+def test_the_bare_command_goes_on_without_a_model_and_says_so(capsys, tiny_tum, tmp_path):
+    code, _, err = run_nid(capsys, "preprocess", tiny_tum, "-o", tmp_path / "out")
+    assert code == 0, err
+    warnings = [ln for ln in err.splitlines() if ln.startswith("warning:")]
+    assert len(warnings) == 1 and "no segmentation model found" in warnings[0]
+    assert "nid info --models" in warnings[0]
+    with FramesReader(tmp_path / "out" / "frames.h5") as r:
+        assert r.attrs["segmenter"] == "none"
+
+
+def test_a_model_is_found_in_nid_model_then_the_user_folder(
+    capsys, tiny_tum, tmp_path, monkeypatch
+):
+    from nidtools.preprocess.models import find_model, user_model_dir
+
+    assert find_model(None, None) == (None, "")
+    folder = user_model_dir()
+    folder.mkdir(parents=True)
+    (folder / "b.onnx").write_bytes(b"x")
+    (folder / "a.onnx").write_bytes(b"x")
+    assert find_model(None, None)[0] == folder / "a.onnx"
+    assert find_model(None, "cfg.onnx")[0].name == "cfg.onnx"
+    monkeypatch.setenv("NID_MODEL", str(tmp_path / "env.onnx"))
+    assert find_model(None, "cfg.onnx")[0].name == "env.onnx"
+    assert find_model("flag.onnx", "cfg.onnx")[0].name == "flag.onnx"
+    code, out, _ = run_nid(capsys, "info", "--models")
+    assert code == 0 and "a.onnx" in out and "b.onnx" in out and "env.onnx" in out

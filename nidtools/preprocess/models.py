@@ -1,0 +1,105 @@
+"""Where ``nid preprocess`` finds its segmentation model, without ever downloading one.
+
+In order: ``--model FILE``; the ``NID_MODEL`` environment variable; the config's
+``preprocess.yolo.model``; the per-user model folder (platformdirs' user data dir, on
+Linux ``~/.local/share/nidtools/models``, or ``$XDG_DATA_HOME/nidtools/models``), whose
+only ``.onnx`` file (or, with several, the first by name) is used. ``nid info --models``
+lists that folder and says how to add a model. With none found, preprocessing goes on
+without segmentation and says so in one warning.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from nidtools.artifacts.base import sha256_file
+
+ENV_VAR = "NID_MODEL"
+
+
+def user_model_dir() -> Path:
+    """The per-user folder of segmentation models (it may not exist)."""
+    from platformdirs import user_data_dir
+
+    return Path(user_data_dir("nidtools")) / "models"
+
+
+def user_models() -> list[Path]:
+    """The ``.onnx`` files of :func:`user_model_dir`, by name."""
+    folder = user_model_dir()
+    return sorted(folder.glob("*.onnx")) if folder.is_dir() else []
+
+
+def find_model(flag: str | None, configured: str | None) -> tuple[Path | None, str]:
+    """(model path or None, where it came from: flag, NID_MODEL, config or user folder)."""
+    if flag:
+        return Path(flag), "--model"
+    env = os.environ.get(ENV_VAR, "").strip()
+    if env:
+        return Path(env), ENV_VAR
+    if configured:
+        return Path(configured), "preprocess.yolo.model"
+    models = user_models()
+    if models:
+        return models[0], str(user_model_dir())
+    return None, ""
+
+
+def describe_models() -> list[str]:
+    """``nid info --models``: the per-user models and how to add one."""
+    folder = user_model_dir()
+    lines = [f"segmentation models in {folder}:"]
+    models = user_models()
+    for path in models:
+        size = path.stat().st_size / 1e6
+        lines.append(f"  {path.name}  {size:.1f} MB  sha256 {sha256_file(path)[:12]}")
+    if not models:
+        lines.append("  (none)")
+    env = os.environ.get(ENV_VAR, "").strip()
+    lines += [
+        f"{ENV_VAR}: {env or '(not set)'}",
+        "nid preprocess uses --model FILE, else NID_MODEL, else preprocess.yolo.model, else the "
+        "first model of that folder.",
+        "To add one: export an Ultralytics YOLO-seg model to ONNX (yolo export "
+        f"model=yolov8n-seg.pt format=onnx) and copy the .onnx into {folder}. nidtools never "
+        "downloads weights.",
+    ]
+    return lines
+
+
+def choose_model(config, flag: str | None, segmenter_given: bool) -> None:
+    """Settle ``config.preprocess``'s segmentation model before preprocessing.
+
+    With the ``yolo`` segmenter, the model is looked up as the module says and written
+    into the config (so the artifact records the file used). If none is found: an error
+    when ``--segmenter yolo`` was asked for explicitly, else segmentation is switched off
+    with one warning.
+
+    Raises:
+        ConfigError: ``--segmenter yolo`` was given and no model is found.
+    """
+    import logging
+
+    from nidtools.errors import ConfigError
+
+    pcfg = config.preprocess
+    if pcfg.segmenter != "yolo":
+        return
+    path, _ = find_model(flag, pcfg.yolo.model)
+    if path is not None:
+        pcfg.yolo.model = str(path)
+        return
+    if segmenter_given:
+        raise ConfigError(
+            f"segmenter 'yolo' needs a model: pass --model FILE, set {ENV_VAR}, or copy an "
+            f"Ultralytics YOLO-seg ONNX export into {user_model_dir()} (`nid info --models`)"
+        )
+    pcfg.segmenter = "none"
+    logging.getLogger("nidtools").warning(
+        "no segmentation model found (--model, %s, preprocess.yolo.model, %s): preprocessing "
+        "without segmentation, so movers stay in the frames unless slam's motion masks find "
+        "them (--set slam.motion.enabled=true); `nid info --models` says how to add a model",
+        ENV_VAR,
+        user_model_dir(),
+    )
