@@ -393,13 +393,13 @@ class MotionConfig:
     """Geometric motion masks (``nidtools/slam/motion.py``): pixels in front of the
     static surface the last keyframes saw join the frame's dynamic mask.
 
-    Off by default for now. Measured (60 frames at 320x240, no segmentation; ATE cm):
-    synth-objects 53.6 without masks, 0.61 with motion masks (0.39 with ground-truth
-    masks), mask IoU 0.85; synth-walking 0.84 (0.33), IoU 0.78; the static room: nothing
-    flagged, the trajectory unchanged. Real fr1/rpy-200: 2.1% of the pixels flagged,
-    ATE 1.83 against 1.81, but 0.10 s per frame more tracking time (s/frame 0.31 against
-    0.26), which is over the budget of a default. Without the hysteresis (weak_ratio 0)
-    the synthetic cases come within 1.2x of ground truth but fr1/rpy has 9% flagged.
+    Off by default for now. ``bench/bench_motion.py`` (120 frames at 320x240, no
+    segmentation; ATE cm): synth-walking 55.9 without masks, 0.80 with motion masks (0.64
+    with ground-truth masks), IoU 0.83; synth-objects 59.2 -> 0.77 (0.77), IoU 0.89; the
+    static room: nothing flagged, trajectory unchanged, 1.12x the time. But on the real
+    static segments they flag 2.1% (fr1/rpy-200) and 6.0% (fr1/rpy-from600) of the
+    pixels, over the 2% a default may, though ATE stays (1.83 vs 1.81, 0.92 vs 0.93).
+    Stricter thresholds (sigmas 4, margin 0.08) lower that but lose the synthetic movers.
     """
 
     enabled: bool = False
