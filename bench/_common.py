@@ -8,6 +8,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
+SHARED_MODEL = SHARED / "models" / "yolov8n-seg_int8.onnx"
 
 
 def nid(*args) -> str:

@@ -47,9 +47,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench._common import REPO, SHARED, nid
+from bench._common import SHARED_MODEL as MODEL
 
 TUM = SHARED / "data" / "tum"
-MODEL = SHARED / "models" / "yolov8n-seg_int8.onnx"
 
 
 @dataclass(frozen=True)

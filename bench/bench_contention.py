@@ -35,8 +35,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench._common import REPO, SHARED, nid
-
-MODEL = SHARED / "models" / "yolov8n-seg_int8.onnx"
+from bench._common import SHARED_MODEL as MODEL
 
 BARS = {"busy": 2.5, "pair, --threads 1": 1.3}
 

@@ -54,6 +54,12 @@ class MeshSummary:
         ]
 
 
+def _lattice_axes(nmap: NeuralMap, voxel_m: float) -> list[np.ndarray]:
+    """The x, y and z coordinates of the marching-cubes lattice over the map, metres."""
+    lo, hi = nmap.bounds
+    return [np.arange(lo[k], hi[k] + 1e-9, voxel_m) for k in range(3)]
+
+
 def occupancy_volume(
     nmap: NeuralMap, voxel_m: float, chunk: int, on_slab=None
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -61,8 +67,8 @@ def occupancy_volume(
 
     ``on_slab(done, total)``, if given, is called after each chunk of x slices.
     """
-    lo, hi = nmap.bounds
-    axes = [np.arange(lo[k], hi[k] + 1e-9, voxel_m) for k in range(3)]
+    lo = nmap.bounds[0]
+    axes = _lattice_axes(nmap, voxel_m)
     shape = tuple(len(a) for a in axes)
     vol = np.empty(shape, dtype=np.float32)
     yz = np.stack(np.meshgrid(axes[1], axes[2], indexing="ij"), -1).reshape(-1, 2)
@@ -153,55 +159,47 @@ def extract_mesh(
     nmap.load_state_dict(state["map"])
     nmap.eval()
     camera = PinholeCamera.from_dict(payload["camera"])
-    n_slices = len(np.arange(nmap.bounds[0][0], nmap.bounds[1][0] + 1e-9, cfg.voxel_m))
-    steps = ("marching cubes", "culling", "colour", "writing")
-    with Progress(n_slices + len(steps), "extract-mesh", "step", enabled=progress) as bar:
+    n_slices = len(_lattice_axes(nmap, cfg.voxel_m)[0])
+    with Progress(n_slices + 4, "extract-mesh", "step", enabled=progress) as bar:
+
+        def step(name: str) -> None:
+            """One of the four steps after the occupancy queries is done; ``name`` next."""
+            bar.update()
+            bar.set_postfix_str(name)
+
         bar.set_postfix_str("occupancy")
-
-        def on_slab(done: int, total: int) -> None:
-            bar.update(done - bar.n)
-
-        vol, lo = occupancy_volume(nmap, cfg.voxel_m, cfg.chunk, on_slab)
+        vol, lo = occupancy_volume(
+            nmap, cfg.voxel_m, cfg.chunk, on_slab=lambda done, _: bar.update(done - bar.n)
+        )
         if not (vol.min() < cfg.level < vol.max()):
             raise ArtifactError(f"the map in {ckpt_path} has no surface at occupancy {cfg.level}")
-        return _mesh_from_volume(vol, lo, nmap, payload, camera, cfg, out_path, t0, bar, steps)
-
-
-def _mesh_from_volume(vol, lo, nmap, payload, camera, cfg, out_path, t0, bar, steps):
-    """The rest of :func:`extract_mesh`: marching cubes, culling, colour, writing."""
-    bar.set_postfix_str(steps[0])
-    verts, faces, _, _ = marching_cubes(vol, cfg.level, spacing=(cfg.voxel_m,) * 3)
-    verts = verts.astype(np.float64) + lo
-    n_faces = len(faces)
-    bar.update()
-    bar.set_postfix_str(steps[1])
-    state = payload["state"]
-    if cfg.cull != "none":
-        poses = {int(i): T.numpy() for i, T in state["poses"].items()}
-        depths = (
-            {int(i): d.numpy() for i, d in state["view_depths"].items()}
-            if cfg.cull == "visible"
-            else None
-        )
-        keep = seen_vertices(
-            verts, poses, camera, cfg, depths, int(state.get("view_depth_stride", 8))
-        )
-        faces = faces[keep[faces].all(axis=1)]
-    bar.update()
-    bar.set_postfix_str(steps[2])
-    mesh = trimesh.Trimesh(verts, faces, process=False)
-    mesh.remove_unreferenced_vertices()
-    mesh.visual.vertex_colors = vertex_colors(nmap, np.asarray(mesh.vertices), cfg.chunk)
-    bar.update()
-    bar.set_postfix_str(steps[3])
-    T_out = payload["T_out_world"].numpy()
-    mesh.apply_transform(T_out)
-    try:
-        with atomic_output(out_path) as tmp:
+        bar.set_postfix_str("marching cubes")
+        verts, faces, _, _ = marching_cubes(vol, cfg.level, spacing=(cfg.voxel_m,) * 3)
+        verts = verts.astype(np.float64) + lo
+        n_faces = len(faces)
+        step("culling")
+        if cfg.cull != "none":
+            faces = faces[_seen(verts, state, camera, cfg)[faces].all(axis=1)]
+        step("colour")
+        mesh = trimesh.Trimesh(verts, faces, process=False)
+        mesh.remove_unreferenced_vertices()
+        mesh.visual.vertex_colors = vertex_colors(nmap, np.asarray(mesh.vertices), cfg.chunk)
+        step("writing")
+        mesh.apply_transform(payload["T_out_world"].numpy())
+        with atomic_output(out_path) as tmp:  # a failed write: ArtifactError, nothing left
             mesh.export(tmp, file_type=out_path.suffix.lower()[1:])
-    except OSError as exc:
-        raise ArtifactError(f"cannot write {out_path}: {exc.strerror or exc}") from None
-    bar.update()
+        bar.update()
     return MeshSummary(
         out_path, len(mesh.vertices), len(mesh.faces), n_faces, time.perf_counter() - t0
     )
+
+
+def _seen(verts: np.ndarray, state: dict, camera: PinholeCamera, cfg: MeshConfig) -> np.ndarray:
+    """:func:`seen_vertices` with the tracked poses (and view depths) of a checkpoint."""
+    poses = {int(i): T.numpy() for i, T in state["poses"].items()}
+    depths = (
+        {int(i): d.numpy() for i, d in state["view_depths"].items()}
+        if cfg.cull == "visible"
+        else None
+    )
+    return seen_vertices(verts, poses, camera, cfg, depths, int(state.get("view_depth_stride", 8)))

@@ -10,10 +10,14 @@ without segmentation and says so in one warning.
 
 from __future__ import annotations
 
+import logging
 import os
 from pathlib import Path
 
 from nidtools.artifacts.base import sha256_file
+from nidtools.errors import ConfigError
+
+log = logging.getLogger("nidtools")
 
 ENV_VAR = "NID_MODEL"
 
@@ -79,10 +83,6 @@ def choose_model(config, flag: str | None, segmenter_given: bool) -> None:
     Raises:
         ConfigError: ``--segmenter yolo`` was given and no model is found.
     """
-    import logging
-
-    from nidtools.errors import ConfigError
-
     pcfg = config.preprocess
     if pcfg.segmenter != "yolo":
         return
@@ -96,7 +96,7 @@ def choose_model(config, flag: str | None, segmenter_given: bool) -> None:
             f"Ultralytics YOLO-seg ONNX export into {user_model_dir()} (`nid info --models`)"
         )
     pcfg.segmenter = "none"
-    logging.getLogger("nidtools").warning(
+    log.warning(
         "no segmentation model found (--model, %s, preprocess.yolo.model, %s): preprocessing "
         "without segmentation, so movers stay in the frames unless slam's motion masks find "
         "them (--set slam.motion.enabled=true); `nid info --models` says how to add a model",

@@ -32,7 +32,7 @@ import numpy as np
 
 from nidtools.camera import PinholeCamera
 from nidtools.config import MotionConfig
-from nidtools.geometry import invert_pose
+from nidtools.geometry import invert_pose, transform_points
 
 _KERNEL = np.ones((3, 3), np.uint8)
 
@@ -55,15 +55,11 @@ def predict_depth(
         v, u = np.nonzero(depth > 0)
         if v.size == 0:
             continue
-        z = depth[v, u].astype(np.float64)
-        p_view = np.stack([(u - camera.cx) * z / camera.fx, (v - camera.cy) * z / camera.fy, z], 1)
-        T = T_cam_world @ T_world_view
-        p = p_view @ T[:3, :3].T + T[:3, 3]
-        zc = p[:, 2]
-        ok = zc > 1e-3
-        uc = np.rint(camera.fx * p[ok, 0] / zc[ok] + camera.cx).astype(np.int64)
-        vc = np.rint(camera.fy * p[ok, 1] / zc[ok] + camera.cy).astype(np.int64)
-        zc = zc[ok].astype(np.float32)
+        p_view = camera.backproject(u, v, depth[v, u].astype(np.float64))
+        p = transform_points(T_cam_world @ T_world_view, p_view)
+        uf, vf, ok = camera.project(p, min_depth_m=1e-3)
+        uc, vc = np.rint(uf[ok]).astype(np.int64), np.rint(vf[ok]).astype(np.int64)
+        zc = p[ok, 2].astype(np.float32)
         inside = (uc >= 0) & (uc < w) & (vc >= 0) & (vc < h)
         idx, zc = vc[inside] * w + uc[inside], zc[inside]
         # The z-buffer: written far to near, so the nearest surface per pixel stays

@@ -346,19 +346,18 @@ class SlamSystem:
         first = max(ref_index - self.cfg.motion.keyframes + 1, 0)
         return [(kf.depth_m, kf.T_world_cam) for kf in self.keyframes[first : ref_index + 1]]
 
-    def _motion_and_retrack(self, frame, track, mask, depth, pyramid, ref_index, neural):
+    def _motion_and_retrack(self, frame, track, segmenter, depth, measured, views, pyramid, neural):
         """Add the motion mask (:mod:`nidtools.slam.motion`) to the segmenter's and track
         the frame again without it, while that adds pixels (``slam.motion``).
 
+        ``depth``: the static depth under the segmenter's mask alone; ``measured``: the
+        frame's depth, all pixels; ``views``: :meth:`_motion_views`.
         Returns (track, union mask, static depth, pyramid, the motion-only mask).
         """
         mc = self.cfg.motion
-        views = self._motion_views(ref_index)
-        depth = np.where(mask, np.float32(0), self.static_depth(frame))
-        measured = np.nan_to_num(frame.depth_m, nan=0.0, posinf=0.0, neginf=0.0)
-        segmenter = mask
+        mask = segmenter
         motion = np.zeros_like(mask)
-        ref = self.keyframes[ref_index]
+        ref = self.keyframes[self.tracker.ref_keyframe]
         for attempt in range(mc.max_retracks + 1):
             found = motion_mask(measured, track.T_world_cam, views, self.camera, mc) & ~segmenter
             added = np.count_nonzero(found & ~motion)
@@ -384,7 +383,7 @@ class SlamSystem:
         self.next_frame = frame.index + 1
         depth = self.static_depth(frame)
         mask = self.dynamic_mask(frame)
-        segmenter_mask = mask
+        segmenter_mask, segmenter_depth = mask, depth
         dynamic_share = float(mask.mean())
         result = FrameResult(frame.index, frame.timestamp_s, None, dynamic_share=dynamic_share)
         if np.count_nonzero(depth) < MIN_VALID_SHARE * depth.size:
@@ -416,17 +415,10 @@ class SlamSystem:
                 # Movers the segmenter missed, seen from the predicted pose, are kept out
                 # of the first alignment already: they would pull it off.
                 t1 = time.perf_counter()
-                guess = self._motion_views(ref_index)
-                pre = (
-                    motion_mask(
-                        np.nan_to_num(frame.depth_m, nan=0.0, posinf=0.0, neginf=0.0),
-                        self.tracker.predict(),
-                        guess,
-                        self.camera,
-                        self.cfg.motion,
-                    )
-                    & ~mask
-                )
+                measured = np.nan_to_num(frame.depth_m, nan=0.0, posinf=0.0, neginf=0.0)
+                views = self._motion_views(ref_index)
+                predicted = self.tracker.predict()
+                pre = motion_mask(measured, predicted, views, self.camera, self.cfg.motion) & ~mask
                 if pre.any():
                     mask = mask | pre
                     depth = np.where(pre, np.float32(0), depth)
@@ -438,7 +430,7 @@ class SlamSystem:
             if self.cfg.motion.enabled:
                 t1 = time.perf_counter()
                 track, mask, depth, pyramid, motion = self._motion_and_retrack(
-                    frame, track, segmenter_mask, depth, pyramid, ref_index, neural
+                    frame, track, segmenter_mask, segmenter_depth, measured, views, pyramid, neural
                 )
                 result.motion_share = float(motion.mean())
                 dynamic_share = float(mask.mean())
