@@ -4,8 +4,9 @@
 
 Two sequences of the same room and camera path from ``nid synth`` (seed 0):
 ``synth-static`` and ``synth-walking`` (two people close to the camera, 20-40% of
-many frames). Runs: static; walking with the generator's masks; walking with masking
-off (the static baseline). Prints ATE RMSE, seconds per frame (and the overhead of
+many frames). Runs: static; walking with the generator's masks; walking without
+segmentation, found by slam's motion masks only; walking with masking off (the static
+baseline). Prints ATE RMSE, seconds per frame (and the overhead of
 the dynamic parts over the static run), inpainting against the actor-free ground
 truth (share of masked pixels filled, median depth error, colour PSNR), and the mesh
 metrics against the part of the room the camera saw, with the share of mesh
@@ -56,9 +57,11 @@ def main() -> None:
             nid("synth", tmp / name, "--config", f"synth-{name}", "--frames", args.frames, "-q")
         nid("preprocess", tmp / "static", "-o", tmp / "pre_static", "--segmenter", "none", "-q")
         nid("preprocess", tmp / "walking", "-o", tmp / "pre_walking", "--masks-dir", "masks", "-q")
+        nid("preprocess", tmp / "walking", "-o", tmp / "pre_walk_none", "--segmenter", "none", "-q")
         plan = [
             ("static", tmp / "pre_static", tmp / "static", []),
             ("walking, masked", tmp / "pre_walking", tmp / "walking", ["--save-inpainted"]),
+            ("walking, motion only", tmp / "pre_walk_none", tmp / "walking", []),
             (
                 "walking, no masking",
                 tmp / "pre_walking",

@@ -5,36 +5,80 @@ from __future__ import annotations
 import functools
 import logging
 import sys
+import typing
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any, Literal
 
 import click
 
-config_option = click.option(
+from nidtools.config import field_info, preset_values
+
+configs_option = click.option(
     "--config",
     "configs",
     multiple=True,
     metavar="FILE|PRESET",
     help="YAML config file or preset name (tum, bonn, replica); repeatable, later ones win.",
 )
-set_option = click.option(
-    "--set",
-    "overrides",
-    multiple=True,
-    metavar="KEY=VALUE",
-    help="Override one config value, e.g. --set preprocess.refine.radius_px=7; repeatable.",
-)
 quiet_option = click.option("--quiet", "-q", is_flag=True, help="No progress bar or summary.")
 
 
-def threads_option(key: str) -> Callable:
-    """``--threads N``, stored as config ``key`` (0: what this process may use)."""
+def _shown(value: Any) -> str:
+    if isinstance(value, bool):
+        return "on" if value else "off"
+    return "none" if value is None else str(value)
+
+
+class _ConfigOption(click.Option):
+    """A click option that shows ``shown_default`` as its ``[default: ...]``."""
+
+    def __init__(self, *args, shown_default: str, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.shown_default = shown_default
+
+    def get_help_extra(self, ctx: click.Context) -> dict:
+        extra = dict(super().get_help_extra(ctx))
+        extra["default"] = self.shown_default
+        return extra  # type: ignore[return-value]
+
+
+def config_option(*decls: str, key: str, help: str, shown: str | None = None, **kwargs) -> Callable:
+    """An option whose value becomes config ``key`` (the command maps it; ``None`` when
+    not given, so presets and files decide). Its choices (a ``Literal``) and the default
+    ``--help`` shows come from the config dataclasses and the shipped presets: one
+    source, so a new value or default cannot drift between config and CLI."""
+    tp, default = field_info(key)
+    if typing.get_origin(tp) is Literal and "type" not in kwargs:
+        kwargs["type"] = click.Choice(typing.get_args(tp))
+    text = shown if shown is not None else _shown(default)
+    by_preset = preset_values(key)
+    if by_preset:
+        text += "; " + ", ".join(f"{name} preset: {_shown(v)}" for name, v in by_preset.items())
+    return click.option(*decls, cls=_ConfigOption, help=help, shown_default=text, **kwargs)
+
+
+def set_option(example: str) -> Callable:
+    """``--set KEY=VALUE``, its example a key of the command's own section."""
     return click.option(
+        "--set",
+        "overrides",
+        multiple=True,
+        metavar="KEY=VALUE",
+        help=f"Override one config value, e.g. --set {example}; repeatable.",
+    )
+
+
+def threads_option(*keys: str) -> Callable:
+    """``--threads N``, stored as config ``keys`` (0: what this process may use)."""
+    return config_option(
         "--threads",
+        key=keys[0],
         type=click.IntRange(min=0),
         metavar="N",
-        help=f"CPU threads ({key}) [0: the CPUs this process may use, from its affinity, "
-        "cgroup quota and OMP_NUM_THREADS]. Give each of several parallel jobs its share.",
+        help=f"CPU threads ({', '.join(keys)}); 0: the CPUs this process may use, from its "
+        "affinity, cgroup quota and OMP_NUM_THREADS. Give each of several parallel jobs its "
+        "share.",
     )
 
 
@@ -45,26 +89,39 @@ def out_option(dest: str, help: str) -> Callable:
     )
 
 
-def common_options(fn: Callable) -> Callable:
-    """``--config``, ``--set`` and ``--quiet``, in that order in ``--help``."""
-    return config_option(set_option(quiet_option(fn)))
+def common_options(set_example: str) -> Callable:
+    """``--config``, ``--set`` (its example ``set_example``) and ``--quiet``, in that
+    order in ``--help``."""
+
+    def decorate(fn: Callable) -> Callable:
+        return configs_option(set_option(set_example)(quiet_option(fn)))
+
+    return decorate
 
 
 class _LineFormatter(logging.Formatter):
     def format(self, record: logging.LogRecord) -> str:
         prefix = "warning: " if record.levelno >= logging.WARNING else ""
-        return prefix + record.getMessage()
+        message = record.getMessage()
+        if record.name == "py.warnings":
+            # "path:line: Category: text\n  source line" -> "Category: text"
+            message = message.strip().splitlines()[0].split(": ", 1)[-1]
+        return prefix + message
 
 
 def setup_logging(quiet: bool) -> None:
-    """Warnings always reach stderr as one line each; info only without ``--quiet``."""
-    log = logging.getLogger("nidtools")
-    log.handlers.clear()
+    """Warnings always reach stderr as one line each, ``warning: ...`` (ours and those
+    of libraries, through Python's warnings module); info only without ``--quiet``."""
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(_LineFormatter())
-    log.addHandler(handler)
-    log.setLevel(logging.WARNING if quiet else logging.INFO)
-    log.propagate = False
+    for name, level in (("nidtools", logging.WARNING if quiet else logging.INFO),
+                        ("py.warnings", logging.WARNING)):  # fmt: skip
+        log = logging.getLogger(name)
+        log.handlers.clear()
+        log.addHandler(handler)
+        log.setLevel(level)
+        log.propagate = False
+    logging.captureWarnings(True)
 
 
 def with_logging(fn: Callable) -> Callable:

@@ -9,19 +9,23 @@ import click
 from cli.common import common_options, report, threads_option, with_logging
 from nidtools.config import resolve_config
 
+DEFAULT_DIR = "nid-demo"
+
 
 @click.command()
-@click.argument("out_dir", required=False, default="nid-demo", type=click.Path(path_type=Path))
+@click.argument("out_dir", required=False, default=DEFAULT_DIR, type=click.Path(path_type=Path))
 @click.option("--frames", type=int, default=30, show_default=True, help="Frames to synthesise.")
 @click.option("--width", type=int, default=320, show_default=True, help="Image width.")
 @click.option("--height", type=int, default=240, show_default=True, help="Image height.")
-@threads_option("preprocess, slam and mesh .threads")
-@common_options
+@threads_option("preprocess.threads", "slam.threads", "mesh.threads")
+@common_options("slam.motion.enabled=false")
 @with_logging
 def demo(
     out_dir: Path, frames: int, width: int, height: int, threads, configs, overrides, quiet
 ) -> None:
     """Run the whole chain on a freshly synthesised dynamic sequence (no data needed).
+
+    OUT_DIR defaults to ./nid-demo.
 
     Writes OUT_DIR/sequence (the synthetic dataset with its ground truth) and the
     artifacts of every stage, then prints where each is and how long it took.

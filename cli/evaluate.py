@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import click
 
-from cli.common import common_options, report, with_logging
+from cli.common import common_options, config_option, report, with_logging
 from nidtools.config import resolve_config
 from nidtools.errors import EvaluationError
 
 _path = click.Path(path_type=Path)
+log = logging.getLogger("nidtools.cli")
 
 
 @click.command()
@@ -20,55 +22,73 @@ _path = click.Path(path_type=Path)
 @click.option(
     "--plot", "plot_png", type=_path, help="Write a PNG: trajectories from above, error in time."
 )
-@click.option(
+@config_option(
     "--format",
     "fmt",
-    type=click.Choice(["auto", "tum", "kitti", "replica"]),
-    help="Trajectory format: TUM lines, KITTI 3x4 or Replica 4x4 per line [default: auto].",
+    key="evaluate.format",
+    help="Trajectory format: TUM lines, KITTI 3x4 or Replica 4x4 per line.",
 )
-@click.option(
+@config_option(
     "--match",
-    type=click.Choice(["auto", "time", "index"]),
-    help="Pair poses by nearest timestamp or by index (NICE-SLAM) [default: auto: time "
-    "for TUM files, index for matrix files].",
+    key="evaluate.match",
+    help="Pair poses by nearest timestamp or by index (NICE-SLAM); auto: time for TUM "
+    "files, index for matrix files.",
 )
-@click.option("--max-diff", type=float, help="Timestamp tolerance in s [default: 0.02].")
-@click.option("--offset", type=float, help="Added to the estimate's timestamps, s [default: 0].")
-@click.option(
-    "--align",
-    type=click.Choice(["se3", "sim3", "origin", "none"]),
-    help="Alignment before the errors [default: se3].",
+@config_option("--max-diff", key="evaluate.max_diff_s", type=float, help="Timestamp tolerance, s.")
+@config_option(
+    "--offset", key="evaluate.offset_s", type=float, help="Added to the estimate's timestamps, s."
 )
-@click.option("--align-first", type=int, help="Fit the alignment on the first N pairs only.")
-@click.option("--delta", type=float, help="RPE step [default: 1].")
-@click.option(
+@config_option("--align", key="evaluate.align", help="Alignment before the errors.")
+@config_option(
+    "--align-first",
+    key="evaluate.align_first",
+    type=int,
+    shown="all",
+    help="Fit the alignment on the first N pairs only.",
+)
+@config_option("--delta", key="evaluate.delta", type=float, help="RPE step.")
+@config_option(
     "--delta-unit",
-    type=click.Choice(["f", "s"]),
-    help="RPE step in frames or seconds (--delta 1 --delta-unit s: RPE per second) [default: f].",
+    key="evaluate.delta_unit",
+    help="RPE step in frames or seconds (--delta 1 --delta-unit s: RPE per second).",
 )
-@click.option(
+@config_option(
     "--pairs",
-    type=click.Choice(["auto", "consecutive", "all"]),
-    help="RPE pairs [default: auto: consecutive for f, all for s].",
+    key="evaluate.pairs",
+    help="RPE pairs; auto: consecutive for f, all for s.",
 )
 @click.option("--mesh", type=_path, help="Reconstructed mesh.")
 @click.option("--gt-mesh", type=_path, help="Ground-truth mesh (same world frame).")
 @click.option("--gt-traj", type=_path, help="Ground-truth camera poses, for culling and Depth L1.")
-@click.option("--frames", type=_path, help="frames.h5 whose intrinsics culling and Depth L1 use.")
-@click.option("--samples", type=int, help="Surface samples per mesh [default: 200000].")
-@click.option("--seed", type=int, help="Seed of the surface sampling [default: 0].")
 @click.option(
-    "--cull/--no-cull",
-    default=None,
-    help="Cull the mesh to the ground-truth frusta when --gt-traj is given [default: cull].",
+    "--frames-file",
+    "frames",
+    type=_path,
+    help="frames.h5 whose intrinsics culling and Depth L1 use.",
 )
 @click.option(
+    "--frames",
+    "frames_old",
+    type=_path,
+    hidden=True,
+    help="Old name of --frames-file (--frames is a count in synth and demo).",
+)
+@config_option("--samples", key="evaluate.samples", type=int, help="Surface samples per mesh.")
+@config_option("--seed", key="evaluate.seed", type=int, help="Seed of the surface sampling.")
+@config_option(
+    "--cull/--no-cull",
+    key="evaluate.cull",
+    default=None,
+    help="Cull the mesh to the ground-truth frusta when --gt-traj is given.",
+)
+@config_option(
     "--depth-l1",
     "depth_l1_views",
+    key="evaluate.depth_l1_views",
     type=int,
-    help="Depth L1 over this many ground-truth views [default: 0, off].",
+    help="Depth L1 over this many ground-truth views (0: off).",
 )
-@common_options
+@common_options("evaluate.max_diff_s=0.03")
 @with_logging
 def evaluate(
     estimates,
@@ -88,6 +108,7 @@ def evaluate(
     gt_mesh,
     gt_traj,
     frames,
+    frames_old,
     samples,
     seed,
     cull,
@@ -123,6 +144,11 @@ def evaluate(
         "evaluate.depth_l1_views": depth_l1_views,
     }
     config = resolve_config(configs, flags, overrides)
+    if frames_old is not None:
+        if frames is not None:
+            raise click.UsageError("give --frames-file only (--frames is its old name)")
+        log.warning("--frames is now --frames-file (--frames is a count in synth and demo)")
+        frames = frames_old
     if plot_png is not None and not estimates:
         raise EvaluationError("--plot draws trajectories: give estimated trajectories and --gt")
     for path in (out_json, plot_png):

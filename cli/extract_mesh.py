@@ -6,21 +6,24 @@ from pathlib import Path
 
 import click
 
-from cli.common import common_options, out_option, report, threads_option, with_logging
+from cli.common import (
+    common_options,
+    config_option,
+    out_option,
+    report,
+    threads_option,
+    with_logging,
+)
 from nidtools.config import resolve_config
 
 
 @click.command("extract-mesh")
 @click.argument("ckpt", type=click.Path(path_type=Path))
 @out_option("out_path", "Mesh file; .ply, .obj or .glb.")
-@click.option("--voxel", type=float, help="Marching-cubes voxel size, metres [0.02].")
-@click.option(
-    "--cull",
-    type=click.Choice(["visible", "frustum", "none"]),
-    help="Remove geometry no camera saw [visible].",
-)
+@config_option("--voxel", key="mesh.voxel_m", type=float, help="Marching-cubes voxel size, metres.")
+@config_option("--cull", key="mesh.cull", help="Remove geometry no camera saw.")
 @threads_option("mesh.threads")
-@common_options
+@common_options("mesh.voxel_m=0.01")
 @with_logging
 def extract_mesh(
     ckpt: Path, out_path: Path, voxel, cull, threads, configs, overrides, quiet

@@ -22,7 +22,8 @@ from cli.common import setup_logging
     help="List the segmentation models nid preprocess finds, and how to add one.",
 )
 def info(path: Path | None, show_config: bool, models: bool) -> None:
-    """Summarise an artifact: frames.h5, masks.h5, a checkpoint, a trajectory, a mesh."""
+    """Summarise an artifact or result: frames.h5, masks.h5, ckpt.pt, traj.txt, a mesh,
+    metrics.json (nid evaluate) or log.jsonl (nid slam)."""
     # Imported here, not at the top, so that `nid --help` stays fast.
     from nidtools.info import describe, stored_config
     from nidtools.preprocess.models import describe_models

@@ -6,7 +6,14 @@ from pathlib import Path
 
 import click
 
-from cli.common import common_options, out_option, report, threads_option, with_logging
+from cli.common import (
+    common_options,
+    config_option,
+    out_option,
+    report,
+    threads_option,
+    with_logging,
+)
 from nidtools.config import resolve_config
 
 
@@ -18,21 +25,26 @@ from nidtools.config import resolve_config
     type=click.Path(path_type=Path),
     help="YOLO-seg ONNX export (Ultralytics) for --segmenter yolo.",
 )
-@click.option(
-    "--segmenter",
-    type=click.Choice(["yolo", "masks", "none"]),
-    help="What marks dynamic objects [default: yolo; replica preset: none].",
-)
+@config_option("--segmenter", key="preprocess.segmenter", help="What marks dynamic objects.")
 @click.option(
     "--masks-dir",
     type=click.Path(path_type=Path),
     help="Folder of per-frame mask PNGs for --segmenter masks.",
 )
-@click.option("--start", type=int, help="First frame.")
-@click.option("--end", type=int, help="One past the last frame.")
-@click.option("--stride", type=int, help="Take every n-th frame.")
+@config_option("--start", key="dataset.start", type=int, metavar="N", help="First frame.")
+@config_option(
+    "--end",
+    key="dataset.end",
+    type=int,
+    metavar="N",
+    shown="the last",
+    help="One past the last frame.",
+)
+@config_option(
+    "--stride", key="dataset.stride", type=int, metavar="N", help="Take every N-th frame."
+)
 @threads_option("preprocess.threads")
-@common_options
+@common_options("preprocess.refine.radius_px=7")
 @with_logging
 def preprocess(
     dataset_dir: Path,

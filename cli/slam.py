@@ -24,7 +24,13 @@ from nidtools.config import resolve_config
     help="Fixed order, seeds, thread count and torch algorithms: a resumed run "
     "reproduces an uninterrupted one.",
 )
-@click.option("--end", type=int, help="Stop after this many frames (then checkpoint).")
+@click.option(
+    "--end",
+    type=click.IntRange(min=1),
+    metavar="N",
+    help="One past the last frame to process, as in preprocess (then checkpoint); "
+    "--resume goes on from the checkpoint to it.",
+)
 @click.option(
     "--save-inpainted",
     is_flag=True,
@@ -36,7 +42,7 @@ from nidtools.config import resolve_config
     help="Also write OUT/masks.h5, the dynamic masks used (segmenter and motion parts).",
 )
 @threads_option("slam.threads")
-@common_options
+@common_options("slam.motion.enabled=false")
 @with_logging
 def slam(
     frames: Path,
@@ -75,7 +81,7 @@ def slam(
         resume=resume,
         deterministic=deterministic,
         progress=not quiet,
-        stop_after=end,
+        end=end,
         save_inpainted=save_inpainted,
         save_masks=save_masks,
     )

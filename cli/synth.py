@@ -6,32 +6,44 @@ from pathlib import Path
 
 import click
 
-from cli.common import common_options, report, with_logging
+from cli.common import common_options, config_option, report, with_logging
 from nidtools.config import resolve_config
 
 
 @click.command()
 @click.argument("out_dir", type=click.Path(path_type=Path))
-@click.option("--frames", type=int, help="Number of frames [100].")
-@click.option("--width", type=int, help="Image width [640].")
-@click.option("--height", type=int, help="Image height [480].")
-@click.option("--actors", type=int, help="Walking people; 0 for a static scene [2].")
-@click.option("--actor-speed", type=float, help="Walking speed, m/s [1.0; ~0.1 for 'sitting'].")
-@click.option(
+@config_option("--frames", key="synth.frames", type=int, metavar="N", help="Number of frames.")
+@config_option("--width", key="synth.width", type=int, help="Image width.")
+@config_option("--height", key="synth.height", type=int, help="Image height.")
+@config_option("--actors", key="synth.actors", type=int, help="Walking people; 0 for none.")
+@config_option(
+    "--actor-speed",
+    key="synth.actor_speed_mps",
+    type=float,
+    help="Walking speed, m/s (~0.1: 'sitting').",
+)
+@config_option(
     "--objects",
+    key="synth.objects",
     type=int,
-    help="Boxes pushed across the floor: movers that are not people [0; synth-objects: 1].",
+    help="Boxes pushed across the floor: movers that are not people.",
 )
-@click.option("--camera-speed", type=float, help="Scale of the camera path's speed [1.0].")
-@click.option(
+@config_option(
+    "--camera-speed", key="synth.camera_speed", type=float, help="Scale of the camera path's speed."
+)
+@config_option(
     "--motion",
-    type=click.Choice(["handheld", "rotation", "loop"]),
+    key="synth.camera_motion",
     help="Camera motion: hand-held sway, fast turns in place (like fr1/rpy), or one "
-    "closed loop over the sequence [handheld].",
+    "closed loop over the sequence.",
 )
-@click.option("--seed", type=int, help="Random seed; the same seed gives the same sequence [0].")
-@click.option("--noise/--no-noise", default=None, help="Kinect-like sensor noise [on].")
-@common_options
+@config_option(
+    "--seed", key="synth.seed", type=int, help="Random seed; the same seed gives the same sequence."
+)
+@config_option(
+    "--noise/--no-noise", key="synth.noise", default=None, help="Kinect-like sensor noise."
+)
+@common_options("synth.actor_speed_mps=0.5")
 @with_logging
 def synth(
     out_dir: Path,

@@ -277,6 +277,10 @@ class TrackingConfig:
     oldest keyframe whose overlap with the predicted view is within
     ``reference_ratio`` of the best (it carries the least drift)."""
     reference_ratio: float = 0.9
+    prealign: bool = True
+    """Dense RGB-D alignment to the reference keyframe (from the constant-velocity
+    guess) before any neural steps. False tracks as NID-SLAM and NICE-SLAM do: only the
+    neural steps (``neural_iters`` > 0), from the constant-velocity guess."""
     neural_iters: int = 0
     """Adam steps of the paper's tracking loss (L_g_var + lambda_pt L_p) after the
     pre-alignment; 0 keeps the pre-aligned pose. Off by default: on TUM fr1/rpy, 5 steps
@@ -393,16 +397,16 @@ class MotionConfig:
     """Geometric motion masks (``nidtools/slam/motion.py``): pixels in front of the
     static surface the last keyframes saw join the frame's dynamic mask.
 
-    Off by default for now. ``bench/bench_motion.py`` (120 frames at 320x240, no
-    segmentation; ATE cm): synth-walking 55.9 without masks, 0.80 with motion masks (0.64
-    with ground-truth masks), IoU 0.83; synth-objects 59.2 -> 0.77 (0.77), IoU 0.89; the
-    static room: nothing flagged, trajectory unchanged, 1.12x the time. But on the real
-    static segments they flag 2.1% (fr1/rpy-200) and 6.0% (fr1/rpy-from600) of the
-    pixels, over the 2% a default may, though ATE stays (1.83 vs 1.81, 0.92 vs 0.93).
-    Stricter thresholds (sigmas 4, margin 0.08) lower that but lose the synthetic movers.
+    ``python bench/bench_motion.py`` (120 frames at 320x240; ATE cm): without any
+    segmentation, synth-walking 55.9 without masks, 0.80 with motion masks (0.64 with
+    ground-truth masks), IoU 0.83; synth-objects 59.2 -> 0.77 (0.77), IoU 0.89; with a
+    segmenter that misses 40% of the frames and the box, 0.66 and 0.80 (IoU 0.93, 0.89);
+    the static room: nothing flagged, trajectory unchanged, 1.075x the time. Real static
+    fr1/rpy: 0.33% (first 200) and 1.39% (from 600) of the pixels flagged, ATE 1.80 vs
+    1.81 and 0.94 vs 0.93 cm without them.
     """
 
-    enabled: bool = False
+    enabled: bool = True
     keyframes: int = 2
     """Keyframes whose static depth predicts the frame: the tracking reference and the
     ones before it."""
@@ -411,6 +415,10 @@ class MotionConfig:
     (Kinect model, both depths' noise) ..."""
     min_margin_m: float = 0.06
     """... and by at least this much."""
+    slide_frames: float = 0.75
+    """A seed must be in front of the nearest prediction within the distance the image
+    turns in this share of the frame's rotation since the last frame: in fast rotation
+    rolling shutters and sensor timing misalign the warp (``motion.warp_slack_px``)."""
     min_region_share: float = 0.002
     """Connected regions smaller than this share of the frame are dropped."""
     grow_steps: int = 40
@@ -433,8 +441,8 @@ class SlamConfig:
     """``nid slam``."""
 
     use_masks: bool = True
-    """Exclude pixels under the refined dynamic mask from tracking, mapping and the
-    map; false is the static baseline that trusts every pixel."""
+    """Exclude pixels under the refined dynamic mask (and the motion masks) from
+    tracking, mapping and the map; false is the static baseline that trusts every pixel."""
     seed: int = 0
     threads: int = 0
     """CPU threads (``--threads``); 0 = what this process may use (its CPU affinity,
@@ -518,7 +526,7 @@ class EvaluateConfig:
     reconstruction's samples (NICE-SLAM: 5 cm)."""
     cull: bool = True
     """With ground-truth poses (``--gt-traj``), measure only the reconstruction's faces
-    that some ground-truth camera sees. Intrinsics come from ``--frames``, else from
+    that some ground-truth camera sees. Intrinsics come from ``--frames-file``, else from
     ``dataset.intrinsics`` or ``dataset.camera``."""
     cull_rule: Literal["any", "all"] = "any"
     """A face is seen when ``any`` of its vertices (NICE-SLAM's rule) or ``all`` of them
@@ -782,3 +790,36 @@ def resolve_config(
     data["presets"] = (list(base.presets) if base is not None else []) + list(config_specs)
     data["schema_version"] = CONFIG_SCHEMA_VERSION
     return from_dict(Config, data)
+
+
+# ------------------------------------------------------------- for the CLI's --help
+def field_info(key: str) -> tuple[Any, Any]:
+    """(type hint, dataclass default) of a dotted config key, e.g. ``"mesh.voxel_m"``:
+    the one source the CLI takes its choices and shown defaults from."""
+    cls: Any = Config
+    parts = key.split(".")
+    for i, name in enumerate(parts):
+        hints = typing.get_type_hints(cls)
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        if name not in fields:
+            raise KeyError(f"no config key {'.'.join(parts[: i + 1])}")
+        f, tp = fields[name], hints[name]
+        if i < len(parts) - 1:
+            cls = tp
+            continue
+        if f.default is not dataclasses.MISSING:
+            return tp, f.default
+        return tp, f.default_factory()  # type: ignore[misc]
+    raise KeyError(key)
+
+
+def preset_values(key: str) -> dict[str, Any]:
+    """{preset name: value} of the shipped presets that set ``key``."""
+    out = {}
+    for name in preset_names():
+        data: Any = _read_layer(name)
+        for part in key.split("."):
+            data = data.get(part) if isinstance(data, dict) else None
+        if data is not None:
+            out[name] = data
+    return out

@@ -72,7 +72,8 @@ def describe_frames(path: Path) -> list[str]:
             lines.append("packages: " + ", ".join(f"{k} {v}" for k, v in versions.items()))
         presets = r.config_dict.get("presets") or []
         lines.append(
-            f"config: presets {', '.join(presets) or 'none'}; `nid info --show-config` prints it"
+            f"config: presets {', '.join(presets) or 'none'}; "
+            f"`nid info --show-config {path}` prints it"
         )
     return lines
 
@@ -133,7 +134,7 @@ def describe_checkpoint(path: Path) -> list[str]:
             + ", ".join(f"{x:.2f}" for x in hi)
             + ") m"
         )
-    lines.append("config: `nid info --show-config` prints it")
+    lines.append(f"config: `nid info --show-config {path}` prints it")
     return lines
 
 
@@ -156,6 +157,88 @@ def describe_masks(path: Path) -> list[str]:
             f"({int((mot > 0).sum())} frames with any)",
         ]
     return lines
+
+
+def describe_metrics(path: Path) -> list[str]:
+    """Summary of a ``nid evaluate -o`` report (``metrics.json``)."""
+    from nidtools.artifacts.base import check_format
+    from nidtools.evaluate.report import REPORT_FORMAT, REPORT_VERSION
+
+    doc = _read_json(path)
+    check_format(path, doc.get("format"), doc.get("version"), REPORT_FORMAT, REPORT_VERSION)
+    lines = [f"{path}: nid evaluate report v{doc['version']}, gt {doc.get('gt') or 'none'}"]
+    for t in doc.get("trajectories") or []:
+        ate, rpe, poses = t.get("ate", {}), t.get("rpe", {}), t.get("poses", {})
+        lines.append(
+            f"  {t.get('estimate')}: {poses.get('matched', '?')} poses matched, "
+            f"ATE {100 * ate['trans_m']['rmse']:.3f} cm / {ate['rot_deg']['rmse']:.3f} deg, "
+            f"RPE {100 * rpe['trans_m']['rmse']:.3f} cm / {rpe['rot_deg']['rmse']:.3f} deg "
+            f"(rmse, {t.get('alignment', {}).get('mode', '?')} aligned)"
+        )
+    rec = doc.get("reconstruction")
+    if rec:
+        lines.append(
+            f"  mesh: accuracy {rec['accuracy_cm']:.2f} cm, completion {rec['completion_cm']:.2f} "
+            f"cm, completion ratio {rec['completion_ratio_pct']:.1f}%"
+        )
+    lines.append(f"config: `nid info --show-config {path}` prints it")
+    return lines
+
+
+def describe_log(path: Path) -> list[str]:
+    """Summary of a ``nid slam`` ``log.jsonl``: frames, keyframes, masks, time."""
+    from nidtools.evaluate.summary import seconds_per_frame
+
+    records: dict[int, dict] = {}
+    resumed = []
+    for line in _read_text(path).splitlines():
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            continue  # a line cut by a kill
+        if isinstance(rec, dict) and "resumed_at_frame" in rec:
+            resumed.append(int(rec["resumed_at_frame"]))
+        elif isinstance(rec, dict) and "frame" in rec:
+            records[int(rec["frame"])] = rec  # a resumed run redoes frames: the last counts
+    if not records:
+        raise ArtifactError(f"{path} holds no frame records of nid slam")
+    recs = [records[k] for k in sorted(records)]
+    skipped = Counter(r["skipped"] for r in recs if r.get("skipped"))
+    kf = sum(1 for r in recs if r.get("keyframe"))
+    dyn = [r.get("dynamic_share") or 0.0 for r in recs]
+    mot = [r.get("motion_share") or 0.0 for r in recs]
+    lines = [
+        f"{path}: nid slam log, frames {recs[0]['frame']}-{recs[-1]['frame']} "
+        f"({len(recs)} records, {kf} keyframes)"
+        + (f", resumed at frame {', '.join(map(str, resumed))}" if resumed else "")
+    ]
+    if skipped:
+        lines.append("  skipped: " + ", ".join(f"{n} ({why})" for why, n in skipped.items()))
+    lines.append(
+        f"  dynamic: {100 * float(np.mean(dyn)):.2f}% of a frame on average, "
+        f"{100 * float(np.mean(mot)):.2f}% found by motion masks only"
+    )
+    timing = seconds_per_frame(path)
+    if timing:
+        lines.append(f"  time: {timing[1]:.3f} s per frame (wall)")
+    return lines
+
+
+def _read_text(path: Path) -> str:
+    try:
+        return path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ArtifactError(f"cannot read {path}: {exc}") from None
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        doc = json.loads(_read_text(path))
+    except json.JSONDecodeError as exc:
+        raise ArtifactError(f"{path} is not valid JSON: {exc}") from None
+    if not isinstance(doc, dict):
+        raise ArtifactError(f"{path} is not a nidtools report")
+    return doc
 
 
 def describe(path: Path) -> list[str]:
@@ -183,9 +266,13 @@ def describe(path: Path) -> list[str]:
         return describe_mesh(path)
     if suffix == ".txt":
         return describe_trajectory(path)
+    if suffix == ".json":
+        return describe_metrics(path)
+    if suffix == ".jsonl":
+        return describe_log(path)
     raise ArtifactError(
-        f"{path}: not a known nidtools artifact (frames .h5, checkpoint .pt, trajectory .txt, "
-        "mesh .ply)"
+        f"{path}: not a known nidtools artifact (frames or masks .h5, checkpoint .pt, "
+        "trajectory .txt, mesh .ply, metrics .json, slam log .jsonl)"
     )
 
 
@@ -203,4 +290,10 @@ def stored_config(path: Path) -> str:
         from nidtools.slam.checkpoint import load_checkpoint
 
         return load_checkpoint(path)["config_yaml"]
+    if path.suffix.lower() == ".json":
+        doc = _read_json(path)
+        if isinstance(doc.get("config"), dict):
+            import yaml
+
+            return yaml.safe_dump(doc["config"], sort_keys=False)
     raise ArtifactError(f"{path} stores no config")

@@ -68,7 +68,7 @@ def run_evaluate(
     if (mesh is None) != (gt_mesh is None):
         raise EvaluationError("reconstruction metrics need both --mesh and --gt-mesh")
     if mesh is None and (gt_traj is not None or frames is not None):
-        raise EvaluationError("--gt-traj and --frames serve the mesh metrics: give --mesh too")
+        raise EvaluationError("--gt-traj and --frames-file serve the mesh metrics: give --mesh too")
     if not estimates and mesh is None:
         raise EvaluationError("nothing to evaluate: give trajectories with --gt, or --mesh")
     report = EvaluationReport(config=config)

@@ -279,7 +279,7 @@ def evaluate_reconstruction(
     cull = cfg.cull and gt_poses is not None
     if (cull or cfg.depth_l1_views) and camera is None:
         raise EvaluationError(
-            "culling and Depth L1 need intrinsics: give --frames run/frames.h5 or set "
+            "culling and Depth L1 need intrinsics: give --frames-file run/frames.h5 or set "
             "dataset.camera or dataset.intrinsics (or --no-cull)"
         )
     rec = load_mesh(mesh_path, "mesh")

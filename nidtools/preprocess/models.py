@@ -98,8 +98,8 @@ def choose_model(config, flag: str | None, segmenter_given: bool) -> None:
     pcfg.segmenter = "none"
     log.warning(
         "no segmentation model found (--model, %s, preprocess.yolo.model, %s): preprocessing "
-        "without segmentation, so movers stay in the frames unless slam's motion masks find "
-        "them (--set slam.motion.enabled=true); `nid info --models` says how to add a model",
+        "without segmentation; movers will be found by slam's motion masks only. "
+        "`nid info --models` says how to add a model",
         ENV_VAR,
         user_model_dir(),
     )

@@ -14,6 +14,11 @@ DynaSLAM's multi-view test and the residual segmentation of StaticFusion/ReFusio
    ``min_margin_m``. Only points in front count: background that a mover uncovered
    (it walked away) lies *behind* the keyframe's surface and is never flagged, and
    where no keyframe saw anything there is no prediction and no flag.
+   In fast rotation the rigid warp itself is off by several pixels (Kinect's rolling
+   shutters, the depth/colour/pose timing): on fr1/rpy, with ground-truth poses, 17-30%
+   of a frame then seems to stand in front of a keyframe 25-30 degrees away. So the
+   prediction a pixel is compared with is the nearest within the image motion of that
+   fast a turn (:func:`warp_slack_px`), and in slow motion the one at the pixel.
 3. Slivers of pose error at depth edges are removed by a morphological opening and a
    minimum region size (connected components); what is left grows, a few pixels at a
    time, over neighbours of continuous depth up to the depth edges around it, so the
@@ -83,6 +88,7 @@ def motion_mask(
     views: list[tuple[np.ndarray, np.ndarray]],
     camera: PinholeCamera,
     cfg: MotionConfig,
+    slack_px: float = 0.0,
 ) -> np.ndarray:
     """(H, W) bool: pixels of ``depth_m`` in front of the static surface ``views`` saw.
 
@@ -92,14 +98,23 @@ def motion_mask(
         views: (static depth (H, W), T_world_view) of keyframes, dynamic pixels 0.
         camera: the frame's camera (H, W).
         cfg: thresholds (``slam.motion``).
+        slack_px: how far (pixels of ``camera``) the warp may be off (see
+            :func:`warp_slack_px`); a seed must be in front of every prediction this near.
     """
     H, W = depth_m.shape
     s = max(int(cfg.stride), 1)
     small = _subsampled(camera, s)
     d = depth_m[::s, ::s]
     pred = predict_depth([(vd[::s, ::s], T) for vd, T in views], T_world_cam, small)
-    tau = np.maximum(cfg.sigmas * np.sqrt(2.0) * depth_sigma_m(pred), cfg.min_margin_m)
-    front = (d > 0) & (pred > 0) & (d < pred - tau)
+    # In fast rotation a rigid warp is off by several pixels (the sensors' rolling
+    # shutters and the depth/colour/pose timing), and every depth edge then seems to
+    # slide over its neighbours. Seeds must stand in front of the nearest prediction
+    # within that distance, not only of the one at their pixel; the opening below
+    # already removes one-pixel slivers, so the first pixel of slack needs no window.
+    r = max(int(slack_px / s) - 1, 0)
+    near = _window_min(pred, r) if r > 0 else pred
+    tau = np.maximum(cfg.sigmas * np.sqrt(2.0) * depth_sigma_m(near), cfg.min_margin_m)
+    front = (d > 0) & (near > 0) & (d < near - tau)
     front = cv2.morphologyEx(front.astype(np.uint8), cv2.MORPH_OPEN, _KERNEL).astype(bool)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(front.astype(np.uint8), connectivity=8)
     min_px = cfg.min_region_share * d.size
@@ -107,10 +122,10 @@ def motion_mask(
     keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= min_px
     mask = keep[labels]
     if mask.any():
-        # Hysteresis: seeds grow only over pixels that are also in front, by a smaller
-        # margin, or that no keyframe predicts; a static surface around a false seed
-        # matches its prediction, so the seed cannot spread over it.
-        weak = (d > 0) & ((pred <= 0) | (d < pred - cfg.weak_ratio * tau))
+        # Hysteresis: seeds grow only over pixels that are also in front (of the same
+        # nearest prediction), by a smaller margin, or that no keyframe predicts; a static
+        # surface around a false seed matches its prediction, so it cannot spread over it.
+        weak = (d > 0) & ((pred <= 0) | (d < near - cfg.weak_ratio * tau))
         mask = _grow_to_depth_edges(mask, d, weak, cfg.grow_steps, cfg.edge_ratio)
     if s == 1:
         return mask
@@ -118,6 +133,24 @@ def motion_mask(
     out = np.zeros((H, W), dtype=bool)
     out[: full.shape[0], : full.shape[1]] = full
     return out
+
+
+def warp_slack_px(T_prev_cur: np.ndarray, camera: PinholeCamera, cfg: MotionConfig) -> float:
+    """Pixels by which a warp into a frame may be off: the image motion of the frame's
+    rotation ``T_prev_cur`` (since the previous frame) over ``cfg.slide_frames`` of a
+    frame. On fr1/rpy (60-120 deg/s) that is 8-16 px at 640x480; in slow hand-held
+    motion (15 deg/s) about 1 px, where the test stays per pixel."""
+    cos = (np.trace(T_prev_cur[:3, :3]) - 1.0) / 2.0
+    angle_rad = float(np.arccos(np.clip(cos, -1.0, 1.0)))
+    return angle_rad * cfg.slide_frames * camera.fx
+
+
+def _window_min(pred: np.ndarray, r: int) -> np.ndarray:
+    """Nearest predicted depth within ``r`` pixels (a square window); 0 where ``pred`` is."""
+    p = np.where(pred > 0, pred, np.inf).astype(np.float32)
+    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * r + 1, 2 * r + 1))
+    m = cv2.erode(p, kernel, borderType=cv2.BORDER_REPLICATE)
+    return np.where(pred > 0, m, 0).astype(np.float32)
 
 
 def _subsampled(camera: PinholeCamera, s: int) -> PinholeCamera:

@@ -261,7 +261,7 @@ def run_slam(
     resume: Path | None = None,
     deterministic: bool = False,
     progress: bool = True,
-    stop_after: int | None = None,
+    end: int | None = None,
     save_inpainted: bool = False,
     save_masks: bool = False,
 ) -> SlamSummary:
@@ -272,8 +272,8 @@ def run_slam(
         out_dir: where ``traj.txt``, ``ckpt.pt`` and ``log.jsonl`` go.
         resume: a checkpoint of the same sequence and config to continue from.
         deterministic: fixed thread count and deterministic torch algorithms.
-        stop_after: process at most this many frames in this call (then checkpoint and
-            return), for tests and staged runs.
+        end: one past the last frame to process, as ``dataset.end`` in preprocess (then
+            checkpoint and return); a resumed run goes on from its checkpoint to it.
         save_inpainted: also write ``inpainted.h5`` (see :func:`_inpainted_writer`).
         save_masks: also write ``masks.h5``, the dynamic masks used for the frames of
             this call (segmenter and motion parts apart; :mod:`nidtools.artifacts.masks`).
@@ -324,11 +324,18 @@ def run_slam(
                 raise ArtifactError(
                     f"checkpoint {resume} was made with another slam config "
                     f"({', '.join(diffs[:5])}{'...' if len(diffs) > 5 else ''} differ); "
-                    "resume with the config it stores (`nid info` shows it) or start afresh"
+                    f"resume with the config it stores (`nid info --show-config {resume}` "
+                    "shows it) or start afresh"
                 )
             system.load_state_dict(ckpt["state"])
             T_out_world = ckpt["T_out_world"].numpy()
             start = system.next_frame
+        if end is not None and end <= start:
+            raise ArtifactError(
+                f"--end {end} is not past frame {start}, where {resume} stands; give a later --end"
+                if resume is not None
+                else f"--end {end}: nothing to do, give at least 1"
+            )
         header = (
             f"# nid slam: camera-to-world poses of {frames_path}\n"
             f"# in the ground truth's frame"
@@ -348,7 +355,7 @@ def run_slam(
         logf = open(out / LOG_FILENAME, "a" if resume is not None else "w")
         if resume is not None:
             logf.write(json.dumps({"resumed_at_frame": start}) + "\n")
-        end = n if stop_after is None else min(n, start + stop_after)
+        end = n if end is None else min(n, end)
         stats = {"tracked": 0, "skipped": 0, "track": 0.0, "map": 0.0, "inpaint": 0.0}
         fills: list[float] = []
         inpainted = _inpainted_writer(out, cam, config, frames_path) if save_inpainted else None

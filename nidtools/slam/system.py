@@ -33,6 +33,7 @@ import torch
 from nidtools.artifacts.frames import PreprocessedFrame
 from nidtools.camera import PinholeCamera
 from nidtools.config import SlamConfig
+from nidtools.errors import ConfigError
 from nidtools.geometry import invert_pose
 from nidtools.slam.inpaint import InpaintResult, inpaint
 from nidtools.slam.keyframes import (
@@ -46,7 +47,7 @@ from nidtools.slam.keyframes import (
     select_by_overlap,
 )
 from nidtools.slam.map_server import LocalMap, RemoteMap, Reply, RoundRequest, RoundResult
-from nidtools.slam.motion import motion_mask
+from nidtools.slam.motion import motion_mask, warp_slack_px
 from nidtools.slam.odometry import Level, align
 from nidtools.slam.posegraph import Edge, information_from_hessian, optimize
 from nidtools.slam.tracker import Tracker
@@ -150,6 +151,11 @@ class SlamSystem:
                 which needs each round finished before the next frame.
             mapping_threads: torch threads of that process.
         """
+        if not cfg.tracking.prealign and cfg.tracking.neural_iters <= 0:
+            raise ConfigError(
+                "slam.tracking.prealign=false tracks by the neural steps alone: "
+                "set slam.tracking.neural_iters > 0 too"
+            )
         self.camera = camera
         self.cfg = cfg
         self.rng = np.random.default_rng(cfg.seed)
@@ -346,6 +352,17 @@ class SlamSystem:
         first = max(ref_index - self.cfg.motion.keyframes + 1, 0)
         return [(kf.depth_m, kf.T_world_cam) for kf in self.keyframes[first : ref_index + 1]]
 
+    @property
+    def _motion_on(self) -> bool:
+        """Motion masks run unless off, or masking is off altogether (the static baseline)."""
+        return self.cfg.motion.enabled and self.cfg.use_masks
+
+    def _warp_slack(self) -> float:
+        """Pixels a warp into the frame may be off, from the camera's rotation between
+        the last two tracked frames (:func:`nidtools.slam.motion.warp_slack_px`); not
+        from the frame's own estimate, whose error would widen its own tolerance."""
+        return warp_slack_px(self.tracker.velocity, self.camera, self.cfg.motion)
+
     def _motion_and_retrack(self, frame, track, segmenter, depth, measured, views, pyramid, neural):
         """Add the motion mask (:mod:`nidtools.slam.motion`) to the segmenter's and track
         the frame again without it, while that adds pixels (``slam.motion``).
@@ -359,7 +376,9 @@ class SlamSystem:
         motion = np.zeros_like(mask)
         ref = self.keyframes[self.tracker.ref_keyframe]
         for attempt in range(mc.max_retracks + 1):
-            found = motion_mask(measured, track.T_world_cam, views, self.camera, mc) & ~segmenter
+            slack = self._warp_slack()
+            found = motion_mask(measured, track.T_world_cam, views, self.camera, mc, slack)
+            found &= ~segmenter
             added = np.count_nonzero(found & ~motion)
             motion |= found
             if added < mc.retrack_share * mask.size or attempt == mc.max_retracks:
@@ -411,14 +430,16 @@ class SlamSystem:
             ref_index = self.tracker.ref_keyframe
             ref = self.keyframes[ref_index]
             neural = self.map.server.nmap if self.cfg.tracking.neural_iters > 0 else None
-            if self.cfg.motion.enabled:
+            if self._motion_on:
                 # Movers the segmenter missed, seen from the predicted pose, are kept out
                 # of the first alignment already: they would pull it off.
                 t1 = time.perf_counter()
                 measured = np.nan_to_num(frame.depth_m, nan=0.0, posinf=0.0, neginf=0.0)
                 views = self._motion_views(ref_index)
                 predicted = self.tracker.predict()
-                pre = motion_mask(measured, predicted, views, self.camera, self.cfg.motion) & ~mask
+                slack = self._warp_slack()
+                pre = motion_mask(measured, predicted, views, self.camera, self.cfg.motion, slack)
+                pre &= ~mask
                 if pre.any():
                     mask = mask | pre
                     depth = np.where(pre, np.float32(0), depth)
@@ -427,7 +448,7 @@ class SlamSystem:
             track = self.tracker.track(
                 pyramid, ref.T_world_cam, neural, frame.color_rgb, depth, self.generator, self.rng
             )
-            if self.cfg.motion.enabled:
+            if self._motion_on:
                 t1 = time.perf_counter()
                 track, mask, depth, pyramid, motion = self._motion_and_retrack(
                     frame, track, segmenter_mask, segmenter_depth, measured, views, pyramid, neural

@@ -14,7 +14,7 @@ made it 3.1 cm, so they are off by default (``slam.tracking.neural_iters``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
@@ -58,6 +58,8 @@ class Tracker:
             photo_weight=cfg.photo_weight,
             max_points=cfg.max_points,
         )
+        probe = [0] * (len(cfg.iterations) - 1) + [1]
+        self._probe_cfg = replace(self.align_cfg, iterations=tuple(probe))
         self.ref_pyramid: list[Level] | None = None
         self.ref_keyframe: int = -1
         self.prev: np.ndarray | None = None
@@ -101,17 +103,25 @@ class Tracker:
             T_world_ref: the reference keyframe's (refined) pose.
             nmap: the neural map for the refinement steps (None skips them).
         """
-        init = invert_pose(T_world_ref) @ self.predict()
-        res = align(self.ref_pyramid, pyramid, init, self.align_cfg)
-        T = orthonormalize_pose(T_world_ref @ res.T_ref_cur)
-        hessian = res.hessian
-        if not np.all(np.isfinite(T)):
+        if self.cfg.prealign:
+            init = invert_pose(T_world_ref) @ self.predict()
+            res = align(self.ref_pyramid, pyramid, init, self.align_cfg)
+            T = orthonormalize_pose(T_world_ref @ res.T_ref_cur)
+            hessian = res.hessian
+            if not np.all(np.isfinite(T)):
+                T, hessian = self.predict(), None
+        else:  # NICE-SLAM / NID-SLAM: the neural steps start from the motion model
             T, hessian = self.predict(), None
         loss = None
         if nmap is not None and self.cfg.neural_iters > 0:
             T, loss = self._refine(nmap, T, color_rgb, depth_m, generator, rng)
             hessian = None  # no longer what the alignment measured
         T_ref_cur = orthonormalize_pose(invert_pose(T_world_ref) @ T)
+        if not self.cfg.prealign:
+            # The keyframe rules need the overlap: one alignment step at the pose measures
+            # it (the step itself is not kept).
+            res = align(self.ref_pyramid, pyramid, T_ref_cur, self._probe_cfg)
+            return TrackResult(T, T_ref_cur, res.inlier_share, 0, loss, None)
         return TrackResult(T, T_ref_cur, res.inlier_share, res.iterations, loss, hessian)
 
     def _refine(

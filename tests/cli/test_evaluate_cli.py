@@ -207,7 +207,7 @@ def test_reconstruction_with_culling_and_depth_l1(capsys, tmp_path, tiny_tum):
         tmp_path / "gt.ply",
         "--gt-traj",
         tmp_path / "poses.txt",
-        "--frames",
+        "--frames-file",
         tmp_path / "run" / "frames.h5",
         "--samples",
         "20000",
@@ -223,7 +223,18 @@ def test_reconstruction_with_culling_and_depth_l1(capsys, tmp_path, tiny_tum):
     assert 2.0 < rec["accuracy_cm"] < 2.6  # 2 cm, plus the spacing of 20000 samples on 9 m2
     assert rec["depth_l1_cm"] == pytest.approx(2.0, abs=1e-3)
     assert json.loads(out.read_text())["trajectories"] == []
-    # Without --frames the intrinsics come from the config, or culling cannot run.
+    # --frames, its old name, still works, with a warning.
+    code, stdout, err = run_nid(
+        capsys, "evaluate", "--mesh", tmp_path / "rec.ply", "--gt-mesh", tmp_path / "gt.ply",
+        "--gt-traj", tmp_path / "poses.txt", "--frames", tmp_path / "run" / "frames.h5",
+        "--samples", "2000",
+    )  # fmt: skip
+    assert code == 0 and "culled to 2" in stdout, err
+    assert (
+        err.strip()
+        == "warning: --frames is now --frames-file (--frames is a count in synth and demo)"
+    )
+    # Without --frames-file the intrinsics come from the config, or culling cannot run.
     base = ["evaluate", "--mesh", tmp_path / "rec.ply", "--gt-mesh", tmp_path / "gt.ply"]
     base += ["--gt-traj", tmp_path / "poses.txt", "--samples", "2000"]
     code, _, err = run_nid(capsys, *base)

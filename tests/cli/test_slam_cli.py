@@ -31,10 +31,16 @@ def test_slam_then_extract_mesh(capsys, synth_frames, tmp_path):
     assert stored.slam.threads == 1
     # Resume takes the checkpoint's config without it being given again.
     code, stdout, err = run_nid(
-        capsys, "slam", synth_frames, "-o", out, "--resume", out / "ckpt.pt", "--end", "2"
+        capsys, "slam", synth_frames, "-o", out, "--resume", out / "ckpt.pt", "--end", "8"
     )
     assert code == 0, err
     assert "resumed at frame 6" in stdout
+    assert len(read_tum_trajectory(out / "traj.txt")) == 8
+    # --end is one past the last frame, as in preprocess: not past the checkpoint is refused.
+    code, _, err = run_nid(
+        capsys, "slam", synth_frames, "-o", out, "--resume", out / "ckpt.pt", "--end", "8"
+    )
+    assert code == 1 and err.startswith("error: --end 8 is not past frame 8")
     assert len(read_tum_trajectory(out / "traj.txt")) == 8
     code, stdout, err = run_nid(
         capsys, "extract-mesh", out / "ckpt.pt", "-o", out / "mesh.obj", "--voxel", "0.04",
@@ -44,6 +50,17 @@ def test_slam_then_extract_mesh(capsys, synth_frames, tmp_path):
     assert (out / "mesh.obj").stat().st_size > 1000 and "faces" in stdout
     code, stdout, _ = run_nid(capsys, "info", out / "mesh.obj")
     assert code == 0 and "vertices" in stdout
+    # nid info reads the slam log and the evaluate report too.
+    code, stdout, err = run_nid(capsys, "info", out / "log.jsonl")
+    assert code == 0, err
+    assert "nid slam log, frames 0-7 (8 records" in stdout and "resumed at frame 6" in stdout
+    assert "s per frame" in stdout and "motion masks only" in stdout
+    gt = synth_frames.parent.parent / "seq" / "groundtruth.txt"
+    assert run_nid(capsys, "evaluate", out / "traj.txt", "--gt", gt, "-o", out / "m.json")[0] == 0
+    code, stdout, err = run_nid(capsys, "info", out / "m.json")
+    assert code == 0 and "8 poses matched, ATE" in stdout, err
+    code, stdout, _ = run_nid(capsys, "info", out / "m.json", "--show-config")
+    assert code == 0 and "evaluate:" in stdout
 
 
 def test_bad_input_is_one_line(capsys, synth_frames, tmp_path):

@@ -8,7 +8,7 @@ import pytest
 from nidtools.camera import PinholeCamera
 from nidtools.config import MotionConfig, resolve_config
 from nidtools.slam import run_slam
-from nidtools.slam.motion import depth_sigma_m, motion_mask, predict_depth
+from nidtools.slam.motion import depth_sigma_m, motion_mask, predict_depth, warp_slack_px
 from nidtools.trajectory import read_tum_trajectory
 from tests.slam.conftest import FAST
 
@@ -52,6 +52,45 @@ def test_uncovered_background_and_sensor_noise_are_not_flagged():
     frame += (rng.normal(size=frame.shape) * depth_sigma_m(frame)).astype(np.float32)
     mask = motion_mask(frame, _pose(), [(kf, _pose())], CAM, MotionConfig())
     assert mask.mean() < 0.01
+
+
+def _cluttered(shift_px: int = 0) -> np.ndarray:
+    """A wall at 2.5 m with boxes at 1.4-1.8 m (a desk's clutter), moved ``shift_px``
+    to the right: what a warp that is off by that much predicts."""
+    depth = np.full((120, 160), 2.5, np.float32)
+    for i, (v, u) in enumerate([(20, 20), (20, 90), (70, 40), (70, 110)]):
+        depth[v : v + 30, u + shift_px : u + shift_px + 30] = 1.4 + 0.1 * i
+    return depth
+
+
+def test_warp_slack_is_the_image_motion_of_the_rotation_over_part_of_a_frame():
+    cfg = MotionConfig(slide_frames=0.75)
+    assert warp_slack_px(np.eye(4), CAM, cfg) == 0.0
+    a = np.radians(4.0)  # fr1/rpy turns 2-5 degrees a frame
+    T = np.eye(4)
+    T[:3, :3] = [[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]]
+    T[:3, 3] = [0.3, 0.0, 0.0]  # translation does not count
+    assert warp_slack_px(T, CAM, cfg) == pytest.approx(a * 0.75 * CAM.fx)
+
+
+def test_a_misaligned_warp_flags_edges_only_without_slack():
+    frame = _cluttered(shift_px=0)
+    off = _cluttered(shift_px=6)  # keyframe predicts the boxes 6 px off (full resolution)
+    cfg = MotionConfig()
+    assert motion_mask(frame, _pose(), [(off, _pose())], CAM, cfg).mean() > 0.02
+    # With the slack of a fast turn, every box edge finds its prediction nearby.
+    assert not motion_mask(frame, _pose(), [(off, _pose())], CAM, cfg, slack_px=10.0).any()
+
+
+def test_with_slack_a_real_mover_is_still_found_whole():
+    kf = _cluttered()
+    frame = kf.copy()
+    person = np.zeros_like(kf, dtype=bool)
+    person[55:115, 65:100] = True  # stands in front of the wall and a box
+    frame[person] = 1.0
+    mask = motion_mask(frame, _pose(), [(kf, _pose())], CAM, MotionConfig(), slack_px=10.0)
+    iou = (mask & person).sum() / (mask | person).sum()
+    assert iou > 0.85
 
 
 @pytest.mark.slow

@@ -46,9 +46,7 @@ def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(
     synth_frames, fast_config, tmp_path
 ):
     run_slam(synth_frames, tmp_path / "a", fast_config, deterministic=True, progress=False)
-    run_slam(
-        synth_frames, tmp_path / "b", fast_config, deterministic=True, progress=False, stop_after=7
-    )
+    run_slam(synth_frames, tmp_path / "b", fast_config, deterministic=True, progress=False, end=7)
     assert len(read_tum_trajectory(tmp_path / "b" / "traj.txt")) == 7
     summary = run_slam(
         synth_frames,
@@ -65,7 +63,7 @@ def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(
 
 
 def test_refuses_a_checkpoint_of_another_sequence_or_config(synth_frames, fast_config, tmp_path):
-    run_slam(synth_frames, tmp_path / "a", fast_config, progress=False, stop_after=2)
+    run_slam(synth_frames, tmp_path / "a", fast_config, progress=False, end=2)
     other = make_frames(tmp_path / "other", seed=3, frames=4)
     with pytest.raises(ArtifactError, match="another sequence"):
         run_slam(
@@ -84,7 +82,7 @@ def test_refuses_a_checkpoint_of_another_sequence_or_config(synth_frames, fast_c
         relaxed,
         resume=tmp_path / "a" / "ckpt.pt",
         progress=False,
-        stop_after=1,
+        end=3,
     )
 
 
@@ -112,7 +110,7 @@ def test_a_frame_without_valid_depth_is_skipped_and_logged(synth_frames, fast_co
     with h5py.File(broken, "a") as h5:
         h5["depth"][5] = 0.0
         h5["depth"][6] = np.nan
-    summary = run_slam(broken, tmp_path / "o", fast_config, progress=False, stop_after=9)
+    summary = run_slam(broken, tmp_path / "o", fast_config, progress=False, end=9)
     assert summary.skipped == 2 and summary.tracked == 7
     traj = read_tum_trajectory(tmp_path / "o" / "traj.txt")
     assert len(traj) == 7 and np.isfinite(traj.T_world_cam).all()
@@ -138,7 +136,7 @@ def test_a_diverging_step_never_reaches_the_map_or_the_trajectory(
     monkeypatch.setattr(mapper, "render", sometimes_nan)
     # One thread: the map lives in this process, where the patch is.
     one_thread = resolve_config(overrides=[*FAST, "slam.threads=1"])
-    run_slam(synth_frames, tmp_path / "o", one_thread, progress=False, stop_after=6)
+    run_slam(synth_frames, tmp_path / "o", one_thread, progress=False, end=6)
     records = [json.loads(line) for line in (tmp_path / "o" / "log.jsonl").read_text().splitlines()]
     assert sum(r["map_skipped_steps"] for r in records) > 0
     traj = read_tum_trajectory(tmp_path / "o" / "traj.txt")
@@ -194,7 +192,7 @@ def test_the_pose_graph_moves_keyframes_and_the_trajectory_follows(synth_frames,
 
 
 def test_a_checkpoint_of_an_older_format_is_refused_for_resume(synth_frames, fast_config, tmp_path):
-    run_slam(synth_frames, tmp_path / "a", fast_config, progress=False, stop_after=3)
+    run_slam(synth_frames, tmp_path / "a", fast_config, progress=False, end=3)
     payload = torch.load(tmp_path / "a" / "ckpt.pt", weights_only=True)
     payload["format_version"] = 1
     torch.save(payload, tmp_path / "old.pt")
