@@ -36,6 +36,7 @@ def _register() -> None:
     from cli.slam import slam
     from cli.summarize import summarize
     from cli.synth import synth
+    from cli.view import view
 
     nid.add_command(preprocess)
     nid.add_command(slam)
@@ -45,6 +46,7 @@ def _register() -> None:
     nid.add_command(summarize)
     nid.add_command(synth)
     nid.add_command(demo)
+    nid.add_command(view)
 
 
 _register()

@@ -41,6 +41,13 @@ from nidtools.config import resolve_config
     is_flag=True,
     help="Also write OUT/masks.h5, the dynamic masks used (segmenter and motion parts).",
 )
+@click.option(
+    "--record",
+    type=click.Path(path_type=Path),
+    metavar="FILE.rrd",
+    help="Also write a rerun recording of the run (poses, images, masks, map); "
+    "`rerun FILE.rrd` opens it. Needs pip install 'nidtools[viz]'.",
+)
 @threads_option("slam.threads")
 @common_options("slam.motion.enabled=false")
 @with_logging
@@ -52,6 +59,7 @@ def slam(
     end,
     save_inpainted: bool,
     save_masks: bool,
+    record,
     threads,
     configs,
     overrides,
@@ -65,6 +73,13 @@ def slam(
     """
     # Imported here, not at the top, so that `nid --help` stays fast.
     from nidtools.slam import run_slam
+
+    if record is not None:
+        from nidtools.artifacts.base import check_writable
+        from nidtools.viz import require_rerun
+
+        require_rerun()  # before any work: one line that says what to install
+        check_writable(record)
 
     base = None
     if resume is not None and not configs:
@@ -84,5 +99,6 @@ def slam(
         end=end,
         save_inpainted=save_inpainted,
         save_masks=save_masks,
+        record=record,
     )
     report(summary.lines(), quiet)

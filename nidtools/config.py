@@ -461,6 +461,21 @@ class SlamConfig:
 
 
 @dataclass
+class VizConfig:
+    """Rerun recordings (``nid slam --record``, ``nid view``)."""
+
+    image_scale: float = 0.5
+    """Images are recorded at this share of their size (a 640x480 run: 320x240)."""
+    jpeg_quality: int = 85
+    """Colour images are stored as JPEG of this quality (depth and masks losslessly)."""
+    map_every: int = 10
+    """Every this many frames the map's points (the keyframes' static depth at their
+    current poses) are recorded."""
+    map_points: int = 40000
+    """At most this many map points per recording step."""
+
+
+@dataclass
 class MeshConfig:
     """``nid extract-mesh``."""
 
@@ -556,6 +571,7 @@ class Config:
     synth: SynthConfig = field(default_factory=SynthConfig)
     slam: SlamConfig = field(default_factory=SlamConfig)
     mesh: MeshConfig = field(default_factory=MeshConfig)
+    viz: VizConfig = field(default_factory=VizConfig)
 
 
 # ------------------------------------------------------------------ typed conversion

@@ -174,6 +174,23 @@ def _grow_to_depth_edges(
     """Grow ``mask`` by up to ``steps`` pixels over ``allowed`` neighbours whose depth
     continues the masked neighbour's (within ``edge_ratio`` of it); invalid depth next
     to the region (the sensor's holes at a mover's silhouette) joins it too."""
+    # Growth reaches at most ``steps`` pixels past the mask: work on that box only (the
+    # same result, a fraction of the pixels when the movers are small).
+    v, u = np.nonzero(mask)
+    if v.size == 0:
+        return mask
+    H, W = mask.shape
+    v0, v1 = max(int(v.min()) - steps - 1, 0), min(int(v.max()) + steps + 2, H)
+    u0, u1 = max(int(u.min()) - steps - 1, 0), min(int(u.max()) + steps + 2, W)
+    box = (slice(v0, v1), slice(u0, u1))
+    out = mask.copy()
+    out[box] = _grow(mask[box], depth[box], allowed[box], steps, edge_ratio)
+    return out
+
+
+def _grow(
+    mask: np.ndarray, depth: np.ndarray, allowed: np.ndarray, steps: int, edge_ratio: float
+) -> np.ndarray:
     valid = depth > 0
     for _ in range(steps):
         near = cv2.dilate(np.where(mask, depth, 0).astype(np.float32), _KERNEL)

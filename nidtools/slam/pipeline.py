@@ -192,6 +192,57 @@ def _inpainted_writer(out: Path, camera, config: Config, frames_path: Path):
     return FramesWriter(out / INPAINTED_FILENAME, camera, attrs, compression=1)
 
 
+class _Recorder:
+    """Feeds a :class:`nidtools.viz.SlamRecording` from the frame loop."""
+
+    def __init__(self, path: Path, cam, config: Config, system: SlamSystem):
+        from nidtools.viz import SlamRecording
+
+        self.rec = SlamRecording(path, cam, config.viz)
+        self.cam, self.cfg, self.system = cam, config.viz, system
+        self.n_keyframes = 0
+        self.count = 0
+        self.committed = False
+
+    def frame(self, frame, res) -> None:
+        seg = self.system.dynamic_mask(frame)
+        union = res.mask if res.mask is not None else seg
+        rep = res.inpainted
+        self.rec.frame(
+            frame.index,
+            res.T_world_cam,
+            frame.color_rgb,
+            frame.depth_m,
+            segmenter=seg,
+            motion=union & ~seg,
+            inpainted_rgb=None if rep is None else rep.color_rgb,
+        )
+        self.count += 1
+        kfs = self.system.keyframes
+        if len(kfs) != self.n_keyframes:
+            self.n_keyframes = len(kfs)
+            self.rec.keyframes([k.T_world_cam for k in kfs])
+        if self.count % max(self.cfg.map_every, 1) == 0:
+            self._map()
+
+    def _map(self) -> None:
+        from nidtools.viz import keyframe_points
+
+        self.rec.map_points(*keyframe_points(self.system.keyframes, self.cam))
+
+    def finish(self) -> None:
+        """The final keyframe poses and map points, then the file into place."""
+        if self.count:
+            self.rec.keyframes([k.T_world_cam for k in self.system.keyframes])
+            self._map()
+        self.rec.close(commit=True)
+        self.committed = True
+
+    def close(self, commit: bool) -> None:
+        if not self.committed:
+            self.rec.close(commit=commit)
+
+
 def _inpainted_frame(frame, res, system, T_out_world):
     from nidtools.artifacts.frames import PreprocessedFrame
 
@@ -264,6 +315,7 @@ def run_slam(
     end: int | None = None,
     save_inpainted: bool = False,
     save_masks: bool = False,
+    record: Path | None = None,
 ) -> SlamSummary:
     """Run tracking and mapping over a frames artifact.
 
@@ -277,6 +329,8 @@ def run_slam(
         save_inpainted: also write ``inpainted.h5`` (see :func:`_inpainted_writer`).
         save_masks: also write ``masks.h5``, the dynamic masks used for the frames of
             this call (segmenter and motion parts apart; :mod:`nidtools.artifacts.masks`).
+        record: also write a rerun recording of this call's frames here
+            (:mod:`nidtools.viz.recording`; needs the ``viz`` extra).
 
     Raises:
         ArtifactError: unreadable or foreign frames file or checkpoint, a checkpoint
@@ -368,6 +422,10 @@ def run_slam(
                 {"config_yaml": config_to_yaml(config), "source": str(frames_path)},
             )
             cleanup.callback(masks.discard)  # a no-op after commit
+        recording = _Recorder(record, cam, config, system) if record is not None else None
+        if recording is not None:
+            cleanup.callback(recording.close, False)  # a no-op after commit
+            recording.rec.set_output_frame(T_out_world)
         reasons: dict[str, int] = {}
         bar = Progress(end - start, "slam", "frame", enabled=progress)
         ckpt_path = out / CKPT_FILENAME
@@ -425,6 +483,8 @@ def run_slam(
                     inpainted.append(_inpainted_frame(frame, res, system, T_out_world))
                 if masks is not None and res.T_world_cam is not None:
                     masks.append(frame.index, system.dynamic_mask(frame), res.mask)
+                if recording is not None and res.T_world_cam is not None:
+                    recording.frame(frame, res)
                 if res.T_world_cam is None:
                     stats["skipped"] += 1
                     reasons[res.skipped] = reasons.get(res.skipped, 0) + 1
@@ -438,6 +498,8 @@ def run_slam(
                                 traj.write(ts, T_out_world @ T)
                             pending.clear()
                             anchored = True
+                            if recording is not None:
+                                recording.rec.set_output_frame(T_out_world)
                         else:
                             pending.append((frame.timestamp_s, res.T_world_cam))
                     if anchored:
@@ -465,6 +527,8 @@ def run_slam(
                 inpainted.commit()
             if masks is not None:
                 masks.commit()
+            if recording is not None:
+                recording.finish()
             checkpoint()
         finally:
             bar.close()

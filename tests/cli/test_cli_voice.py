@@ -28,7 +28,7 @@ def _help(capsys, command: str) -> str:
 
 @pytest.mark.parametrize("command", COMMANDS)
 def test_defaults_are_shown_one_way(capsys, command):
-    text = _help(capsys, command)
+    text = re.sub(r"nidtools\[\w+\]", "", _help(capsys, command))  # pip extras
     # click's own brackets only: [default: ...], [required], ranges like [x>=0].
     for bracket in re.findall(r"\[([^\]]*)\]", text):
         ok = (
@@ -78,12 +78,13 @@ def test_frames_is_a_count_and_the_frames_file_has_its_own_name(capsys):
 
 
 def test_library_warnings_are_one_warning_line(capsys):
+    import logging
+
+    logging.captureWarnings(False)  # pytest swapped warnings.showwarning since an earlier call
     setup_logging(quiet=True)
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         warnings.warn("something odd", UserWarning, stacklevel=1)
     err = capsys.readouterr().err
     assert err == "warning: UserWarning: something odd\n"
-    import logging
-
     logging.captureWarnings(False)

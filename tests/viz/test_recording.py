@@ -1,0 +1,77 @@
+"""Rerun recordings: `nid slam --record` and `nid view`, read back with rerun's own reader."""
+
+from __future__ import annotations
+
+import builtins
+from collections import defaultdict
+
+import pytest
+
+from tests.cli.helpers import assert_one_line_error, run_nid
+
+rr = pytest.importorskip("rerun")
+from rerun.chunk import RrdReader  # noqa: E402
+
+FAST = ["--threads", "1"]
+
+
+def _entities(path) -> dict[str, set[int]]:
+    """Entity path -> frames it was logged at (-1: static)."""
+    out: dict[str, set[int]] = defaultdict(set)
+    for chunk in RrdReader(path).stream():
+        batch = chunk.to_record_batch()
+        if chunk.is_static:
+            out[chunk.entity_path].add(-1)
+        elif "frame" in batch.schema.names:
+            out[chunk.entity_path].update(batch.column("frame").to_pylist())
+    return out
+
+
+def test_slam_records_every_frame_and_view_rebuilds_it(capsys, synth_frames, tmp_path):
+    out = tmp_path / "run"
+    code, _, err = run_nid(
+        capsys, "slam", synth_frames, "-o", out, "--end", "8", "--save-masks", "-q",
+        "--record", out / "live.rrd", "--set", "viz.map_every=4", *FAST,
+    )  # fmt: skip
+    assert code == 0, err
+    live = _entities(out / "live.rrd")
+    frames = set(range(8))
+    for name in ("rgb", "depth", "mask"):
+        assert live[f"/world/slam/camera/image/{name}"] - {-1} == frames, name
+    assert live["/world/slam/camera"] == frames  # the pose, per frame
+    assert live["/world/slam/path"] == frames
+    assert live["/world/slam/camera/image"] == {-1}  # the pinhole
+    assert {3, 7} <= live["/world/slam/map"]  # every 4th frame, and at the end
+    assert 0 in live["/world/slam/keyframes"]
+    assert not list(out.glob(".*.tmp"))  # written under a temporary name, renamed
+
+    code, _, err = run_nid(capsys, "extract-mesh", out / "ckpt.pt", "-o", out / "mesh.ply", "-q")
+    assert code == 0, err
+    code, stdout, err = run_nid(capsys, "view", out, "--set", "viz.map_every=4")
+    assert code == 0, err
+    assert "8 frames" in stdout and "masks.h5" in stdout and "mesh.ply" in stdout
+    after = _entities(out / "slam.rrd")
+    for name in ("rgb", "depth", "mask"):
+        assert after[f"/world/slam/camera/image/{name}"] - {-1} == frames, name
+    assert after["/world/mesh"] == {-1}
+    assert after["/world/slam/camera"] == frames
+
+
+def test_view_of_a_folder_without_a_run_is_one_line(capsys, tmp_path):
+    code, _, err = run_nid(capsys, "view", tmp_path)
+    assert_one_line_error(code, err, "no frames.h5")
+
+
+def test_without_rerun_the_flag_says_what_to_install(capsys, synth_frames, tmp_path, monkeypatch):
+    real_import = builtins.__import__
+
+    def no_rerun(name, *args, **kwargs):
+        if name == "rerun" or name.startswith("rerun."):
+            raise ImportError(name)
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_rerun)
+    out = tmp_path / "run"
+    code, _, err = run_nid(capsys, "slam", synth_frames, "-o", out, "--record", out / "x.rrd")
+    assert_one_line_error(code, err, "pip install 'nidtools[viz]'")
+    assert not out.exists()  # refused before any work
