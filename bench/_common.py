@@ -8,13 +8,16 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
+"""The workplace's real data and model (../shared); every bench takes its paths from here."""
 SHARED_MODEL = SHARED / "models" / "yolov8n-seg_int8.onnx"
+TUM = SHARED / "data" / "tum"
+FR1_RPY_200 = TUM / "rgbd_dataset_freiburg1_rpy_first200"
 
 
 def nid(*args) -> str:
     """Run ``nid ARGS`` in a fresh Python process; exit with its stderr if it fails."""
     res = subprocess.run(
-        [sys.executable, "-m", "cli.main", *map(str, args)],
+        [sys.executable, "-m", "nidtools.cli.main", *map(str, args)],
         cwd=REPO,
         capture_output=True,
         text=True,

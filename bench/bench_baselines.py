@@ -46,10 +46,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench._common import REPO, SHARED, nid
+from bench._common import REPO, TUM, nid
 from bench._common import SHARED_MODEL as MODEL
-
-TUM = SHARED / "data" / "tum"
 
 
 @dataclass(frozen=True)

@@ -34,14 +34,23 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench._common import REPO, SHARED, nid
+from bench._common import FR1_RPY_200, REPO, nid
 from bench._common import SHARED_MODEL as MODEL
 
 BARS = {"busy": 2.5, "pair, --threads 1": 1.3}
 
 
 def _slam_cmd(frames_h5: Path, out: Path, threads: int | None) -> list[str]:
-    cmd = [sys.executable, "-m", "cli.main", "slam", str(frames_h5), "-o", str(out), "--quiet"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "nidtools.cli.main",
+        "slam",
+        str(frames_h5),
+        "-o",
+        str(out),
+        "--quiet",
+    ]
     # --set rather than --threads: the same bench runs on older checkouts for a baseline.
     return cmd if threads is None else [*cmd, "--set", f"slam.threads={threads}"]
 
@@ -71,7 +80,7 @@ class _Busy:
 
 
 def _nid_cmd(*args) -> list[str]:
-    return [sys.executable, "-m", "cli.main", *map(str, args)]
+    return [sys.executable, "-m", "nidtools.cli.main", *map(str, args)]
 
 
 def _timed_case(make_cmd, work: Path, name: str, threads, busy: bool, jobs: int) -> float:
@@ -124,7 +133,7 @@ def main() -> None:
             return _nid_cmd("extract-mesh", work / "warm-0" / "ckpt.pt", "-o", f"{out}.ply", "-q")
 
         preprocess_input = ["--segmenter", "none"]
-        real = SHARED / "data" / "tum" / "rgbd_dataset_freiburg1_rpy_first200"
+        real = FR1_RPY_200
         if MODEL.exists() and real.is_dir():  # the network is what runs thread pools here
             preprocess_input = ["--model", MODEL, "--end", 60]
 

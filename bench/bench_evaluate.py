@@ -55,6 +55,27 @@ def _best(fn, repeat: int) -> tuple[float, object]:
     return best, out
 
 
+def _evo_ate_rpe(gt: Path, est: Path) -> tuple[float, float]:
+    """ATE and RPE RMSE (m) through evo's Python API, as ``evo_ape/evo_rpe tum --align``
+    compute them (the tests check nid evaluate equals evo; this only times evo)."""
+    from evo.core import metrics, sync
+    from evo.tools import file_interface
+
+    ref = file_interface.read_tum_trajectory_file(str(gt))
+    traj = file_interface.read_tum_trajectory_file(str(est))
+    ref, traj = sync.associate_trajectories(ref, traj, max_diff=0.02)
+    traj.align(ref)
+    ape = metrics.APE(metrics.PoseRelation.translation_part)
+    ape.process_data((ref, traj))
+    rpe = metrics.RPE(
+        metrics.PoseRelation.translation_part, delta=1, delta_unit=metrics.Unit.frames
+    )
+    rpe.process_data((ref, traj))
+    return ape.get_statistic(metrics.StatisticsType.rmse), rpe.get_statistic(
+        metrics.StatisticsType.rmse
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -84,15 +105,22 @@ def main() -> None:
         print(f"  plot: {sec * 1000:7.1f} ms")
         t0 = time.perf_counter()
         subprocess.run(
-            [sys.executable, "-m", "cli.main", "evaluate", str(est), "--gt", str(gt), "-q"],
+            [
+                sys.executable,
+                "-m",
+                "nidtools.cli.main",
+                "evaluate",
+                str(est),
+                "--gt",
+                str(gt),
+                "-q",
+            ],
             cwd=REPO,
             check=True,
         )
         print(f"  `nid evaluate` in a fresh process: {(time.perf_counter() - t0) * 1000:7.1f} ms")
         if args.evo:
-            from tests.evaluate.evo_reference import evo_metrics
-
-            sec, _ = _best(lambda: evo_metrics(gt, est), 1)
+            sec, _ = _best(lambda: _evo_ate_rpe(gt, est), 1)
             print(f"  evo (same metrics, Python API): {sec * 1000:7.1f} ms")
         if args.mesh:
             cfg = resolve_config()

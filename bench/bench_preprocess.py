@@ -17,9 +17,12 @@ import sys
 import tempfile
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
-DEFAULT_DATA = REPO.parent / "shared" / "data" / "tum" / "rgbd_dataset_freiburg1_rpy_first200"
-DEFAULT_MODEL = REPO.parent / "shared" / "models" / "yolov8n-seg_int8.onnx"
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench._common import FR1_RPY_200, SHARED_MODEL
+
+DEFAULT_DATA = FR1_RPY_200
+DEFAULT_MODEL = SHARED_MODEL
 
 
 def child(dataset: Path, model: Path, frames: int, overrides: list[str]) -> None:

@@ -23,10 +23,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench._common import SHARED, nid
+from bench._common import FR1_RPY_200, SHARED_MODEL, nid
 
-FR1 = SHARED / "data" / "tum" / "rgbd_dataset_freiburg1_rpy_first200"
-MODEL = SHARED / "models" / "yolov8n-seg_int8.onnx"
+FR1 = FR1_RPY_200
+MODEL = SHARED_MODEL
 
 
 def slam_figures(frames: Path, out: Path, gt: Path, overrides: list[str]) -> dict:

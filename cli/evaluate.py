@@ -7,12 +7,13 @@ from pathlib import Path
 
 import click
 
-from cli.common import common_options, config_option, report, with_logging
 from nidtools.config import resolve_config
 from nidtools.errors import EvaluationError
 
+from .common import common_options, config_option, report, with_logging
+
 _path = click.Path(path_type=Path)
-log = logging.getLogger("nidtools.cli")
+log = logging.getLogger(__name__)
 
 
 @click.command()

@@ -6,7 +6,9 @@ from pathlib import Path
 
 import click
 
-from cli.common import (
+from nidtools.config import resolve_config
+
+from .common import (
     common_options,
     config_option,
     out_option,
@@ -14,7 +16,6 @@ from cli.common import (
     threads_option,
     with_logging,
 )
-from nidtools.config import resolve_config
 
 
 @click.command("extract-mesh")

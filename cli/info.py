@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from cli.common import setup_logging
+from .common import setup_logging
 
 
 @click.command()

@@ -28,15 +28,15 @@ def nid() -> None:
 
 
 def _register() -> None:
-    from cli.demo import demo
-    from cli.evaluate import evaluate
-    from cli.extract_mesh import extract_mesh
-    from cli.info import info
-    from cli.preprocess import preprocess
-    from cli.slam import slam
-    from cli.summarize import summarize
-    from cli.synth import synth
-    from cli.view import view
+    from .demo import demo
+    from .evaluate import evaluate
+    from .extract_mesh import extract_mesh
+    from .info import info
+    from .preprocess import preprocess
+    from .slam import slam
+    from .summarize import summarize
+    from .synth import synth
+    from .view import view
 
     nid.add_command(preprocess)
     nid.add_command(slam)

@@ -6,8 +6,9 @@ from pathlib import Path
 
 import click
 
-from cli.common import common_options, out_option, report, threads_option, with_logging
 from nidtools.config import resolve_config
+
+from .common import common_options, out_option, report, threads_option, with_logging
 
 
 @click.command()

@@ -6,8 +6,9 @@ from pathlib import Path
 
 import click
 
-from cli.common import report, with_logging
 from nidtools.errors import ConfigError
+
+from .common import report, with_logging
 
 
 @click.command()

@@ -23,9 +23,6 @@ from nidtools.preprocess import run_preprocess
 from nidtools.slam import run_slam
 from nidtools.synth import run_synth
 
-#: Stages of the full chain that this version of nidtools does not have yet.
-MISSING_STAGES: tuple[str, ...] = ()
-
 
 @dataclass
 class DemoReport:
@@ -33,26 +30,17 @@ class DemoReport:
     stage_seconds: dict[str, float] = field(default_factory=dict)
     artifacts: dict[str, Path] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
-    missing: tuple[str, ...] = MISSING_STAGES
 
     def lines(self) -> list[str]:
         out = [f"demo in {self.out_dir}:"]
         for stage, seconds in self.stage_seconds.items():
             out.append(f"  {stage:<13} {seconds:6.1f} s  -> {self.artifacts.get(stage, '')}")
-        for stage in self.missing:
-            out.append(f"  {stage:<13}   not yet available in nidtools {_version()}")
         out += [f"  note: {n}" for n in self.notes]
         return out
 
 
-def _version() -> str:
-    from nidtools import __version__
-
-    return __version__
-
-
 def run_demo(out_dir: Path, config: Config, progress: bool = True) -> DemoReport:
-    """Synthesise a sequence under ``out_dir/sequence`` and run every stage that exists.
+    """Synthesise a sequence under ``out_dir/sequence`` and run every stage on it.
 
     ``config.synth`` sets the sequence; ``config.preprocess`` is used with the
     segmenter forced to ``masks`` on the generator's ``masks/``.

@@ -17,7 +17,7 @@ import numpy as np
 from nidtools.errors import DatasetError
 from nidtools.geometry import pose_from_quat_xyzw, quat_xyzw_from_rotmat
 
-log = logging.getLogger("nidtools")
+log = logging.getLogger(__name__)
 
 
 #: Largest magnitude a pose value may have (metres, or a rotation entry) to be evaluated.

@@ -49,7 +49,7 @@ def test_on_a_terminal_it_draws_a_bar_and_disabled_it_is_silent():
 def test_a_batch_job_log_shows_where_a_run_is(tmp_path):
     env = {**os.environ, "NID_PROGRESS_SECONDS": "0"}
     res = subprocess.run(
-        [sys.executable, "-m", "cli.main", "synth", tmp_path / "s", "--frames", "3",
+        [sys.executable, "-m", "nidtools.cli.main", "synth", tmp_path / "s", "--frames", "3",
          "--width", "64", "--height", "48"],
         cwd=REPO, capture_output=True, text=True, env=env, check=True,
     )  # fmt: skip

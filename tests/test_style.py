@@ -19,16 +19,22 @@ def test_ruff_clean():
 
 
 def test_every_package_ships():
-    """Each sub-package of nidtools and cli is listed in pyproject.toml (an explicit list,
-    because configs/ is mapped in as nidtools.presets), so `pip install .` installs it."""
+    """Each sub-package of nidtools and cli (as nidtools.cli) is listed in pyproject.toml
+    (an explicit list, because configs/ and cli/ are mapped in), so `pip install .`
+    installs it."""
     import tomllib
 
     listed = set(
         tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]
     )
+    # cli/ installs as nidtools.cli (package-dir), as configs/ does as nidtools.presets.
     found = {
-        ".".join(p.parent.relative_to(REPO).parts)
+        ".".join(("nidtools", *p.parent.relative_to(REPO).parts) if top == "cli" else
+                 p.parent.relative_to(REPO).parts)
         for top in ("nidtools", "cli")
         for p in (REPO / top).rglob("__init__.py")
-    }
+    }  # fmt: skip
     assert found - listed == set(), f"add to [tool.setuptools] packages: {sorted(found - listed)}"
+    assert "cli" not in listed  # no top-level `cli` package to clash with other distributions'
+    package_dir = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
+    assert package_dir["package-dir"]["nidtools.cli"] == "cli"

@@ -66,7 +66,7 @@ def test_limit_threads_holds_torch_opencv_and_blas_to_the_budget():
 
 
 def test_the_launcher_makes_idle_openmp_workers_sleep():
-    code = "import os, cli.main; print(os.environ.get('OMP_WAIT_POLICY'))"
+    code = "import os, nidtools.cli.main; print(os.environ.get('OMP_WAIT_POLICY'))"
     env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert out.stdout.strip() == "PASSIVE"

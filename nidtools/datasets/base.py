@@ -14,7 +14,7 @@ from nidtools.errors import DatasetError
 from nidtools.imageio import read_color, read_depth
 from nidtools.trajectory import Trajectory, read_trajectory
 
-log = logging.getLogger("nidtools")
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ from nidtools.datasets.base import FrameRecord, RGBDSequence, load_ground_truth,
 from nidtools.errors import DatasetError
 from nidtools.geometry import interpolate_poses
 
-log = logging.getLogger("nidtools")
+log = logging.getLogger(__name__)
 
 _IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 

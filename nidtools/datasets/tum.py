@@ -22,7 +22,7 @@ from nidtools.datasets.base import FrameRecord, RGBDSequence, load_ground_truth,
 from nidtools.errors import DatasetError
 from nidtools.geometry import interpolate_poses
 
-log = logging.getLogger("nidtools")
+log = logging.getLogger(__name__)
 
 TUM_DEPTH_SCALE = 5000.0
 

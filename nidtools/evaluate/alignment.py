@@ -17,7 +17,7 @@ import numpy as np
 from nidtools.errors import EvaluationError
 from nidtools.geometry import check_shape, invert_pose
 
-log = logging.getLogger("nidtools")
+log = logging.getLogger(__name__)
 
 ALIGN_MODES = ("se3", "sim3", "origin", "none")
 

@@ -21,7 +21,7 @@ import numpy as np
 from nidtools.association import associate_nearest_evo
 from nidtools.errors import EvaluationError
 
-log = logging.getLogger("nidtools")
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from nidtools.evaluate.report import EvaluationReport
 from nidtools.evaluate.trajectory_metrics import check_trajectory_config, evaluate_trajectory
 from nidtools.trajectory import read_trajectory
 
-log = logging.getLogger("nidtools")
+log = logging.getLogger(__name__)
 
 
 def _camera(config: Config, frames: Path | None):

@@ -37,7 +37,7 @@ from nidtools.config import EvaluateConfig
 from nidtools.errors import ArtifactError, ConfigError, EvaluationError
 from nidtools.geometry import check_shape
 
-log = logging.getLogger("nidtools")
+log = logging.getLogger(__name__)
 
 #: Vertex-camera projections computed at once while culling (bounds memory).
 _CULL_CHUNK = 1 << 20

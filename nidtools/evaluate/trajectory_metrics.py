@@ -34,7 +34,7 @@ from nidtools.evaluate.matching import Matches, match_by_index, match_by_time
 from nidtools.geometry import check_shape
 from nidtools.trajectory import Trajectory
 
-log = logging.getLogger("nidtools")
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ from pathlib import Path
 from nidtools.artifacts.base import sha256_file
 from nidtools.errors import ConfigError
 
-log = logging.getLogger("nidtools")
+log = logging.getLogger(__name__)
 
 ENV_VAR = "NID_MODEL"
 

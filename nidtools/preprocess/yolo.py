@@ -33,7 +33,7 @@ from nidtools.errors import ConfigError, ModelError
 from nidtools.geometry import check_shape
 from nidtools.preprocess.segmenter import Segmentation
 
-log = logging.getLogger("nidtools")
+log = logging.getLogger(__name__)
 
 # COCO-80 in Ultralytics order ("~" joins multi-word names), for exports without metadata.
 _COCO80 = [

@@ -90,7 +90,8 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
 
 
 def slam_config_differences(stored_yaml: str, config: Config) -> list[str]:
-    """Dotted slam/dataset/preprocess keys whose values differ (beyond the resumable ones)."""
+    """Dotted ``slam.*`` keys whose values differ (beyond the resumable ones); only the
+    slam section is compared: the frames' fingerprint already pins what preprocess made."""
     stored = yaml.safe_load(stored_yaml) or {}
     now = to_dict(config)
     diffs: list[str] = []

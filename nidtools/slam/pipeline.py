@@ -59,7 +59,7 @@ from nidtools.slam.system import SlamSystem
 from nidtools.threads import limit_threads, resolve_threads
 from nidtools.trajectory import format_tum_line
 
-log = logging.getLogger("nidtools")
+log = logging.getLogger(__name__)
 
 TRAJ_FILENAME = "traj.txt"
 CKPT_FILENAME = "ckpt.pt"

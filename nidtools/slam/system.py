@@ -2,20 +2,25 @@
 
 The loop per frame (paper, Algorithm 1, with our tracking):
 
-1. drop the frame's dynamic pixels (the refined mask) and invalid depth;
+1. drop the frame's dynamic pixels (the refined mask) and invalid depth, and the
+   movers the motion masks find from the predicted pose (:mod:`nidtools.slam.motion`);
 2. track it: dense alignment to its reference keyframe (the last one), optional
-   neural refinement against the map;
-3. insert it as a keyframe when its overlap with the reference is low (or too long
-   passed); a new keyframe is also aligned to older keyframes that overlap it, and
-   all keyframe poses are solved as a pose graph (:mod:`nidtools.slam.posegraph`);
-4. every ``mapping.every`` frames, send a mapping round (the current frame and
+   neural refinement against the map; motion masks again from the tracked pose, and
+   the frame tracked again without what they add;
+3. insert it as a keyframe when its dynamic share plus its overlap with the reference
+   is low (or too long passed); a new keyframe is also aligned to older keyframes that
+   overlap it, and all keyframe poses are solved as a pose graph
+   (:mod:`nidtools.slam.posegraph`);
+4. inpaint the frame's dynamic regions from the keyframes (after 3, so a new keyframe
+   is stored unrepaired, with only what it measured);
+5. every ``mapping.every`` frames, send a mapping round (the current frame and
    keyframes overlapping it, at their current poses) to the map, which may run in a
-   process of its own (:mod:`nidtools.slam.map_server`): tracking does not wait for it.
+   process of its own (:mod:`nidtools.slam.map_server`): tracking does not wait for it;
+   the map refines keyframe poses only with ``mapping.refine_poses`` (off by default).
 
 A frame's pose is stored relative to its reference keyframe, so when the graph
 moves keyframes, the frames tracked against them follow; :meth:`poses` gives the
 current estimate of all of them, which is what ``traj.txt`` ends up holding.
-Dynamic-scene parts (inpainting, mask-guided keyframes) slot in at 1 and 3.
 Everything the loop depends on is in :meth:`state_dict`, so a resumed run
 continues exactly where the checkpoint was taken.
 """

@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import pytest
 
-from cli.main import main
+from nidtools.cli.main import main
 
 
 def run_nid(capsys, *args: str) -> tuple[int, str, str]:

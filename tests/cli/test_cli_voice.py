@@ -10,8 +10,8 @@ import warnings
 import click
 import pytest
 
-from cli.common import setup_logging
-from cli.main import nid
+from nidtools.cli.common import setup_logging
+from nidtools.cli.main import nid
 from nidtools.config import EvaluateConfig, field_info, resolve_config
 from tests.cli.helpers import run_nid
 

@@ -37,7 +37,7 @@ def _temp_files(folder: Path) -> list[str]:
 
 def _nid_process(*args, **kwargs) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "cli.main", *map(str, args)], cwd=REPO, text=True,
+        [sys.executable, "-m", "nidtools.cli.main", *map(str, args)], cwd=REPO, text=True,
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, **kwargs,
     )  # fmt: skip
 
@@ -99,7 +99,7 @@ def test_sigterm_stops_slam_at_a_frame_checkpoints_and_resume_finishes(synth_fra
     stopped = len(read_tum_trajectory(out / "traj.txt"))
     assert 3 <= stopped < 16
     res = subprocess.run(
-        [sys.executable, "-m", "cli.main", "slam", synth_frames, "-o", out, "--resume",
+        [sys.executable, "-m", "nidtools.cli.main", "slam", synth_frames, "-o", out, "--resume",
          out / "ckpt.pt", "-q"],
         cwd=REPO, capture_output=True, text=True,
     )  # fmt: skip
@@ -114,7 +114,7 @@ def test_sigterm_elsewhere_removes_the_temp_file_and_exits_143(tmp_path):
     code = (
         "import os, signal, sys, time\n"
         "from pathlib import Path\n"
-        "from cli.main import main\n"
+        "from nidtools.cli.main import main\n"
         "import nidtools.synth.sequence as seq\n"
         "real = seq.atomic_output\n"
         "def slow(path):\n"

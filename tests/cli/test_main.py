@@ -1,7 +1,7 @@
 import pytest
 
-from cli.main import nid
 from nidtools import __version__
+from nidtools.cli.main import nid
 from tests.cli.helpers import run_nid
 
 

@@ -137,7 +137,7 @@ def test_a_truncated_png_gives_no_libpng_line(capfd, tiny_tum, tmp_path):
     rec = open_sequence(tiny_tum).records[1]
     rec.color_path.write_bytes(rec.color_path.read_bytes()[:300])
     code = subprocess.run(
-        [sys.executable, "-m", "cli.main", "preprocess", tiny_tum, "-o", tmp_path / "out",
+        [sys.executable, "-m", "nidtools.cli.main", "preprocess", tiny_tum, "-o", tmp_path / "out",
          "--segmenter", "none", "-q"],
         cwd=Path(__file__).resolve().parents[2], capture_output=True, text=True,
     )  # fmt: skip
