@@ -32,13 +32,14 @@ def demo(
     artifacts of every stage, then prints where each is and how long it took.
     """
     # Imported here, not at the top, so that `nid --help` stays fast.
+    from nidtools.camera import kinect_focal_px
     from nidtools.demo import run_demo
 
     flags = {
         "synth.frames": frames,
         "synth.width": width,
         "synth.height": height,
-        "synth.focal_px": 525.0 * width / 640.0,
+        "synth.focal_px": kinect_focal_px(width),
         "preprocess.threads": threads,
         "slam.threads": threads,
         "mesh.threads": threads,

@@ -64,6 +64,62 @@ class PinholeCamera:
         v = self.fy * points_cam[:, 1] / z_safe + self.cy
         return u, v, in_front
 
+    def sees(
+        self,
+        points_world: np.ndarray,
+        T_world_cam: np.ndarray,
+        depth_m: np.ndarray | None = None,
+        *,
+        depth_stride: int = 1,
+        margin_m: float = 0.0,
+        near_m: float = 0.05,
+        far_m: float | None = None,
+    ) -> np.ndarray:
+        """Which world points this camera sees from ``T_world_cam``: the one "is this
+        point seen" rule of nidtools (mesh culling, keyframe overlap, evaluation culling).
+
+        A point is seen when it lies in front (``near_m`` < z, and z < ``far_m`` if
+        given), inside the image (pixel centres within half a pixel of it), and, given
+        the depth the camera measured, not hidden behind it: z <= measured + ``margin_m``
+        at its nearest pixel, where something was measured.
+
+        Args:
+            points_world: (N, 3) points, world frame, metres.
+            T_world_cam: (4, 4) camera-to-world pose, or (P, 4, 4) poses (then no
+                ``depth_m``).
+            depth_m: (H / depth_stride, W / depth_stride) measured depth, 0 invalid.
+
+        Returns:
+            (N,) bool, or (P, N) for P poses.
+        """
+        T = np.asarray(T_world_cam, dtype=np.float64)
+        pts = np.asarray(points_world, dtype=np.float64)
+        if T.ndim == 3:
+            if depth_m is not None:
+                raise ValueError("depth_m goes with one pose")
+            # (P, N, 3) camera-frame points: R^T (p - t) for every pose at once.
+            p = np.einsum("pji,pnj->pni", T[:, :3, :3], pts[None] - T[:, None, :3, 3])
+            ok = self._in_image(p.reshape(-1, 3), near_m, far_m)[2]
+            return ok.reshape(p.shape[:2])
+        p = (pts - T[:3, 3]) @ T[:3, :3]
+        u, v, ok = self._in_image(p, near_m, far_m)
+        if depth_m is not None:
+            h, w = depth_m.shape
+            ui = np.clip(np.rint(u / depth_stride).astype(np.int64), 0, w - 1)
+            vi = np.clip(np.rint(v / depth_stride).astype(np.int64), 0, h - 1)
+            measured = depth_m[vi, ui].astype(np.float32)
+            ok &= (measured > 0) & (p[:, 2] <= measured + margin_m)
+        return ok
+
+    def _in_image(
+        self, points_cam: np.ndarray, near_m: float, far_m: float | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        u, v, ok = self.project(points_cam, min_depth_m=near_m)
+        if far_m is not None:
+            ok &= points_cam[:, 2] < far_m
+        ok &= (u >= -0.5) & (u < self.width - 0.5) & (v >= -0.5) & (v < self.height - 0.5)
+        return u, v, ok
+
     def undistorted(self) -> PinholeCamera:
         """The same camera with distortion removed (what :class:`Undistorter` outputs)."""
         return replace(self, distortion=())
@@ -95,6 +151,15 @@ class PinholeCamera:
             raise ConfigError(f"camera intrinsics lack {exc.args[0]!r}") from None
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"camera intrinsics are malformed: {exc}") from None
+
+
+KINECT_FOCAL_PX = 525.0
+"""Focal length of a Kinect-like camera at 640 px width (the ROS default calibration)."""
+
+
+def kinect_focal_px(width: int) -> float:
+    """The Kinect focal length scaled to an image ``width`` pixels wide."""
+    return KINECT_FOCAL_PX * width / 640.0
 
 
 #: Calibrations of the public datasets (TUM: ROS default calibration, as used by

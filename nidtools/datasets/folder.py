@@ -26,7 +26,7 @@ import yaml
 from nidtools.camera import PinholeCamera, camera_from_config
 from nidtools.config import DatasetConfig
 from nidtools.datasets.base import FrameRecord, RGBDSequence, load_ground_truth, select
-from nidtools.errors import DatasetError
+from nidtools.errors import ConfigError, DatasetError
 from nidtools.geometry import interpolate_poses
 
 log = logging.getLogger(__name__)
@@ -46,15 +46,10 @@ def read_intrinsics_yaml(path: Path) -> tuple[PinholeCamera, float | None, float
     if missing:
         raise DatasetError(f"{path} lacks {', '.join(missing)}")
     try:
-        camera = PinholeCamera(
-            int(data["width"]),
-            int(data["height"]),
-            float(data["fx"]),
-            float(data["fy"]),
-            float(data["cx"]),
-            float(data["cy"]),
-            tuple(float(c) for c in data.get("distortion") or ()),
-        )
+        camera = PinholeCamera.from_dict({**data, "distortion": data.get("distortion") or ()})
+    except ConfigError as exc:
+        raise DatasetError(f"{path}: {exc}") from None
+    try:
         scale = float(data["depth_scale"]) if data.get("depth_scale") is not None else None
         fps = float(data.get("fps", 30.0))
     except (TypeError, ValueError) as exc:

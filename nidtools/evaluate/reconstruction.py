@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from nidtools.camera import PinholeCamera
 from nidtools.config import EvaluateConfig
 from nidtools.errors import ArtifactError, ConfigError, EvaluationError
 from nidtools.geometry import check_shape
@@ -95,23 +96,13 @@ def frustum_visibility(
     """
     check_shape(points_world, (None, 3), "points_world")
     check_shape(T_world_cam, (None, 4, 4), "T_world_cam")
+    camera = PinholeCamera(width, height, K[0, 0], K[1, 1], K[0, 2], K[1, 2])
     pts = np.asarray(points_world, dtype=np.float64)
     seen = np.zeros(len(pts), dtype=bool)
-    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
     per_chunk = max(1, _CULL_CHUNK // max(len(pts), 1))
     for s in range(0, len(T_world_cam), per_chunk):
-        T = T_world_cam[s : s + per_chunk]
-        # (P, N, 3) camera-frame points: R^T (p - t) for every pose at once.
-        cam = np.einsum("pji,pnj->pni", T[:, :3, :3], pts[None] - T[:, None, :3, 3])
-        z = cam[..., 2]
-        ok = z > max(near_m, 0.0)
-        if far_m is not None:
-            ok &= z < far_m
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u = fx * cam[..., 0] / z + cx
-            v = fy * cam[..., 1] / z + cy
-        ok &= (u >= -0.5) & (u < width - 0.5) & (v >= -0.5) & (v < height - 0.5)
-        seen |= ok.any(axis=0)
+        T = np.asarray(T_world_cam[s : s + per_chunk])
+        seen |= camera.sees(pts, T, near_m=max(near_m, 0.0), far_m=far_m).any(axis=0)
     return seen
 
 

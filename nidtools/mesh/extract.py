@@ -112,20 +112,15 @@ def seen_vertices(
 ) -> np.ndarray:
     """(V,) bool: vertices (world, map frame) some tracked camera saw (see module doc)."""
     keep = np.zeros(len(verts), dtype=bool)
-    W, H = camera.width, camera.height
     for i, T in poses.items():
-        p = (verts - T[:3, 3]) @ T[:3, :3]
-        z = p[:, 2]
-        u, v, ok = camera.project(p)
-        ok &= z < cfg.max_depth_m
-        ok &= (u > -0.5) & (u < W - 0.5) & (v > -0.5) & (v < H - 0.5)
-        if view_depths is not None:
-            d = view_depths[i].astype(np.float32)
-            ui = np.clip(np.rint(u / stride).astype(np.int64), 0, d.shape[1] - 1)
-            vi = np.clip(np.rint(v / stride).astype(np.int64), 0, d.shape[0] - 1)
-            measured = d[vi, ui]
-            ok &= (measured > 0) & (z <= measured + cfg.visibility_margin_m)
-        keep |= ok
+        keep |= camera.sees(
+            verts,
+            T,
+            None if view_depths is None else view_depths[i],
+            depth_stride=stride,
+            margin_m=cfg.visibility_margin_m,
+            far_m=cfg.max_depth_m,
+        )
     return keep
 
 

@@ -131,16 +131,7 @@ def overlap_share(
     behind the depth it measured (plus ``margin_m``)."""
     if len(points_world) == 0:
         return 0.0
-    T = kf.T_world_cam
-    p = (points_world - T[:3, 3]) @ T[:3, :3]
-    z = p[:, 2]
-    u, v, ok = camera.project(p)
-    u, v = np.rint(u).astype(np.int64), np.rint(v).astype(np.int64)
-    ok &= (u >= 0) & (u < camera.width) & (v >= 0) & (v < camera.height)
-    d = np.zeros(len(p), np.float32)
-    d[ok] = kf.depth_m[v[ok], u[ok]]
-    ok &= (d > 0) & (z < d + margin_m)
-    return float(ok.mean())
+    return float(camera.sees(points_world, kf.T_world_cam, kf.depth_m, margin_m=margin_m).mean())
 
 
 def backproject(

@@ -29,7 +29,7 @@ import numpy as np
 
 from nidtools.artifacts.base import atomic_output
 from nidtools.artifacts.lock import output_lock
-from nidtools.camera import PinholeCamera
+from nidtools.camera import PinholeCamera, kinect_focal_px
 from nidtools.config import Config, SynthConfig, config_to_yaml
 from nidtools.errors import ArtifactError, ConfigError
 from nidtools.progress import Progress
@@ -65,7 +65,7 @@ class SynthSummary:
 
 
 def synth_camera(cfg: SynthConfig) -> PinholeCamera:
-    f = cfg.focal_px if cfg.focal_px is not None else 525.0 * cfg.width / 640.0
+    f = cfg.focal_px if cfg.focal_px is not None else kinect_focal_px(cfg.width)
     return PinholeCamera(cfg.width, cfg.height, f, f, (cfg.width - 1) / 2, (cfg.height - 1) / 2)
 
 

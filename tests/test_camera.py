@@ -1,0 +1,47 @@
+"""PinholeCamera.sees: the one "is this point seen" rule, on known geometry."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nidtools.camera import PinholeCamera, kinect_focal_px
+
+CAM = PinholeCamera(64, 48, 50.0, 50.0, 31.5, 23.5)
+
+
+def test_points_in_front_inside_the_image_and_not_behind_the_surface_are_seen():
+    T = np.eye(4)
+    pts = np.array(
+        [
+            [0.0, 0.0, 2.0],  # on the optical axis
+            [0.0, 0.0, -2.0],  # behind the camera
+            [0.0, 0.0, 0.01],  # nearer than near_m
+            [10.0, 0.0, 2.0],  # outside the image
+            [0.0, 0.0, 3.0],  # behind the measured wall at 2 m
+        ]
+    )
+    assert CAM.sees(pts, T).tolist() == [True, False, False, False, True]
+    wall = np.full((48, 64), 2.0, np.float32)
+    assert CAM.sees(pts, T, wall, margin_m=0.1).tolist() == [True, False, False, False, False]
+    assert CAM.sees(pts, T, wall, margin_m=1.5)[4]
+    assert not CAM.sees(pts, T, np.zeros_like(wall))[0]  # nothing measured there
+    assert not CAM.sees(pts, T, far_m=1.5)[0]
+    # A depth map at a stride: pixel (u, v) is depth[v / s, u / s].
+    assert CAM.sees(pts, T, wall[::4, ::4], depth_stride=4, margin_m=0.1)[0]
+
+
+def test_many_poses_at_once_equal_one_at_a_time():
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(-2, 2, (500, 3)) + [0, 0, 2]
+    poses = np.repeat(np.eye(4)[None], 5, axis=0)
+    poses[:, :3, 3] = rng.uniform(-0.5, 0.5, (5, 3))
+    batch = CAM.sees(pts, poses)
+    for i, T in enumerate(poses):
+        np.testing.assert_array_equal(batch[i], CAM.sees(pts, T))
+    with pytest.raises(ValueError):
+        CAM.sees(pts, poses, np.ones((48, 64)))
+
+
+def test_the_kinect_focal_rule_scales_with_width():
+    assert kinect_focal_px(640) == 525.0 and kinect_focal_px(320) == 262.5
