@@ -1,20 +1,21 @@
-"""Segmenters: what marks a frame's dynamic objects.
-
-Three kinds, chosen by ``preprocess.segmenter``:
+"""Segmenters: what marks a frame's dynamic objects, chosen by ``preprocess.segmenter``
+from :data:`BACKENDS`:
 
 * ``yolo``: a YOLO instance-segmentation network (:mod:`nidtools.preprocess.yolo`);
 * ``masks``: per-frame mask PNGs that another tool wrote, named like the colour
   frames;
 * ``none``: nothing is dynamic (static scenes).
 
-Each is a callable ``segmenter(color_rgb, name) -> Segmentation``.
+Each is a callable ``segmenter(color_rgb, name) -> Segmentation``
+(:mod:`nidtools.preprocess.segmentation`). A new backend is one module with a
+:class:`~nidtools.preprocess.segmentation.SegmenterFactory` plus one entry in
+:data:`BACKENDS` (and its name in ``PreprocessConfig.segmenter``'s choices).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+import importlib
 from pathlib import Path
-from typing import Protocol
 
 import numpy as np
 
@@ -23,29 +24,17 @@ from nidtools.camera import Undistorter
 from nidtools.config import MaskFilesConfig, PreprocessConfig
 from nidtools.errors import ConfigError, DatasetError
 from nidtools.imageio import read_mask
+from nidtools.preprocess.segmentation import Segmentation, Segmenter, SegmenterFactory
 
+__all__ = ["BACKENDS", "MaskFileSegmenter", "NoSegmenter", "Segmentation", "build_segmenter"]
 
-@dataclass
-class Segmentation:
-    """A segmenter's answer for one frame.
-
-    Attributes:
-        mask: (H, W) bool, True where a dynamic object is.
-        detections: (K,) rows of :data:`~nidtools.artifacts.frames.DETECTION_DTYPE`
-            (empty for segmenters that do not detect).
-    """
-
-    mask: np.ndarray
-    detections: np.ndarray
-
-
-class Segmenter(Protocol):
-    name: str
-    class_names: list[str] | tuple[str, ...]
-    model_path: str
-    model_sha256: str
-
-    def __call__(self, color_rgb: np.ndarray, name: str) -> Segmentation: ...
+BACKENDS: dict[str, str] = {
+    "none": "nidtools.preprocess.segmenter:no_segmenter",
+    "masks": "nidtools.preprocess.segmenter:mask_files",
+    "yolo": "nidtools.preprocess.yolo:from_config",
+}
+"""Backend name -> ``module:factory``, imported only when chosen (onnxruntime loads only
+for ``yolo``)."""
 
 
 class NoSegmenter:
@@ -98,6 +87,25 @@ class MaskFileSegmenter:
         return Segmentation(mask, np.zeros(0, DETECTION_DTYPE))
 
 
+def no_segmenter(cfg: PreprocessConfig, dataset_root, undistorter, threads) -> NoSegmenter:
+    """The ``none`` backend."""
+    return NoSegmenter()
+
+
+def mask_files(
+    cfg: PreprocessConfig, dataset_root: Path, undistorter: Undistorter | None, threads: int
+) -> MaskFileSegmenter:
+    """The ``masks`` backend: ``preprocess.masks.dir``, relative to the dataset if need be."""
+    if not cfg.masks.dir:
+        raise ConfigError(
+            "segmenter 'masks' needs preprocess.masks.dir, the folder of per-frame mask PNGs"
+        )
+    mask_dir = Path(cfg.masks.dir)
+    if not mask_dir.is_absolute() and not mask_dir.exists():
+        mask_dir = Path(dataset_root) / mask_dir
+    return MaskFileSegmenter(mask_dir, cfg.masks, undistorter)
+
+
 def build_segmenter(
     cfg: PreprocessConfig,
     dataset_root: Path,
@@ -106,26 +114,14 @@ def build_segmenter(
 ) -> Segmenter:
     """The segmenter ``cfg`` asks for, loaded and checked before any frame is processed.
 
-    ``threads``: the stage's thread budget, what the network uses unless
-    ``preprocess.yolo.threads`` says otherwise.
+    ``threads``: the stage's thread budget, what a network uses unless its own config
+    says otherwise.
     """
-    if cfg.segmenter == "none":
-        return NoSegmenter()
-    if cfg.segmenter == "masks":
-        if not cfg.masks.dir:
-            raise ConfigError(
-                "segmenter 'masks' needs preprocess.masks.dir, the folder of per-frame mask PNGs"
-            )
-        mask_dir = Path(cfg.masks.dir)
-        if not mask_dir.is_absolute() and not mask_dir.exists():
-            mask_dir = Path(dataset_root) / mask_dir
-        return MaskFileSegmenter(mask_dir, cfg.masks, undistorter)
-    from nidtools.preprocess.yolo import YoloSegmenter
-
-    if not cfg.yolo.model:
+    entry = BACKENDS.get(cfg.segmenter)
+    if entry is None:
         raise ConfigError(
-            "segmenter 'yolo' needs a model: pass --model FILE (an Ultralytics YOLO-seg ONNX "
-            "export) or choose --segmenter masks or none"
+            f"unknown segmenter {cfg.segmenter!r} (known: {', '.join(sorted(BACKENDS))})"
         )
-    yolo_cfg = replace(cfg.yolo, threads=cfg.yolo.threads or threads)
-    return YoloSegmenter(Path(cfg.yolo.model), yolo_cfg)
+    module, name = entry.split(":")
+    factory: SegmenterFactory = getattr(importlib.import_module(module), name)
+    return factory(cfg, Path(dataset_root), undistorter, threads)

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import ast
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -28,10 +28,10 @@ import numpy as np
 
 from nidtools.artifacts.base import sha256_file
 from nidtools.artifacts.frames import DETECTION_DTYPE
-from nidtools.config import YoloConfig
+from nidtools.config import PreprocessConfig, YoloConfig
 from nidtools.errors import ConfigError, ModelError
 from nidtools.geometry import check_shape
-from nidtools.preprocess.segmenter import Segmentation
+from nidtools.preprocess.segmentation import Segmentation
 
 log = logging.getLogger(__name__)
 
@@ -349,3 +349,19 @@ class YoloSegmenter:
             c.max_detections,
             c.mask_threshold,
         )
+
+
+def from_config(
+    cfg: PreprocessConfig, dataset_root: Path, undistorter, threads: int
+) -> YoloSegmenter:
+    """The ``yolo`` backend (:data:`nidtools.preprocess.segmenter.BACKENDS`): the model of
+    ``preprocess.yolo.model`` on the stage's threads unless ``preprocess.yolo.threads``
+    says otherwise."""
+    if not cfg.yolo.model:
+        raise ConfigError(
+            "segmenter 'yolo' needs a model: pass --model FILE (an Ultralytics YOLO-seg ONNX "
+            "export) or choose --segmenter masks or none"
+        )
+    return YoloSegmenter(
+        Path(cfg.yolo.model), replace(cfg.yolo, threads=cfg.yolo.threads or threads)
+    )
