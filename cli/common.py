@@ -31,15 +31,22 @@ def _shown(value: Any) -> str:
 
 
 class _ConfigOption(click.Option):
-    """A click option that shows ``shown_default`` as its ``[default: ...]``."""
+    """A click option bound to config ``config_key``: its ``[default: ...]`` is the
+    dataclass default (or ``shown``) and what the shipped presets set, read only when
+    ``--help`` is drawn (the presets are files: no command pays for them otherwise)."""
 
-    def __init__(self, *args, shown_default: str, **kwargs) -> None:
+    def __init__(self, *args, config_key: str, default_text: str, **kwargs) -> None:
         super().__init__(*args, **kwargs)
-        self.shown_default = shown_default
+        self.config_key = config_key
+        self.default_text = default_text
 
     def get_help_extra(self, ctx: click.Context) -> dict:
         extra = dict(super().get_help_extra(ctx))
-        extra["default"] = self.shown_default
+        text = self.default_text
+        by_preset = preset_values(self.config_key)
+        if by_preset:
+            text += "; " + ", ".join(f"{n} preset: {_shown(v)}" for n, v in by_preset.items())
+        extra["default"] = text
         return extra  # type: ignore[return-value]
 
 
@@ -52,10 +59,9 @@ def config_option(*decls: str, key: str, help: str, shown: str | None = None, **
     if typing.get_origin(tp) is Literal and "type" not in kwargs:
         kwargs["type"] = click.Choice(typing.get_args(tp))
     text = shown if shown is not None else _shown(default)
-    by_preset = preset_values(key)
-    if by_preset:
-        text += "; " + ", ".join(f"{name} preset: {_shown(v)}" for name, v in by_preset.items())
-    return click.option(*decls, cls=_ConfigOption, help=help, shown_default=text, **kwargs)
+    return click.option(
+        *decls, cls=_ConfigOption, help=help, config_key=key, default_text=text, **kwargs
+    )
 
 
 def set_option(example: str) -> Callable:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import types
 import typing
 from dataclasses import dataclass, field
@@ -829,11 +830,17 @@ def field_info(key: str) -> tuple[Any, Any]:
     raise KeyError(key)
 
 
+@functools.cache
+def _preset_layers() -> dict[str, dict]:
+    """Every shipped preset's YAML mapping, read once per process."""
+    return {name: _read_layer(name) for name in preset_names()}
+
+
 def preset_values(key: str) -> dict[str, Any]:
     """{preset name: value} of the shipped presets that set ``key``."""
     out = {}
-    for name in preset_names():
-        data: Any = _read_layer(name)
+    for name, layer in _preset_layers().items():
+        data: Any = layer
         for part in key.split("."):
             data = data.get(part) if isinstance(data, dict) else None
         if data is not None:

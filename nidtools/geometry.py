@@ -320,3 +320,14 @@ def orthonormalize_pose(T: np.ndarray) -> np.ndarray:
     out[:3, :3] = R
     out[:3, 3] = T[:3, 3]
     return out
+
+
+def rotation_angle_deg(R: np.ndarray) -> np.ndarray:
+    """(N,) rotation angles in degrees, [0, 180], of (N, 3, 3) rotation matrices."""
+    check_shape(R, (None, 3, 3), "R")
+    cos = (np.trace(R, axis1=1, axis2=2) - 1.0) / 2.0
+    axis = np.stack(
+        [R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1
+    )
+    sin = np.linalg.norm(axis, axis=1) / 2.0
+    return np.degrees(np.arctan2(sin, cos))

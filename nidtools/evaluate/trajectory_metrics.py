@@ -31,7 +31,7 @@ from nidtools.config import EvaluateConfig
 from nidtools.errors import ConfigError, EvaluationError
 from nidtools.evaluate.alignment import Alignment, estimate_alignment
 from nidtools.evaluate.matching import Matches, match_by_index, match_by_time
-from nidtools.geometry import check_shape
+from nidtools.geometry import check_shape, rotation_angle_deg
 from nidtools.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
@@ -73,17 +73,6 @@ class ErrorStats:
             "min": self.min,
             "max": self.max,
         }
-
-
-def rotation_angle_deg(R: np.ndarray) -> np.ndarray:
-    """(N,) rotation angles in degrees, [0, 180], of (N, 3, 3) rotation matrices."""
-    check_shape(R, (None, 3, 3), "R")
-    cos = (np.trace(R, axis1=1, axis2=2) - 1.0) / 2.0
-    axis = np.stack(
-        [R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1
-    )
-    sin = np.linalg.norm(axis, axis=1) / 2.0
-    return np.degrees(np.arctan2(sin, cos))
 
 
 def absolute_errors(T_gt: np.ndarray, T_est: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -37,7 +37,7 @@ import numpy as np
 
 from nidtools.camera import PinholeCamera
 from nidtools.config import MotionConfig
-from nidtools.geometry import invert_pose, transform_points
+from nidtools.geometry import invert_pose, rotation_angle_deg, transform_points
 
 _KERNEL = np.ones((3, 3), np.uint8)
 
@@ -140,8 +140,7 @@ def warp_slack_px(T_prev_cur: np.ndarray, camera: PinholeCamera, cfg: MotionConf
     rotation ``T_prev_cur`` (since the previous frame) over ``cfg.slide_frames`` of a
     frame. On fr1/rpy (60-120 deg/s) that is 8-16 px at 640x480; in slow hand-held
     motion (15 deg/s) about 1 px, where the test stays per pixel."""
-    cos = (np.trace(T_prev_cur[:3, :3]) - 1.0) / 2.0
-    angle_rad = float(np.arccos(np.clip(cos, -1.0, 1.0)))
+    angle_rad = float(np.radians(rotation_angle_deg(T_prev_cur[None, :3, :3])[0]))
     return angle_rad * cfg.slide_frames * camera.fx
 
 

@@ -39,7 +39,7 @@ from nidtools.artifacts.frames import PreprocessedFrame
 from nidtools.camera import PinholeCamera
 from nidtools.config import SlamConfig
 from nidtools.errors import ConfigError
-from nidtools.geometry import invert_pose
+from nidtools.geometry import invert_pose, rotation_angle_deg
 from nidtools.slam.inpaint import InpaintResult, inpaint
 from nidtools.slam.keyframes import (
     Keyframe,
@@ -256,7 +256,7 @@ class SlamSystem:
             if res.hessian is None or res.inlier_share < gc.min_inlier_share:
                 continue
             d = invert_pose(T_j_new) @ res.T_ref_cur
-            angle = np.degrees(np.arccos(np.clip((np.trace(d[:3, :3]) - 1) / 2, -1, 1)))
+            angle = rotation_angle_deg(d[None, :3, :3])[0]
             if np.linalg.norm(d[:3, 3]) > gc.max_correction_m or angle > gc.max_correction_deg:
                 continue
             self.edges.append(
@@ -275,11 +275,16 @@ class SlamSystem:
             return np.zeros(frame.depth_m.shape, dtype=bool)
         return frame.mask
 
-    def static_depth(self, frame: PreprocessedFrame) -> np.ndarray:
-        """Revised depth with dynamic and non-finite pixels set to 0 (= not used)."""
+    @staticmethod
+    def measured_depth(frame: PreprocessedFrame) -> np.ndarray:
+        """Revised depth, every pixel, with non-finite and negative values set to 0."""
         depth = np.nan_to_num(frame.depth_m, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
         depth[depth < 0] = 0
-        return np.where(self.dynamic_mask(frame), np.float32(0), depth)
+        return depth
+
+    def static_depth(self, frame: PreprocessedFrame) -> np.ndarray:
+        """Revised depth with dynamic and non-finite pixels set to 0 (= not used)."""
+        return np.where(self.dynamic_mask(frame), np.float32(0), self.measured_depth(frame))
 
     def _bounds_of(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The box around world points (N, 3), robust to outliers, plus the margin."""
@@ -368,20 +373,20 @@ class SlamSystem:
         from the frame's own estimate, whose error would widen its own tolerance."""
         return warp_slack_px(self.tracker.velocity, self.camera, self.cfg.motion)
 
-    def _motion_and_retrack(self, frame, track, segmenter, depth, measured, views, pyramid, neural):
+    def _motion_and_retrack(self, frame, track, segmenter, depth, measured, views, slack, neural):
         """Add the motion mask (:mod:`nidtools.slam.motion`) to the segmenter's and track
         the frame again without it, while that adds pixels (``slam.motion``).
 
         ``depth``: the static depth under the segmenter's mask alone; ``measured``: the
-        frame's depth, all pixels; ``views``: :meth:`_motion_views`.
-        Returns (track, union mask, static depth, pyramid, the motion-only mask).
+        frame's depth, all pixels; ``views``: :meth:`_motion_views`; ``slack``:
+        :meth:`_warp_slack`.
+        Returns (track, union mask, static depth, the motion-only mask).
         """
         mc = self.cfg.motion
         mask = segmenter
         motion = np.zeros_like(mask)
         ref = self.keyframes[self.tracker.ref_keyframe]
         for attempt in range(mc.max_retracks + 1):
-            slack = self._warp_slack()
             found = motion_mask(measured, track.T_world_cam, views, self.camera, mc, slack)
             found &= ~segmenter
             added = np.count_nonzero(found & ~motion)
@@ -397,8 +402,7 @@ class SlamSystem:
         if motion.any():
             mask = segmenter | motion
             depth = np.where(mask, np.float32(0), depth)
-            pyramid = self.tracker.pyramid(frame.color_rgb, depth, mask)
-        return track, mask, depth, pyramid, motion
+        return track, mask, depth, motion
 
     # --------------------------------------------------------------- the loop
     def process(self, frame: PreprocessedFrame) -> FrameResult:
@@ -439,7 +443,7 @@ class SlamSystem:
                 # Movers the segmenter missed, seen from the predicted pose, are kept out
                 # of the first alignment already: they would pull it off.
                 t1 = time.perf_counter()
-                measured = np.nan_to_num(frame.depth_m, nan=0.0, posinf=0.0, neginf=0.0)
+                measured = self.measured_depth(frame)
                 views = self._motion_views(ref_index)
                 predicted = self.tracker.predict()
                 slack = self._warp_slack()
@@ -455,9 +459,12 @@ class SlamSystem:
             )
             if self._motion_on:
                 t1 = time.perf_counter()
-                track, mask, depth, pyramid, motion = self._motion_and_retrack(
-                    frame, track, segmenter_mask, segmenter_depth, measured, views, pyramid, neural
+                track, mask, depth, motion = self._motion_and_retrack(
+                    frame, track, segmenter_mask, segmenter_depth, measured, views, slack, neural
                 )
+                if motion.any():
+                    # Only a keyframe keeps its pyramid: build it then, from the final mask.
+                    pyramid = None
                 result.motion_share = float(motion.mean())
                 dynamic_share = float(mask.mean())
                 result.dynamic_share = dynamic_share
@@ -472,6 +479,8 @@ class SlamSystem:
                 frame.index - self.last_keyframe_frame,
                 self.cfg.keyframes,
             ):
+                if pyramid is None:
+                    pyramid = self.tracker.pyramid(frame.color_rgb, depth, mask)
                 self._add_keyframe(frame, depth, T, pyramid, dynamic_share, mask)
                 result.keyframe = True
                 new = len(self.keyframes) - 1
