@@ -37,7 +37,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import subprocess
 import sys
 import tempfile
@@ -48,6 +47,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench._common import REPO, TUM, nid
 from bench._common import SHARED_MODEL as MODEL
+from nidtools.artifacts.slam_log import LOG_FILENAME, frame_records, read_records
 
 
 @dataclass(frozen=True)
@@ -123,14 +123,12 @@ def prepare(seq: Sequence, work: Path) -> tuple[Path, Path, Path]:
 
 
 def run_nid(frames: Path, gt: Path, out: Path, sets: list[str]) -> dict:
-    summary = nid("slam", frames, "-o", out, *sets)
-    m = re.search(r"tracked (\d+) of (\d+) frames in ([\d.]+) s", summary)
-    tracked, seconds = int(m.group(1)), float(m.group(3))
-    total = tracked + sum(int(x) for x in re.findall(r"skipped (\d+) frames", summary))
-    peak = sum(float(x) for x in re.findall(r"([\d.]+) MB", summary.split("peak memory")[1]))
-    recs = [
-        json.loads(ln) for ln in (out / "log.jsonl").read_text().splitlines() if '"frame"' in ln
-    ]
+    nid("slam", frames, "-o", out, *sets)
+    records = read_records(out / LOG_FILENAME)
+    run = records[-1]["run"]  # the call's closing record
+    recs = frame_records(records)
+    tracked, seconds = run["tracked"], run["seconds"]
+    total = tracked + run["skipped"]
     parts = {
         k: sum(r.get(f"t_{k}_s") or 0 for r in recs) / max(len(recs), 1)
         for k in ("track", "graph", "map")
@@ -141,9 +139,9 @@ def run_nid(frames: Path, gt: Path, out: Path, sets: list[str]) -> dict:
         "seconds": seconds,
         "s_per_frame": seconds / total,
         "first_map_s": recs[0].get("t_map_s") or 0.0,
-        "first_frame_s": float(re.search(r"first frame tracked and mapped ([\d.]+) s", summary)[1]),
-        "peak_mb": peak,
-        "keyframes": int(re.search(r"(\d+) keyframes", summary).group(1)),
+        "first_frame_s": run["first_frame_s"],
+        "peak_mb": run["peak_rss_mb"] + run["mapping_peak_rss_mb"],
+        "keyframes": run["keyframes"],
         "ate_cm": ate_cm(out / "traj.txt", gt, out / "metrics.json"),
         **{f"{k}_s": v for k, v in parts.items()},
     }

@@ -26,14 +26,13 @@ import trimesh
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench._common import nid
+from nidtools.artifacts.slam_log import LOG_FILENAME, frame_records, read_records
 from nidtools.evaluate.dynamic import actor_vertex_share, inpainting_metrics
 
 
 def seconds_per_frame(run: Path) -> dict[str, float]:
     """Mean seconds per frame of tracking, mapping, inpainting, and their total."""
-    recs = [
-        json.loads(ln) for ln in (run / "log.jsonl").read_text().splitlines() if '"frame"' in ln
-    ]
+    recs = frame_records(read_records(run / LOG_FILENAME))
     parts = {k: sum(r.get(f"t_{k}_s") or 0 for r in recs) / len(recs) for k in PARTS}
     return {**parts, "total": sum(parts.values())}
 

@@ -7,7 +7,8 @@
 
 Each sequence is preprocessed (the shared YOLO model when present, else no
 segmentation), then slam runs in a fresh process with the default config and the
-figures are printed: seconds per frame (tracking and mapping apart), peak memory,
+figures are printed: seconds per frame (tracking and mapping apart), peak memory
+(of this process and of the mapping process beside it, from log.jsonl's ``run`` record),
 ATE RMSE with `nid evaluate` defaults, and for the synthetic room the mesh metrics
 against the generator's mesh of what the camera saw (mesh_seen.ply).
 """
@@ -16,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
 import sys
 import tempfile
 from pathlib import Path
@@ -24,6 +24,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench._common import FR1_RPY_200, SHARED_MODEL, nid
+from nidtools.artifacts.slam_log import LOG_FILENAME, frame_records, read_records
 
 FR1 = FR1_RPY_200
 MODEL = SHARED_MODEL
@@ -31,20 +32,24 @@ MODEL = SHARED_MODEL
 
 def slam_figures(frames: Path, out: Path, gt: Path, overrides: list[str]) -> dict:
     sets = [x for o in overrides for x in ("--set", o)]
-    summary = nid("slam", frames, "-o", out, *sets)
-    peak = float(re.search(r"peak memory (\d+) MB", summary).group(1))
-    records = [
-        json.loads(line)
-        for line in (out / "log.jsonl").read_text().splitlines()
-        if '"frame"' in line
-    ]
+    nid("slam", frames, "-o", out, *sets)
+    lines = read_records(out / LOG_FILENAME)
+    records = frame_records(lines)
+    run = lines[-1]["run"]  # the call's closing record: peak memory of both processes
     n = len(records)
     track = sum(r.get("t_track_s") or 0 for r in records) / n
     mapping = sum(r.get("t_map_s") or 0 for r in records) / n
     metrics = out / "traj_metrics.json"
     nid("evaluate", out / "traj.txt", "--gt", gt, "-o", metrics, "-q")
     ate = json.loads(metrics.read_text())["trajectories"][0]["ate"]["trans_m"]["rmse"]
-    return {"frames": n, "track_s": track, "map_s": mapping, "ate_cm": 100 * ate, "peak_mb": peak}
+    return {
+        "frames": n,
+        "track_s": track,
+        "map_s": mapping,
+        "ate_cm": 100 * ate,
+        "peak_mb": run["peak_rss_mb"],
+        "map_peak_mb": run["mapping_peak_rss_mb"],
+    }
 
 
 def main() -> None:
@@ -103,7 +108,7 @@ def main() -> None:
             )
     print(
         f"{'sequence':<46} {'s/frame':>8} {'track':>7} {'map':>7} {'peak MB':>8} "
-        f"{'ATE cm':>7}  mesh"
+        f"{'+ mapper':>8} {'ATE cm':>7}  mesh"
     )
     for name, fig, recon in rows:
         total = fig["track_s"] + fig["map_s"]
@@ -115,7 +120,7 @@ def main() -> None:
             )
         print(
             f"{name:<46} {total:>8.2f} {fig['track_s']:>7.2f} {fig['map_s']:>7.2f} "
-            f"{fig['peak_mb']:>8.0f} {fig['ate_cm']:>7.2f}  {mesh}"
+            f"{fig['peak_mb']:>8.0f} {fig['map_peak_mb']:>8.0f} {fig['ate_cm']:>7.2f}  {mesh}"
         )
 
 

@@ -209,7 +209,6 @@ class Undistorter:
     """
 
     def __init__(self, camera: PinholeCamera):
-        self.camera = camera
         self._map_x, self._map_y = cv2.initUndistortRectifyMap(
             camera.K,
             np.asarray(camera.distortion, dtype=np.float64),

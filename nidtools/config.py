@@ -224,6 +224,9 @@ class SynthConfig:
 class MapConfig:
     """The neural map (paper, Method C): feature grids and decoders."""
 
+    kind: Literal["grids"] = "grids"
+    """The representation (:data:`nidtools.slam.maps.MAP_KINDS`); ``grids``: NICE-SLAM's
+    dense feature grids with MLP decoders, the paper's map. The keys below shape it."""
     voxel_m: list[float] = field(default_factory=lambda: [0.64, 0.16, 0.08])
     """Voxel edge of the coarse, mid and fine geometry grids; each divides the previous."""
     feature_dims: list[int] = field(default_factory=lambda: [8, 16, 16])
@@ -273,6 +276,10 @@ class TrackingConfig:
     sigma_geo_m: float = 0.01
     sigma_photo: float = 0.03
     max_points: int = 12000
+    """Current-frame pixels used per pyramid level, at most (a regular subsample)."""
+    gate_m: list[float] = field(default_factory=lambda: [0.2, 0.1, 0.05])
+    """Largest point-to-reference depth difference of a geometric match, per pyramid
+    level, coarsest first."""
     reference: Literal["last", "oldest"] = "last"
     """Keyframe each frame is aligned to: ``last``, the newest one; ``oldest``, the
     oldest keyframe whose overlap with the predicted view is within
@@ -619,7 +626,7 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
         if not isinstance(value, list):
             raise ConfigError(f"{where}: expected a list, got {value!r}")
         return [_convert(v, item_tp, f"{where}[{i}]") for i, v in enumerate(value)]
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         if isinstance(value, tp):
             return value
         if not isinstance(value, dict):
@@ -826,7 +833,8 @@ def field_info(key: str) -> tuple[Any, Any]:
             continue
         if f.default is not dataclasses.MISSING:
             return tp, f.default
-        return tp, f.default_factory()  # type: ignore[misc]
+        assert f.default_factory is not dataclasses.MISSING  # every config field has a default
+        return tp, f.default_factory()
     raise KeyError(key)
 
 

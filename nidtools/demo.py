@@ -101,6 +101,7 @@ def _run_demo(out_dir: Path, config: Config, progress: bool = True) -> DemoRepor
     report.artifacts["evaluate"] = out / "metrics.json"
     ate = ev.trajectories[0].ate_trans_m.rmse
     rec = ev.reconstruction
+    assert rec is not None  # run_evaluate was given a mesh: it evaluates it or raises
     report.notes.append(
         f"ATE RMSE {100 * ate:.2f} cm; mesh accuracy {rec.accuracy_cm:.2f} cm, completion "
         f"{rec.completion_cm:.2f} cm, completion ratio {rec.completion_ratio_pct:.1f}% "

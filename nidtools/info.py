@@ -5,20 +5,23 @@ from __future__ import annotations
 import json
 from collections import Counter
 from pathlib import Path
+from typing import cast
 
 import h5py
 import numpy as np
+import yaml
 
 from nidtools.artifacts.frames import open_h5
 from nidtools.errors import ArtifactError
 
 
 def _fmt_bytes(n: int) -> str:
+    size: float = n  # scaled down by 1000 per unit
     for unit in ("B", "KB", "MB", "GB"):
-        if n < 1000 or unit == "GB":
-            return f"{n:.1f} {unit}" if unit != "B" else f"{n} B"
-        n /= 1000
-    return f"{n:.1f} GB"
+        if size < 1000 or unit == "GB":
+            return f"{size:.1f} {unit}" if unit != "B" else f"{size} B"
+        size /= 1000
+    return f"{size:.1f} GB"
 
 
 def describe_frames(path: Path) -> list[str]:
@@ -93,7 +96,9 @@ def describe_mesh(path: Path) -> list[str]:
     import trimesh
 
     try:
-        mesh = trimesh.load(path, force="mesh", process=False)
+        # force="mesh" concatenates the file into one Trimesh; trimesh.load's return type
+        # is the Geometry base it has for loads without force.
+        mesh = cast("trimesh.Trimesh", trimesh.load(path, force="mesh", process=False))
     except Exception as exc:  # trimesh raises many types on bad files
         raise ArtifactError(f"cannot read mesh {path}: {exc}") from None
     lo, hi = mesh.bounds if len(mesh.vertices) else (np.zeros(3), np.zeros(3))
@@ -122,18 +127,14 @@ def describe_checkpoint(path: Path) -> list[str]:
         f"{len(state['keyframes'])} keyframes; from {payload.get('frames_path', '?')}",
     ]
     if geo:
-        g = geo["coarse"]
-        lo = np.asarray(g["origin"])
-        hi = lo + np.asarray(g["dims"]) * g["voxel_m"]
-        lines.append(
-            "map: "
-            + ", ".join(f"{k} {v['voxel_m']:g} m x {v['channels']} ch" for k, v in geo.items())
-            + " over ("
-            + ", ".join(f"{x:.2f}" for x in lo)
-            + ") .. ("
-            + ", ".join(f"{x:.2f}" for x in hi)
-            + ") m"
-        )
+        from nidtools.slam.maps import MAP_KINDS, map_class
+
+        stored = yaml.safe_load(payload.get("config_yaml") or "") or {}
+        kind = (stored.get("slam") or {}).get("map", {}).get("kind", "grids")
+        if kind in MAP_KINDS:
+            lines.append(f"map ({kind}): {map_class(kind).summary(geo)}")
+        else:
+            lines.append(f"map ({kind}): a kind this nidtools does not know")
     lines.append(f"config: `nid info --show-config {path}` prints it")
     return lines
 
@@ -187,18 +188,20 @@ def describe_metrics(path: Path) -> list[str]:
 
 def describe_log(path: Path) -> list[str]:
     """Summary of a ``nid slam`` ``log.jsonl``: frames, keyframes, masks, time."""
-    from nidtools.evaluate.summary import seconds_per_frame
+    from nidtools.artifacts.slam_log import parse_records
+    from nidtools.evaluate.summary import wall_seconds_per_frame
 
+    all_records = parse_records(_read_text(path))
     records: dict[int, dict] = {}
     resumed = []
-    for line in _read_text(path).splitlines():
-        try:
-            rec = json.loads(line)
-        except json.JSONDecodeError:
-            continue  # a line cut by a kill
-        if isinstance(rec, dict) and "resumed_at_frame" in rec:
+    run: dict | None = None
+    for rec in all_records:
+        if "resumed_at_frame" in rec:
             resumed.append(int(rec["resumed_at_frame"]))
-        elif isinstance(rec, dict) and "frame" in rec:
+            run = None  # a call that never completed writes no run record
+        elif isinstance(rec.get("run"), dict):
+            run = rec["run"]  # each completed call's figures: the last one counts
+        elif "frame" in rec:
             records[int(rec["frame"])] = rec  # a resumed run redoes frames: the last counts
     if not records:
         raise ArtifactError(f"{path} holds no frame records of nid slam")
@@ -218,9 +221,16 @@ def describe_log(path: Path) -> list[str]:
         f"  dynamic: {100 * float(np.mean(dyn)):.2f}% of a frame on average, "
         f"{100 * float(np.mean(mot)):.2f}% found by motion masks only"
     )
-    timing = seconds_per_frame(path)
+    timing = wall_seconds_per_frame(all_records)
     if timing:
         lines.append(f"  time: {timing[1]:.3f} s per frame (wall)")
+    if run is not None and run.get("peak_rss_mb"):
+        mapping = run.get("mapping_peak_rss_mb") or 0
+        lines.append(
+            f"  memory: peak {run['peak_rss_mb']:.0f} MB"
+            + (f" (+ {mapping:.0f} MB mapping process)" if mapping else "")
+            + " in the last call"
+        )
     return lines
 
 
@@ -293,7 +303,5 @@ def stored_config(path: Path) -> str:
     if path.suffix.lower() == ".json":
         doc = _read_json(path)
         if isinstance(doc.get("config"), dict):
-            import yaml
-
             return yaml.safe_dump(doc["config"], sort_keys=False)
     raise ArtifactError(f"{path} stores no config")

@@ -35,6 +35,3 @@ class StageTimer:
                 except StopIteration:
                     return
             yield item
-
-    def per_item_ms(self, n: int) -> dict[str, float]:
-        return {k: 1000 * v / max(n, 1) for k, v in self.seconds.items()}

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.tiny_sequence import make_tiny_tum
+from tests.helpers.tiny_sequence import make_tiny_tum
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
@@ -69,7 +69,7 @@ def yolo_model() -> Path:
 @pytest.fixture(scope="session")
 def synth_frames(tmp_path_factory) -> Path:
     """frames.h5 of a 16-frame static synthetic room at 160x120 (segmenter none)."""
-    from tests.slam.conftest import make_frames
+    from tests.helpers.slam_frames import make_frames
 
     return make_frames(tmp_path_factory.mktemp("slam_seq"))
 

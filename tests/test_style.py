@@ -1,4 +1,4 @@
-"""The code base stays ruff clean (lint rules in pyproject.toml)."""
+"""The code base stays ruff and mypy clean (rules in pyproject.toml)."""
 
 import shutil
 import subprocess
@@ -15,6 +15,30 @@ def test_ruff_clean():
     if ruff is None:
         pytest.skip("ruff is not installed (it comes with the [test] extra)")
     res = subprocess.run([ruff, "check", "--no-cache", str(REPO)], capture_output=True, text=True)
+    assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_mypy_clean(request, tmp_path):
+    """nidtools/ type-checks under [tool.mypy]; about 25 s cold, a few warm (the cache
+    lives in pytest's cache folder, or this test's tmp folder without one)."""
+    mypy = shutil.which("mypy", path=str(Path(sys.executable).parent)) or shutil.which("mypy")
+    if mypy is None:
+        pytest.skip("mypy is not installed (it comes with the [test] extra)")
+    cache = getattr(request.config, "cache", None)  # None under -p no:cacheprovider
+    cache_dir = cache.mkdir("mypy") if cache is not None else tmp_path / "mypy_cache"
+    res = subprocess.run(
+        [
+            mypy,
+            "--config-file", str(REPO / "pyproject.toml"),
+            "--cache-dir", str(cache_dir),
+            # The packages of the Python running the tests, wherever mypy is installed.
+            "--python-executable", sys.executable,
+            str(REPO / "nidtools"),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+    )  # fmt: skip
     assert res.returncode == 0, res.stdout + res.stderr
 
 

@@ -9,6 +9,7 @@ import tempfile
 from collections.abc import Iterator
 from importlib import metadata
 from pathlib import Path
+from typing import Any
 
 from nidtools.errors import ArtifactError
 
@@ -116,14 +117,18 @@ def write_error(path: Path, exc: OSError) -> ArtifactError:
 
 
 def check_format(
-    path: Path, found_name: object, found_version: object, expected_name: str, supported: int
+    path: Path, found_name: object, found_version: Any, expected_name: str, supported: int
 ) -> int:
-    """Refuse a foreign artifact or one newer than this nidtools reads; return its version."""
+    """Refuse a foreign artifact or one newer than this nidtools reads; return its version.
+
+    ``found_version`` is whatever the file held (an int, a numpy integer, a string, None,
+    ...), hence ``Any``: a value ``int()`` cannot take is refused below, not by the types.
+    """
     if found_name != expected_name:
         what = f"format {found_name!r}" if found_name else "no nidtools format tag"
         raise ArtifactError(f"{path} is not a {expected_name} artifact ({what})")
     try:
-        version = int(found_version)  # type: ignore[arg-type]
+        version = int(found_version)
     except (TypeError, ValueError):
         raise ArtifactError(f"{path} has no valid format version ({found_version!r})") from None
     if version > supported:

@@ -227,7 +227,7 @@ class FramesWriter:
             grow = max(64, i // 4)
             for name in (*_PER_FRAME, "timestamp_s", "T_world_cam", "name"):
                 h5[name].resize(i + grow, axis=0)
-        images = {
+        images: dict[str, np.ndarray] = {
             "color": np.ascontiguousarray(frame.color_rgb, dtype=np.uint8),
             "depth_raw": np.ascontiguousarray(frame.depth_raw_m, dtype=np.float32),
             "depth": np.ascontiguousarray(frame.depth_m, dtype=np.float32),
@@ -346,7 +346,7 @@ class FramesReader:
         self._h5 = open_h5(self.path, "frames artifact")
         try:
             attrs = self._h5.attrs
-            self.format_version = check_format(
+            check_format(
                 self.path,
                 _attr_str(attrs.get("format")),
                 attrs.get("format_version"),

@@ -39,7 +39,9 @@ def open_replica(root: Path, cfg: DatasetConfig) -> RGBDSequence:
         raise DatasetError(f"{results} holds no frame*.jpg colour images")
     params = _cam_params(root)
     if cfg.intrinsics is not None:
-        camera = camera_from_config(cfg)
+        explicit = camera_from_config(cfg)
+        assert explicit is not None  # dataset.intrinsics is set: camera_from_config builds it
+        camera = explicit
     elif params is not None and cfg.camera in ("auto", "replica"):
         camera = PinholeCamera(
             int(params["w"]),

@@ -48,9 +48,9 @@ def inpainting_metrics(
             gt_c = cv2.imread(str(seq / "static" / "rgb" / f"{f.name}.png"))
             if gt_d is None or gt_c is None:
                 raise EvaluationError(f"{seq} has no actor-free ground truth for frame {f.name}")
-            gt_d = gt_d / depth_scale
-            ok = filled & (gt_d > 0)
-            errors.append(np.abs(f.depth_m[ok] - gt_d[ok]))
+            gt_depth_m = gt_d / depth_scale
+            ok = filled & (gt_depth_m > 0)
+            errors.append(np.abs(f.depth_m[ok] - gt_depth_m[ok]))
             sq.append(
                 ((f.color_rgb[ok].astype(float) - gt_c[:, :, ::-1][ok].astype(float)) ** 2).mean(1)
             )

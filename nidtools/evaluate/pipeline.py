@@ -74,6 +74,7 @@ def run_evaluate(
     report = EvaluationReport(config=config)
     if estimates:
         check_trajectory_config(cfg)
+        assert gt is not None  # estimates without --gt were refused above
         gt_trajectory, gt_format = read_trajectory(Path(gt), cfg.format, "ground truth")
         report.gt, report.gt_format, report.gt_poses = str(gt), gt_format, len(gt_trajectory)
         names = [str(e) for e in estimates]
@@ -83,6 +84,7 @@ def run_evaluate(
                 evaluate_trajectory(est, gt_trajectory, cfg, name, est_format, gt_format)
             )
     if mesh is not None:
+        assert gt_mesh is not None  # --mesh without --gt-mesh was refused above
         poses = None
         if gt_traj is not None:
             poses = read_trajectory(Path(gt_traj), cfg.format, "ground-truth poses")[0].T_world_cam

@@ -277,6 +277,7 @@ def evaluate_reconstruction(
     gt = load_mesh(gt_mesh_path, "ground-truth mesh")
     kept, views = 1.0, 0
     if cull:
+        assert gt_poses is not None  # cull is False without poses
         poses = gt_poses[:: cfg.cull_stride]
         rec, kept = cull_mesh(
             rec,
@@ -295,6 +296,7 @@ def evaluate_reconstruction(
     acc, comp, ratio = surface_distances(points_rec, points_gt, cfg.completion_threshold_m)
     l1, l1_views = None, 0
     if cfg.depth_l1_views:
+        assert gt_poses is not None  # Depth L1 without poses was refused above
         idx = np.unique(np.linspace(0, len(gt_poses) - 1, cfg.depth_l1_views).round().astype(int))
         l1_m, l1_views = depth_l1(rec, gt, gt_poses[idx], camera.K, camera.width, camera.height)
         l1 = 100 * l1_m

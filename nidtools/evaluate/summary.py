@@ -21,10 +21,10 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 from nidtools.artifacts.base import atomic_output, check_format
+from nidtools.artifacts.slam_log import LOG_FILENAME, frame_records, read_records
 from nidtools.errors import ArtifactError
 from nidtools.evaluate.report import REPORT_FORMAT, REPORT_VERSION
 
-LOG_FILENAME = "log.jsonl"
 METRICS_FILENAME = "metrics.json"
 
 
@@ -63,24 +63,24 @@ _MD_HEADERS = {
 
 
 def seconds_per_frame(log_path: Path) -> tuple[int, float] | None:
-    """(frames, wall seconds per frame) of a slam ``log.jsonl``; None without timings.
+    """(frames, wall seconds per frame) of a slam ``log.jsonl``; None without timings
+    or when it cannot be read (see :func:`wall_seconds_per_frame`)."""
+    try:
+        records = read_records(log_path)
+    except OSError:
+        return None
+    return wall_seconds_per_frame(records)
+
+
+def wall_seconds_per_frame(records: list[dict]) -> tuple[int, float] | None:
+    """(frames, wall seconds per frame) of a slam log's records; None without timings.
 
     ``t_wall_s`` restarts at 0 in a resumed run, so the time of each run segment is
     its last record's ``t_wall_s``; frames redone after a resume count once.
     """
-    try:
-        lines = Path(log_path).read_text().splitlines()
-    except OSError:
-        return None
     frames: set[int] = set()
     total_s, segment_s = 0.0, 0.0
-    for line in lines:
-        try:
-            rec = json.loads(line)
-        except json.JSONDecodeError:
-            continue  # a line cut by a kill
-        if not isinstance(rec, dict) or "frame" not in rec:
-            continue
+    for rec in frame_records(records):
         frames.add(int(rec["frame"]))
         t = rec.get("t_wall_s")
         if t is None:

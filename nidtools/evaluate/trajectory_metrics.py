@@ -132,16 +132,16 @@ def rpe_pairs(
         if pairs == "consecutive":
             ids = np.arange(0, n, d, dtype=np.int64)
             return ids[:-1], ids[1:]
-        i = np.arange(max(n - d, 0), dtype=np.int64)
-        return i, i + d
+        first = np.arange(max(n - d, 0), dtype=np.int64)
+        return first, first + d
     t = np.asarray(stamps_s, dtype=np.float64)
     if n < 2:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     partner = _nearest_index(t, t + delta)
     if pairs == "all":
-        i = np.arange(n, dtype=np.int64)
+        first = np.arange(n, dtype=np.int64)
         keep = partner != n - 1
-        return i[keep], partner[keep]
+        return first[keep], partner[keep]
     out_i, out_j = [], []
     i = 0
     while i < n - 1:  # one step per pair (every ~delta seconds), not per pose

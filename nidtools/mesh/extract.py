@@ -1,9 +1,11 @@
 """``nid extract-mesh``: marching cubes on the learnt occupancy, culled to what was seen.
 
-1. Occupancy is decoded on a regular lattice of ``mesh.voxel_m`` over the map's box,
+1. The map's occupancy (:meth:`SceneMap.occupancy
+   <nidtools.slam.maps.base.SceneMap.occupancy>`, whatever the ``slam.map.kind``) is
+   decoded on a regular lattice of ``mesh.voxel_m`` over the map's box,
    in chunks of ``mesh.chunk`` points (memory stays bounded), and the ``mesh.level``
    iso-surface is extracted with scikit-image's marching cubes.
-2. Vertex colours come from the colour decoder.
+2. Vertex colours are the map's colours there.
 3. Culling removes geometry no camera observed, the floating surfaces that inflate
    accuracy numbers: ``frustum`` keeps faces whose vertices lie in the view of some
    tracked camera (within ``max_depth_m``); ``visible`` (default) also requires that
@@ -19,6 +21,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import torch
@@ -31,8 +34,7 @@ from nidtools.config import MeshConfig, config_from_yaml
 from nidtools.errors import ArtifactError
 from nidtools.progress import Progress
 from nidtools.slam.checkpoint import load_checkpoint
-from nidtools.slam.map_server import map_spec
-from nidtools.slam.neural_map import NeuralMap
+from nidtools.slam.maps import SceneMap, restore_map
 from nidtools.threads import limit_threads, resolve_threads
 
 MESH_SUFFIXES = (".ply", ".obj", ".glb")
@@ -54,14 +56,14 @@ class MeshSummary:
         ]
 
 
-def _lattice_axes(nmap: NeuralMap, voxel_m: float) -> list[np.ndarray]:
+def _lattice_axes(nmap: SceneMap, voxel_m: float) -> list[np.ndarray]:
     """The x, y and z coordinates of the marching-cubes lattice over the map, metres."""
     lo, hi = nmap.bounds
     return [np.arange(lo[k], hi[k] + 1e-9, voxel_m) for k in range(3)]
 
 
 def occupancy_volume(
-    nmap: NeuralMap, voxel_m: float, chunk: int, on_slab=None
+    nmap: SceneMap, voxel_m: float, chunk: int, on_slab=None
 ) -> tuple[np.ndarray, np.ndarray]:
     """(nx, ny, nz) float32 occupancy on the lattice ``lo + voxel_m * (i, j, k)``, and ``lo``.
 
@@ -86,8 +88,8 @@ def occupancy_volume(
     return vol, lo
 
 
-def vertex_colors(nmap: NeuralMap, verts: np.ndarray, chunk: int) -> np.ndarray:
-    """(V, 4) uint8 RGBA from the colour decoder."""
+def vertex_colors(nmap: SceneMap, verts: np.ndarray, chunk: int) -> np.ndarray:
+    """(V, 4) uint8 RGBA: the map's colour at each vertex (world, map frame)."""
     out = np.zeros((len(verts), 4), dtype=np.uint8)
     out[:, 3] = 255
     with torch.no_grad():
@@ -97,6 +99,7 @@ def vertex_colors(nmap: NeuralMap, verts: np.ndarray, chunk: int) -> np.ndarray:
             rgb = torch.zeros(len(p), 3)
             if inside.any():
                 _, col = nmap.query(p[inside])
+                assert col is not None  # queried with colour
                 rgb[inside] = col
             out[s : s + chunk, :3] = (rgb.numpy() * 255 + 0.5).clip(0, 255).astype(np.uint8)
     return out
@@ -150,9 +153,7 @@ def extract_mesh(
     if state["map"] is None:
         raise ArtifactError(f"{ckpt_path} holds no map yet (no frame was tracked)")
     slam_cfg = config_from_yaml(payload["config_yaml"]).slam
-    nmap = NeuralMap.from_geometry(map_spec(slam_cfg), state["map_geometry"])
-    nmap.load_state_dict(state["map"])
-    nmap.eval()
+    nmap = restore_map(slam_cfg.map, state["map_geometry"], state["map"]).eval()
     camera = PinholeCamera.from_dict(payload["camera"])
     n_slices = len(_lattice_axes(nmap, cfg.voxel_m)[0])
     with Progress(n_slices + 4, "extract-mesh", "step", enabled=progress) as bar:
@@ -178,7 +179,9 @@ def extract_mesh(
         step("colour")
         mesh = trimesh.Trimesh(verts, faces, process=False)
         mesh.remove_unreferenced_vertices()
-        mesh.visual.vertex_colors = vertex_colors(nmap, np.asarray(mesh.vertices), cfg.chunk)
+        # A mesh made from vertices and faces has colour visuals (trimesh types it wider).
+        colors = vertex_colors(nmap, np.asarray(mesh.vertices), cfg.chunk)
+        cast(trimesh.visual.ColorVisuals, mesh.visual).vertex_colors = colors
         step("writing")
         mesh.apply_transform(payload["T_out_world"].numpy())
         with atomic_output(out_path) as tmp:  # a failed write: ArtifactError, nothing left

@@ -34,7 +34,6 @@ class PreprocessSummary:
     skipped_no_depth: int
     seconds: float
     segmenter: str
-    model_sha256: str
     file_bytes: int
     mean_dynamic_share: float
     """Mean share of each frame's pixels under the refined mask."""
@@ -176,7 +175,6 @@ def _run_preprocess(
         skipped_no_depth=seq.skipped_no_depth,
         seconds=seconds,
         segmenter=segmenter.name,
-        model_sha256=segmenter.model_sha256,
         file_bytes=out_path.stat().st_size,
         mean_dynamic_share=float(np.mean(dyn_share)) if dyn_share else 0.0,
         frames_with_dynamic=int(np.count_nonzero(dyn_share)),

@@ -106,7 +106,7 @@ def nms_per_class(
     b = boxes_xyxy.astype(np.float64) + offset
     area = (b[:, 2] - b[:, 0]).clip(0) * (b[:, 3] - b[:, 1]).clip(0)
     order = np.argsort(-scores, kind="stable")
-    keep = []
+    keep: list[np.intp] = []  # indices into boxes_xyxy
     while order.size and len(keep) < max_keep:  # one iteration per kept box
         i = order[0]
         keep.append(i)

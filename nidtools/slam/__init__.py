@@ -1,6 +1,6 @@
 """The slam stage: tracking and mapping on a neural implicit map (``nid slam``).
 
-* :mod:`~nidtools.slam.grid`, :mod:`~nidtools.slam.neural_map`: the representation;
+* :mod:`~nidtools.slam.maps`: the scene representation (one interface, ``slam.map.kind``);
 * :mod:`~nidtools.slam.render`, :mod:`~nidtools.slam.rays`: volume rendering;
 * :mod:`~nidtools.slam.odometry`, :mod:`~nidtools.slam.tracker`: tracking;
 * :mod:`~nidtools.slam.mapper`, :mod:`~nidtools.slam.keyframes`: mapping;

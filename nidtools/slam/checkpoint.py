@@ -1,16 +1,68 @@
 """``ckpt.pt``: the slam stage's state, written atomically, versioned, tied to its input.
 
-A checkpoint holds the system state (:meth:`SlamSystem.state_dict`), the resolved
-config that made it, the output-frame anchor and a fingerprint of the frames file,
-so that ``--resume`` refuses a checkpoint of another sequence or config, and
+A checkpoint holds the system state (:class:`SystemState`), the resolved config that
+made it, the output-frame anchor and a fingerprint of the frames file, so that
+``--resume`` refuses a checkpoint of another sequence or slam config, and
 ``extract-mesh`` can rebuild the map alone. It is read with ``weights_only=True``:
 only tensors and plain data, never pickled objects.
+
+Layout (a ``torch.save`` dict; arrays are CPU tensors, poses (4, 4) float64
+camera-to-world in the slam world frame unless said otherwise):
+
+=======================  =====================================================
+key                      meaning
+=======================  =====================================================
+``format``               ``nidtools.slam-checkpoint``
+``format_version``       :data:`CKPT_VERSION`
+``nidtools_version``     the version that wrote it
+``config_yaml``          the resolved config (every stage's section)
+``frames_fingerprint``   :func:`frames_fingerprint` of the frames file
+``frames_path``          where that file was
+``camera``               the pinhole intrinsics slam used (``PinholeCamera.to_dict``)
+``T_out_world``          (4, 4) f64: slam world -> output (ground-truth) frame
+``state``                the system state, below
+=======================  =====================================================
+
+``state`` (:func:`encode_state` / :func:`decode_state`):
+
+=========================  ===================================================
+key                        meaning
+=========================  ===================================================
+``map``                    the map's state dict (None before the first frame)
+``map_geometry``           its shape: :meth:`SceneMap.describe
+                           <nidtools.slam.maps.base.SceneMap.describe>` of the
+                           ``slam.map.kind`` in ``config_yaml``
+``optimizer``              the mapping optimiser's state dict (or None)
+``map_rng``                numpy bit-generator state of the mapping side
+``map_generator``          torch generator state (u8 tensor) of the mapping side
+``keyframes``              list of dicts: ``frame``, ``timestamp_s``,
+                           ``dynamic_share``, ``dynamic`` ((H, W) bool or None),
+                           ``voxels`` ((K,) i64 coverage keys), ``color_rgb``
+                           ((H, W, 3) u8), ``depth_m`` ((H, W) f32, 0 = not
+                           learnt from), ``T_world_cam``
+``poses``                  frame index -> ``T_world_cam``, every tracked frame
+                           (what ``traj.txt`` holds, before ``T_out_world``)
+``frame_refs``             frame index -> (keyframe index, ``T_kf_frame``)
+``edges``                  pose-graph edges: (i, j, ``T_i_j``, (6, 6) information)
+``last_tracked``           the last tracked frame's index (or None)
+``view_depths``            frame index -> its depth (f16, metres) subsampled by
+``view_depth_stride``      this (for extract-mesh's visibility culling)
+``tracker``                ``ref_keyframe``, ``prev`` (last pose or None),
+                           ``velocity`` (constant-velocity model, (4, 4))
+``last_keyframe_frame``    frame index of the newest keyframe (-1: none)
+``next_frame``             where a resumed run starts
+``map_rounds``             mapping rounds sent so far
+``finalized``              whether the after-the-last-frame mapping pass ran
+``rng``                    numpy bit-generator state of tracking
+``torch_generator``        torch generator state of tracking
+=========================  ===================================================
 """
 
 from __future__ import annotations
 
 import hashlib
 import io
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -21,8 +73,10 @@ import yaml
 from nidtools import __version__
 from nidtools.artifacts.base import atomic_output, check_format
 from nidtools.camera import PinholeCamera
-from nidtools.config import Config, config_to_yaml, to_dict
-from nidtools.errors import ArtifactError
+from nidtools.config import Config, config_from_yaml, config_to_yaml, to_dict
+from nidtools.errors import ArtifactError, ConfigError
+from nidtools.slam.keyframes import Keyframe
+from nidtools.slam.posegraph import Edge
 
 CKPT_FORMAT = "nidtools.slam-checkpoint"
 CKPT_VERSION = 2
@@ -32,6 +86,123 @@ RESUMABLE_VERSION = 2
 
 #: slam config keys that may differ between a checkpoint and a resumed run.
 RESUMABLE_DIFFERENCES = {"checkpoint_every", "threads"}
+
+
+MAP_STATE_KEYS = ("map", "map_geometry", "optimizer", "map_rng", "map_generator")
+"""The state entries the map server owns (:meth:`MapServer.state
+<nidtools.slam.map_server.MapServer.state>`)."""
+
+
+@dataclass
+class TrackerState:
+    ref_keyframe: int
+    prev: np.ndarray | None
+    """The last tracked pose (4, 4), or None."""
+    velocity: np.ndarray
+    """(4, 4) relative motion of the last two poses (the constant-velocity model)."""
+
+
+@dataclass
+class SystemState:
+    """Everything :class:`~nidtools.slam.system.SlamSystem` needs to continue exactly
+    (the ``state`` entry of the layout above, as numpy)."""
+
+    map: dict
+    """The map server's entries, :data:`MAP_STATE_KEYS` (torch state dicts as they are)."""
+    keyframes: list[Keyframe]
+    poses: dict[int, np.ndarray]
+    frame_refs: dict[int, tuple[int, np.ndarray]]
+    edges: list[Edge]
+    last_tracked: int | None
+    view_depths: dict[int, np.ndarray]
+    view_depth_stride: int
+    tracker: TrackerState
+    last_keyframe_frame: int
+    next_frame: int
+    map_rounds: int
+    finalized: bool
+    rng: dict
+    torch_generator: torch.Tensor
+
+
+def _t(a: np.ndarray) -> torch.Tensor:
+    return torch.from_numpy(a.copy())  # a copy: the live arrays may change after saving
+
+
+def encode_state(s: SystemState) -> dict:
+    """The checkpoint's ``state`` entry (tensors and plain data) of a system state."""
+    return {
+        **{k: s.map[k] for k in MAP_STATE_KEYS},
+        "keyframes": [
+            {
+                "frame": k.frame,
+                "timestamp_s": k.timestamp_s,
+                "dynamic_share": k.dynamic_share,
+                "dynamic": None if k.dynamic is None else _t(k.dynamic),
+                "voxels": _t(k.voxels),
+                "color_rgb": _t(k.color_rgb),
+                "depth_m": _t(k.depth_m),
+                "T_world_cam": _t(k.T_world_cam),
+            }
+            for k in s.keyframes
+        ],
+        "poses": {i: _t(T) for i, T in s.poses.items()},
+        "frame_refs": {i: (k, _t(T)) for i, (k, T) in s.frame_refs.items()},
+        "edges": [(e.i, e.j, _t(e.T_i_j), _t(e.information)) for e in s.edges],
+        "last_tracked": s.last_tracked,
+        "view_depths": {i: _t(d) for i, d in s.view_depths.items()},
+        "view_depth_stride": s.view_depth_stride,
+        "tracker": {
+            "ref_keyframe": s.tracker.ref_keyframe,
+            "prev": None if s.tracker.prev is None else _t(s.tracker.prev),
+            "velocity": _t(s.tracker.velocity),
+        },
+        "last_keyframe_frame": s.last_keyframe_frame,
+        "next_frame": s.next_frame,
+        "map_rounds": s.map_rounds,
+        "finalized": s.finalized,
+        "rng": s.rng,
+        "torch_generator": s.torch_generator,
+    }
+
+
+def decode_state(state: dict) -> SystemState:
+    """The inverse of :func:`encode_state` (for a resumable version's ``state``)."""
+    keyframes = []
+    for k in state["keyframes"]:
+        kf = Keyframe(
+            k["frame"],
+            k["timestamp_s"],
+            k["color_rgb"].numpy(),
+            k["depth_m"].numpy(),
+            k["T_world_cam"].numpy(),
+            k["dynamic_share"],
+            None if k["dynamic"] is None else k["dynamic"].numpy(),
+        )
+        kf.voxels = k["voxels"].numpy()
+        keyframes.append(kf)
+    tr = state["tracker"]
+    return SystemState(
+        map={k: state[k] for k in MAP_STATE_KEYS},
+        keyframes=keyframes,
+        poses={int(i): T.numpy() for i, T in state["poses"].items()},
+        frame_refs={int(i): (int(k), T.numpy()) for i, (k, T) in state["frame_refs"].items()},
+        edges=[Edge(int(i), int(j), T.numpy(), info.numpy()) for i, j, T, info in state["edges"]],
+        last_tracked=state["last_tracked"],
+        view_depths={int(i): d.numpy() for i, d in state["view_depths"].items()},
+        view_depth_stride=int(state.get("view_depth_stride", 8)),
+        tracker=TrackerState(
+            int(tr["ref_keyframe"]),
+            None if tr["prev"] is None else tr["prev"].numpy(),
+            tr["velocity"].numpy(),
+        ),
+        last_keyframe_frame=state["last_keyframe_frame"],
+        next_frame=state["next_frame"],
+        map_rounds=state["map_rounds"],
+        finalized=bool(state["finalized"]),
+        rng=state["rng"],
+        torch_generator=state["torch_generator"],
+    )
 
 
 def frames_fingerprint(timestamps_s: np.ndarray, n_frames: int, width: int, height: int) -> str:
@@ -44,7 +215,7 @@ def frames_fingerprint(timestamps_s: np.ndarray, n_frames: int, width: int, heig
 
 def save_checkpoint(
     path: Path,
-    state: dict,
+    state: SystemState,
     config: Config,
     fingerprint: str,
     T_out_world: np.ndarray,
@@ -60,7 +231,7 @@ def save_checkpoint(
         "frames_fingerprint": fingerprint,
         "frames_path": frames_path,
         "T_out_world": torch.from_numpy(np.asarray(T_out_world, dtype=np.float64).copy()),
-        "state": state,
+        "state": encode_state(state),
     }
     # Serialised in memory first, then written with a plain write: a full disk is then
     # an OSError (ENOSPC) that atomic_output reports, not torch's opaque RuntimeError.
@@ -91,8 +262,15 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
 
 def slam_config_differences(stored_yaml: str, config: Config) -> list[str]:
     """Dotted ``slam.*`` keys whose values differ (beyond the resumable ones); only the
-    slam section is compared: the frames' fingerprint already pins what preprocess made."""
-    stored = yaml.safe_load(stored_yaml) or {}
+    slam section is compared: the frames' fingerprint already pins what preprocess made.
+
+    Keys added since the checkpoint was written count as their defaults (a new key's
+    default keeps the old behaviour); a stored config this version cannot parse is
+    compared as written."""
+    try:
+        stored = to_dict(config_from_yaml(stored_yaml))
+    except ConfigError:
+        stored = yaml.safe_load(stored_yaml) or {}
     now = to_dict(config)
     diffs: list[str] = []
 

@@ -113,7 +113,8 @@ def _candidate_pixels(
     blocks[bv[near], bu[near]] = True
     grown = _grow_3x3(blocks)  # neighbours of a block that lands near may land in
     sel = np.repeat(np.repeat(grown, _BLOCK, 0), _BLOCK, 1)[:H, :W]
-    return np.nonzero(sel & (kf.depth_m > 0))
+    v, u = np.nonzero(sel & (kf.depth_m > 0))
+    return v, u
 
 
 def inpaint(

@@ -8,7 +8,7 @@ Python loops over many small numpy/torch calls, and two threads contend for the 
 so much that a mapping thread beside tracking bought nothing on 2 cores (59.5 s
 against 59.9 s on fr1/rpy-200), while two processes run side by side at full speed.
 
-:class:`MapServer` owns the map (:class:`NeuralMap`, :class:`Mapper`), its random
+:class:`MapServer` owns the map (a :class:`SceneMap`, its :class:`Mapper`), its random
 generators and a copy of every keyframe's images. :class:`LocalMap` calls it directly
 (one thread, or map feedback into tracking); :class:`RemoteMap` runs it in a spawned
 process fed through queues. Requests run one at a time in the order they were sent,
@@ -40,13 +40,8 @@ import torch
 from nidtools.camera import PinholeCamera
 from nidtools.config import SlamConfig
 from nidtools.slam.mapper import Mapper, MapRoundStats, MapSource, area_cdf
-from nidtools.slam.neural_map import MapSpec, NeuralMap
+from nidtools.slam.maps import SceneMap, build_map, restore_map
 from nidtools.threads import limit_threads
-
-
-def map_spec(cfg: SlamConfig) -> MapSpec:
-    m = cfg.map
-    return MapSpec(tuple(m.voxel_m), tuple(m.feature_dims), m.color_dim, m.hidden, m.color_level)
 
 
 @dataclass
@@ -67,8 +62,9 @@ class RoundRequest:
 class RoundResult:
     stats: MapRoundStats
     seconds: float
-    keyframes: list[int]
-    """The keyframes of the request (``stats.pose_updates`` follows those that refine)."""
+    refined: list[int]
+    """The request's keyframes (with valid pixels) that may refine their poses:
+    ``stats.pose_updates`` follows them when the round refined poses."""
 
 
 class MapServer:
@@ -77,7 +73,7 @@ class MapServer:
     def __init__(self, camera: PinholeCamera, cfg: SlamConfig):
         self.camera = camera
         self.cfg = cfg
-        self.nmap: NeuralMap | None = None
+        self.nmap: SceneMap | None = None
         self.mapper: Mapper | None = None
         self.keyframes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         """Keyframe index -> (colour, depth); valid pixels and sampling weights are made
@@ -87,7 +83,7 @@ class MapServer:
 
     def create(self, lo: np.ndarray, hi: np.ndarray) -> None:
         """A fresh map covering the world box [lo, hi] (metres)."""
-        self.nmap = NeuralMap(lo, hi, map_spec(self.cfg), seed=self.cfg.seed)
+        self.nmap = build_map(self.cfg.map, lo, hi, self.cfg.seed)
         self.mapper = Mapper(self.nmap, self.camera, self.cfg.mapping, self.cfg.render)
 
     def add_keyframe(self, k: int, color_rgb: np.ndarray, depth_m: np.ndarray) -> None:
@@ -104,27 +100,33 @@ class MapServer:
     def round(
         self, req: RoundRequest, progress: Callable[[int, int], None] | None = None
     ) -> RoundResult:
+        assert self.mapper is not None, "a round before the map was created"
         t0 = time.perf_counter()
         if req.grow is not None:
             self.grow(*req.grow)
         sources = [self._source(*self.keyframes[k], T, refine) for k, T, refine in req.keyframes]
+        # The mapper skips frames without valid pixels; its pose updates follow the rest.
+        refined = [
+            k for (k, _, refine), s in zip(req.keyframes, sources, strict=True)
+            if refine and s.valid_flat.size > 0
+        ]  # fmt: skip
         if req.current is not None:
             sources.append(self._source(*req.current))
         stats = self.mapper.round(
             sources, req.iterations, req.first, self.generator, self.rng, progress
         )
-        return RoundResult(stats, time.perf_counter() - t0, [k for k, _, _ in req.keyframes])
+        return RoundResult(stats, time.perf_counter() - t0, refined)
 
     def grow(self, lo: np.ndarray, hi: np.ndarray) -> None:
         """Extend the map to cover [lo, hi] (new features from the server's generator)."""
-        if self.nmap is not None and self.nmap.grow_to(lo, hi, self.generator):
+        if self.mapper is not None and self.mapper.nmap.grow_to(lo, hi, self.generator):
             self.mapper.rebuild_optimizer()
 
     def state(self) -> dict:
         """The map, its optimiser and generators, as checkpoint entries."""
         return {
             "map": None if self.nmap is None else self.nmap.state_dict(),
-            "map_geometry": None if self.nmap is None else self.nmap.geometry(),
+            "map_geometry": None if self.nmap is None else self.nmap.describe(),
             "optimizer": None if self.mapper is None else self.mapper.optimizer_state(),
             "map_rng": self.rng.bit_generator.state,
             "map_generator": self.generator.get_state(),
@@ -132,8 +134,7 @@ class MapServer:
 
     def load(self, state: dict) -> None:
         if state["map"] is not None:
-            self.nmap = NeuralMap.from_geometry(map_spec(self.cfg), state["map_geometry"])
-            self.nmap.load_state_dict(state["map"])
+            self.nmap = restore_map(self.cfg.map, state["map_geometry"], state["map"])
             self.mapper = Mapper(self.nmap, self.camera, self.cfg.mapping, self.cfg.render)
             self.mapper.load_optimizer_state(state["optimizer"])
         self.rng.bit_generator.state = state["map_rng"]
@@ -205,6 +206,7 @@ class Reply:
     def result(self) -> Any:
         """The value (waits for it); re-raises the request's error."""
         while not self._done:
+            assert self._owner is not None  # a reply without an owner is born done
             self._owner.poll(block=True)
         if self._error is not None:
             raise self._error
@@ -219,6 +221,7 @@ class LocalMap:
     def __init__(self, camera: PinholeCamera, cfg: SlamConfig):
         self.server = MapServer(camera, cfg)
         self.wait_seconds = 0.0
+        """Always 0: requests run in the caller."""
 
     def call(self, method: str, *args: Any, progress=None) -> Reply:
         reply = Reply()
@@ -298,7 +301,8 @@ class RemoteMap:
         self._rounds: deque[Reply] = deque()
         self.max_pending = max(1, max_pending)
         self.wait_seconds = 0.0
-        """Time the caller spent blocked on the mapping process."""
+        """Time the caller spent blocked on the mapping process (``log.jsonl``'s
+        ``run.map_wait_s``): how far mapping held tracking back."""
         self._peak_rss_mb = 0.0
         self._closed = False
 

@@ -4,9 +4,9 @@ Each round samples N rays over K frames (the current one and keyframes that over
 it), renders them and minimises ``L_g + lambda_p L_p`` (eq. 4-5), plus our direct
 occupancy term (:class:`~nidtools.config.MappingConfig.free_space_weight`).
 
-Stages (NICE-SLAM's order): the first round, which builds the map from nothing,
-optimises geometry coarse to fine — the coarse level, then with the mid one, then
-with the fine one, then everything with colour; later rounds run the last stage only. With
+Each step's level of detail comes from the map (:meth:`SceneMap.schedule
+<nidtools.slam.maps.base.SceneMap.schedule>`): the grids build the first round's map
+coarse to fine, as NICE-SLAM does; later rounds use everything with colour. With
 ``slam.mapping.refine_poses``, keyframe poses join the optimisation (eq. 5) in later
 rounds; the oldest keyframe stays fixed so the map cannot drift as a whole.
 """
@@ -22,7 +22,7 @@ import torch
 from nidtools.camera import PinholeCamera
 from nidtools.config import MappingConfig, RenderConfig
 from nidtools.slam.lie import se3_exp
-from nidtools.slam.neural_map import LEVELS, NeuralMap
+from nidtools.slam.maps import SceneMap
 from nidtools.slam.rays import pixel_rays
 from nidtools.slam.render import RayBatch, render, sample_depths
 
@@ -57,32 +57,19 @@ def area_cdf(depth_m: np.ndarray, valid_flat: np.ndarray) -> np.ndarray:
 
 @dataclass
 class MapRoundStats:
-    iterations: int
     depth_l1_m: float
+    """Mean depth L1 of the steps taken (metres)."""
     color_l1: float
     skipped_steps: int
     pose_updates: list[np.ndarray]
     """Refined poses of the sources with ``refine`` (same order), or empty."""
 
 
-def _stages(iterations: int, first: bool) -> list[tuple[tuple[str, ...], bool]]:
-    """(levels, with colour) for each iteration: coarse, then + mid, + fine, + colour."""
-    if not first:
-        return [(LEVELS, True)] * iterations
-    a, b, c = int(0.15 * iterations), int(0.35 * iterations), int(0.65 * iterations)
-    return (
-        [(("coarse",), False)] * a
-        + [(("coarse", "mid"), False)] * (b - a)
-        + [(LEVELS, False)] * (c - b)
-        + [(LEVELS, True)] * (iterations - c)
-    )
-
-
 class Mapper:
     """Owns the map's optimiser; call :meth:`round` with the frames to learn from."""
 
     def __init__(
-        self, nmap: NeuralMap, camera: PinholeCamera, cfg: MappingConfig, render_cfg: RenderConfig
+        self, nmap: SceneMap, camera: PinholeCamera, cfg: MappingConfig, render_cfg: RenderConfig
     ):
         self.nmap = nmap
         self.camera = camera
@@ -91,21 +78,20 @@ class Mapper:
         self.optimizer = self._make_optimizer()
 
     def _make_optimizer(self) -> torch.optim.Optimizer:
-        grids = [g.table for g in self.nmap.grids.values()]
-        decoders = [p for n, p in self.nmap.named_parameters() if not n.startswith("grids.")]
+        groups = self.nmap.param_groups()
         # Dense Adam on the grids: a lazy update of only the rows a step touched was
         # measured too (as torch's SparseAdam): 15% faster on TUM fr1/rpy's map, 10%
         # slower on the synthetic room, where a step touches most rows.
         return torch.optim.Adam(
             [
-                {"params": grids, "lr": self.cfg.lr_grid},
-                {"params": decoders, "lr": self.cfg.lr_decoder},
+                {"params": groups["features"], "lr": self.cfg.lr_grid},
+                {"params": groups["decoders"], "lr": self.cfg.lr_decoder},
             ],
             fused=True,
         )
 
     def rebuild_optimizer(self) -> None:
-        """After the grids grew (new tensors), start their optimiser afresh."""
+        """After the map grew (new tensors), start its optimiser afresh."""
         self.optimizer = self._make_optimizer()
 
     def optimizer_state(self) -> dict:
@@ -156,7 +142,7 @@ class Mapper:
         cfg, rc = self.cfg, self.render_cfg
         sources = [s for s in sources if s.valid_flat.size > 0]
         if not sources or iterations <= 0:
-            return MapRoundStats(0, float("nan"), float("nan"), 0, [])
+            return MapRoundStats(float("nan"), float("nan"), 0, [])
         poses0 = torch.tensor(np.stack([s.T_world_cam for s in sources]), dtype=torch.float32)
         refine = torch.tensor([s.refine for s in sources])
         use_poses = cfg.refine_poses and not first and bool(refine.any())
@@ -164,7 +150,7 @@ class Mapper:
         pose_opt = torch.optim.Adam([xi], lr=cfg.lr_pose) if use_poses else None
         l_g_sum = l_p_sum = 0.0
         n_l_p = skipped = 0
-        for step, (levels, with_color) in enumerate(_stages(iterations, first)):
+        for step, (detail, with_color) in enumerate(self.nmap.schedule(iterations, first)):
             if progress is not None:
                 progress(step, iterations)
             u, v, depth, color, owner = self._sample(sources, cfg.n_rays, rng)
@@ -177,9 +163,7 @@ class Mapper:
             z = sample_depths(
                 depth, rc.near_m, depth * rc.far_factor, rc.n_strat, rc.n_surf, rc.tau3_m, generator
             )
-            out = render(
-                self.nmap, RayBatch(o, d, depth, color), z, levels, with_color, rc.drop_outside
-            )
+            out = render(self.nmap, RayBatch(o, d), z, detail, with_color, rc.drop_outside)
             l_g = (out.depth - depth).abs().mean()
             loss = l_g
             if with_color:
@@ -214,13 +198,10 @@ class Mapper:
         updates = []
         if use_poses:
             with torch.no_grad():
-                delta = se3_exp(xi * refine[:, None].float()).double().numpy()
+                delta_np = se3_exp(xi * refine[:, None].float()).double().numpy()
             # Apply the small update in float64, so poses do not lose precision per round.
-            updates = [
-                delta[k] @ sources[k].T_world_cam for k in range(len(sources)) if sources[k].refine
-            ]
+            updates = [delta_np[k] @ s.T_world_cam for k, s in enumerate(sources) if s.refine]
         return MapRoundStats(
-            iterations=done,
             depth_l1_m=l_g_sum / max(done, 1),
             color_l1=l_p_sum / max(n_l_p, 1) if n_l_p else float("nan"),
             skipped_steps=skipped,

@@ -72,14 +72,15 @@ def predict_depth(
         order = np.argsort(-zc, kind="stable")
         idx, zc = idx[order], zc[order]
         pred[idx] = np.minimum(pred[idx], zc)
-    pred = pred.reshape(h, w)
+    pred_hw = pred.reshape(h, w)
     # Forward warping leaves one-pixel holes where the view magnifies (the camera moved
     # closer); each takes the nearest surface around it (a 3x3 min filter), which can
     # only lower the prediction, so it never adds a flag.
-    holes = ~np.isfinite(pred)
-    pred = np.where(holes, cv2.erode(pred, _KERNEL, borderType=cv2.BORDER_REPLICATE), pred)
-    pred[~np.isfinite(pred)] = 0
-    return pred
+    holes = ~np.isfinite(pred_hw)
+    eroded = cv2.erode(pred_hw, _KERNEL, borderType=cv2.BORDER_REPLICATE)
+    pred_hw = np.where(holes, eroded, pred_hw)
+    pred_hw[~np.isfinite(pred_hw)] = 0
+    return pred_hw
 
 
 def motion_mask(

@@ -23,6 +23,7 @@ import cv2
 import numpy as np
 
 from nidtools.camera import PinholeCamera
+from nidtools.config import TrackingConfig
 from nidtools.geometry import orthonormalize_pose, se3_exp
 
 
@@ -97,8 +98,8 @@ def _downsample_depth(depth: np.ndarray) -> np.ndarray:
     """Halve a depth image: mean of the valid values of each 2x2 block, if they agree
     within 5 cm (else the nearest), so no value is invented across an edge."""
     H, W = depth.shape
-    d = depth[: H // 2 * 2, : W // 2 * 2].reshape(H // 2, 2, W // 2, 2).transpose(0, 2, 1, 3)
-    d = d.reshape(H // 2, W // 2, 4)
+    blocks = depth[: H // 2 * 2, : W // 2 * 2].reshape(H // 2, 2, W // 2, 2)
+    d = blocks.transpose(0, 2, 1, 3).reshape(H // 2, W // 2, 4)
     valid = d > 0
     n = valid.sum(-1)
     mean = np.where(n > 0, d.sum(-1) / np.maximum(n, 1), 0)
@@ -134,10 +135,12 @@ def build_pyramid(
         levels: number of levels returned.
         dynamic: (H, W) bool mask of moving objects, or None.
     """
-    gray = cv2.cvtColor(color_rgb, cv2.COLOR_RGB2GRAY).astype(np.float32) / 255.0
-    depth = depth_m.astype(np.float32)
+    gray: np.ndarray = cv2.cvtColor(color_rgb, cv2.COLOR_RGB2GRAY).astype(np.float32) / 255.0
+    depth: np.ndarray = depth_m.astype(np.float32)
     fx, fy, cx, cy = camera.fx, camera.fy, camera.cx, camera.cy
-    dyn = None if dynamic is None or not dynamic.any() else dynamic.astype(np.uint8)
+    dyn: np.ndarray | None = (
+        None if dynamic is None or not dynamic.any() else dynamic.astype(np.uint8)
+    )
     out = []
     for k in range(first_level + levels):
         if k >= first_level:
@@ -179,7 +182,6 @@ class AlignResult:
     T_ref_cur: np.ndarray
     inlier_share: float
     """Share of the current frame's valid pixels (finest level) with a geometric match."""
-    rmse_geo_m: float
     iterations: int
     hessian: np.ndarray | None = None
     """(6, 6) Gauss-Newton information of the finest level's last step, for the
@@ -187,17 +189,29 @@ class AlignResult:
     no step was taken there."""
 
 
-@dataclass
+@dataclass(frozen=True)
 class AlignConfig:
-    iterations: tuple[int, ...] = (12, 8, 6)
+    """The alignment's settings: those of ``slam.tracking`` (:class:`TrackingConfig`
+    documents them and holds their defaults), as tuples."""
+
+    iterations: tuple[int, ...]
     """Gauss-Newton iterations per level, coarsest first."""
-    sigma_geo_m: float = 0.01
-    sigma_photo: float = 0.03
-    photo_weight: float = 1.0
-    max_points: int = 12000
-    """Current pixels used per level, at most (a regular subsample)."""
-    gate_m: tuple[float, ...] = (0.2, 0.1, 0.05)
-    """Largest point-to-reference depth difference for a geometric match, per level."""
+    sigma_geo_m: float
+    sigma_photo: float
+    photo_weight: float
+    max_points: int
+    gate_m: tuple[float, ...]
+
+    @classmethod
+    def from_tracking(cls, cfg: TrackingConfig) -> AlignConfig:
+        return cls(
+            tuple(cfg.iterations),
+            cfg.sigma_geo_m,
+            cfg.sigma_photo,
+            cfg.photo_weight,
+            cfg.max_points,
+            tuple(cfg.gate_m),
+        )
 
 
 def align(
@@ -208,8 +222,9 @@ def align(
     Args:
         ref, cur: pyramids of the same levels, finest first (from :func:`build_pyramid`).
         T_ref_cur: initial guess, e.g. from a constant-velocity motion model.
+        cfg: settings; None takes ``slam.tracking``'s defaults.
     """
-    cfg = cfg or AlignConfig()
+    cfg = cfg or AlignConfig.from_tracking(TrackingConfig())
     T = np.asarray(T_ref_cur, dtype=np.float64).copy()
     n_levels = len(ref)
     iters = (
@@ -223,7 +238,7 @@ def align(
         else ([cfg.gate_m[0]] * (n_levels - len(cfg.gate_m)) + list(cfg.gate_m))
     )
     total = 0
-    inlier_share, rmse = 0.0, float("nan")
+    inlier_share = 0.0
     hessian = None
     for li in range(n_levels - 1, -1, -1):  # coarse to fine
         r_lvl, c_lvl = ref[li], cur[li]
@@ -294,9 +309,6 @@ def align(
             if li == 0:
                 hessian = Hm
             inlier_share = float(geo_ok.sum()) / max(len(p), 1)
-            rmse = (
-                float(np.sqrt(np.mean((r_g * cfg.sigma_geo_m) ** 2))) if r_g.size else float("nan")
-            )
             if np.linalg.norm(xi[:3]) < 1e-5 and np.linalg.norm(xi[3:]) < 1e-5:
                 break
-    return AlignResult(orthonormalize_pose(T), inlier_share, rmse, total, hessian)
+    return AlignResult(orthonormalize_pose(T), inlier_share, total, hessian)

@@ -14,7 +14,9 @@
   trajectory as an uninterrupted one (``deterministic`` also fixes the thread
   count and torch's algorithms).
 * ``log.jsonl``: one JSON record per frame (timings, losses, keyframes, skips),
-  written once the frame's mapping round has run.
+  written once the frame's mapping round has run; a ``resumed_at_frame`` record where
+  a resumed call begins and a closing ``run`` record per completed call (see
+  :class:`_FrameLog`).
 
 Threads: ``slam.threads`` (0: the cores this process may use). With two or more,
 mapping runs in a process of its own beside tracking (threads - 1 torch threads; see
@@ -35,27 +37,31 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 
 from nidtools.artifacts.base import atomic_output
-from nidtools.artifacts.frames import FramesReader
+from nidtools.artifacts.frames import FramesReader, FramesWriter, PreprocessedFrame
 from nidtools.artifacts.lock import output_lock
 from nidtools.artifacts.masks import MASKS_FILENAME, MasksWriter
+from nidtools.artifacts.slam_log import LOG_FILENAME
+from nidtools.camera import PinholeCamera
 from nidtools.config import Config, config_to_yaml
 from nidtools.errors import ArtifactError, Interrupted
 from nidtools.geometry import invert_pose
 from nidtools.progress import Progress
 from nidtools.slam.checkpoint import (
     RESUMABLE_VERSION,
+    decode_state,
     frames_fingerprint,
     load_checkpoint,
     save_checkpoint,
     slam_config_differences,
 )
 from nidtools.slam.map_server import keep_freed_memory
-from nidtools.slam.system import SlamSystem
+from nidtools.slam.system import FrameResult, SlamSystem
 from nidtools.threads import limit_threads, resolve_threads
 from nidtools.trajectory import format_tum_line
 
@@ -63,7 +69,6 @@ log = logging.getLogger(__name__)
 
 TRAJ_FILENAME = "traj.txt"
 CKPT_FILENAME = "ckpt.pt"
-LOG_FILENAME = "log.jsonl"
 
 
 @dataclass
@@ -83,10 +88,31 @@ class SlamSummary:
     run's first frame), seconds."""
     mapping_peak_rss_mb: float = 0.0
     """Peak memory of the mapping process (0 when mapping ran in this one)."""
+    map_wait_seconds: float = 0.0
+    """Time tracking waited for the mapping process (0 when mapping ran in this one)."""
     resumed_from: int | None = None
     inpaint_filled_share: float | None = None
     """Mean share of the masked pixels inpainting filled, over frames with a mask."""
     skipped_reasons: dict[str, int] = field(default_factory=dict)
+
+    def log_record(self) -> dict:
+        """The figures of this call, as ``log.jsonl``'s closing ``run`` record."""
+        return {
+            "frames": self.frames,
+            "tracked": self.tracked,
+            "skipped": self.skipped,
+            "skipped_reasons": self.skipped_reasons,
+            "keyframes": self.keyframes,
+            "resumed_from": self.resumed_from,
+            "seconds": round(self.seconds, 3),
+            "track_s": round(self.track_seconds, 3),
+            "map_s": round(self.map_seconds, 3),
+            "inpaint_s": round(self.inpaint_seconds, 3),
+            "first_frame_s": None if self.first_frame_s is None else round(self.first_frame_s, 3),
+            "peak_rss_mb": round(self.peak_rss_mb, 1),
+            "mapping_peak_rss_mb": round(self.mapping_peak_rss_mb, 1),
+            "map_wait_s": round(self.map_wait_seconds, 3),
+        }
 
     def lines(self) -> list[str]:
         n = max(self.tracked, 1)
@@ -180,9 +206,6 @@ def _inpainted_writer(out: Path, camera, config: Config, frames_path: Path):
     before it, ``mask_raw`` the dynamic mask, ``mask`` the part of it no keyframe could
     fill, and ``T_world_cam`` the *estimated* pose (output frame), not ground truth.
     """
-    from nidtools.artifacts.frames import FramesWriter
-    from nidtools.config import config_to_yaml
-
     attrs = {
         "config_yaml": config_to_yaml(config),
         "content": "inpainted",
@@ -244,8 +267,6 @@ class _Recorder:
 
 
 def _inpainted_frame(frame, res, system, T_out_world):
-    from nidtools.artifacts.frames import PreprocessedFrame
-
     mask = res.mask if res.mask is not None else np.zeros(frame.depth_m.shape, dtype=bool)
     static = np.where(mask, np.float32(0), system.static_depth(frame))
     rep = res.inpainted
@@ -276,7 +297,7 @@ class _StopRequest:
 
     def __init__(self):
         self.signum: int | None = None
-        self._previous: dict[int, object] = {}
+        self._previous: dict[int, Any] = {}  # what signal.signal returned
 
     def _handle(self, signum, frame) -> None:
         if self.signum is not None:
@@ -303,6 +324,268 @@ def _configure_torch(config: Config, deterministic: bool) -> int:
     if deterministic:
         torch.use_deterministic_algorithms(True, warn_only=True)
     return threads
+
+
+def _slam_camera(reader: FramesReader) -> PinholeCamera:
+    """The frames' camera as slam models it: a pinhole (distortion ignored, with a warning)."""
+    cam = reader.camera
+    if cam.is_distorted:
+        log.warning(
+            "the frames are not undistorted; slam uses the pinhole model and ignores distortion"
+        )
+        cam = cam.undistorted()
+    return cam
+
+
+def _resume(
+    system: SlamSystem, resume: Path, fingerprint: str, frames_path: Path, config: Config
+) -> np.ndarray:
+    """Load a checkpoint into ``system`` after checking it may be continued here;
+    returns its ``T_out_world`` (4, 4)."""
+    ckpt = load_checkpoint(resume)
+    if int(ckpt["format_version"]) < RESUMABLE_VERSION:
+        raise ArtifactError(
+            f"checkpoint {resume} was written by an older nidtools (format version "
+            f"{ckpt['format_version']}), whose state this one cannot continue; run "
+            "slam afresh (extract-mesh and info still read it)"
+        )
+    if ckpt["frames_fingerprint"] != fingerprint:
+        raise ArtifactError(
+            f"checkpoint {resume} belongs to another sequence than {frames_path} "
+            f"(it was made from {ckpt.get('frames_path', '?')})"
+        )
+    diffs = slam_config_differences(ckpt["config_yaml"], config)
+    if diffs:
+        raise ArtifactError(
+            f"checkpoint {resume} was made with another slam config "
+            f"({', '.join(diffs[:5])}{'...' if len(diffs) > 5 else ''} differ); "
+            f"resume with the config it stores (`nid info --show-config {resume}` "
+            "shows it) or start afresh"
+        )
+    system.restore(decode_state(ckpt["state"]))
+    return ckpt["T_out_world"].numpy()
+
+
+def _check_end(end: int | None, start: int, resume: Path | None) -> None:
+    if end is not None and end <= start:
+        raise ArtifactError(
+            f"--end {end} is not past frame {start}, where {resume} stands; give a later --end"
+            if resume is not None
+            else f"--end {end}: nothing to do, give at least 1"
+        )
+
+
+@contextlib.contextmanager
+def _open_trajectory(out: Path, frames_path: Path, anchor_frame: int | None):
+    """``traj.txt`` with its header, open for appending (closed on exit)."""
+    header = (
+        f"# nid slam: camera-to-world poses of {frames_path}\n"
+        f"# in the ground truth's frame"
+        f"{f' (anchored at frame {anchor_frame})' if anchor_frame else ''}\n"
+        "# timestamp tx ty tz qx qy qz qw\n"
+    )
+    try:
+        traj = _TrajectoryWriter(out / TRAJ_FILENAME, header)
+    except OSError as exc:
+        raise ArtifactError(f"cannot write to {out}: {exc.strerror or exc}") from None
+    try:
+        yield traj
+    finally:
+        traj.close()
+
+
+class _OutputFrame:
+    """The output frame (the ground truth's) and the trajectory lines written in it.
+
+    When the first frame has ground truth, the map's world is the output frame. Else
+    the first tracked frame with ground truth anchors it: frames tracked before are
+    held back until then, and written once it is known."""
+
+    def __init__(self, traj: _TrajectoryWriter, anchor_frame: int | None, start: int, T_out_world):
+        self.traj = traj
+        self.T_out_world = T_out_world
+        self.anchored = anchor_frame is None or anchor_frame == 0 or start > (anchor_frame or 0)
+        self._pending: list[tuple[float, np.ndarray]] = []
+
+    def tracked(self, frame: PreprocessedFrame, T_world_cam: np.ndarray) -> bool:
+        """Write (or hold back) a tracked frame's line; True if it anchored the frame."""
+        anchored_now = False
+        if not self.anchored:
+            if frame.T_world_cam is not None:
+                # Output frame: the ground truth's, fixed at its first pose.
+                self.T_out_world = frame.T_world_cam @ invert_pose(T_world_cam)
+                for ts, T in self._pending:
+                    self.traj.write(ts, self.T_out_world @ T)
+                self._pending.clear()
+                self.anchored = anchored_now = True
+            else:
+                self._pending.append((frame.timestamp_s, T_world_cam))
+        if self.anchored:
+            self.traj.write(frame.timestamp_s, self.T_out_world @ T_world_cam)
+        return anchored_now
+
+    def final(self, timestamps_s: np.ndarray, poses: dict[int, np.ndarray]) -> None:
+        """Replace the lines with the final estimate (every frame relative to its
+        keyframe's refined pose); with no ground truth reached, in the map's frame."""
+        self._pending.clear()
+        self.traj.rewrite(
+            [(float(timestamps_s[i]), self.T_out_world @ T) for i, T in poses.items()]
+        )
+
+
+class _FrameLog:
+    """``log.jsonl``: one record per frame, in frame order, each written once its
+    mapping round has run; a ``resumed_at_frame`` record where a resumed run begins
+    (whose frames' older records are dropped first) and a ``run`` record at the end of
+    each completed call (its figures: frames, seconds, peak memory)."""
+
+    def __init__(self, path: Path, t_start: float, resumed_at: int | None):
+        if resumed_at is not None:
+            _drop_superseded_records(path, resumed_at)
+        self._fh = open(path, "a" if resumed_at is not None else "w")
+        if resumed_at is not None:
+            self._fh.write(json.dumps({"resumed_at_frame": resumed_at}) + "\n")
+        self._t_start = t_start
+        self._unlogged: deque[FrameResult] = deque()
+
+    def add(self, res: FrameResult) -> None:
+        self._unlogged.append(res)
+
+    def write_finished(self) -> float:
+        """Write the records whose rounds are done; returns their mapping seconds.
+
+        ``t_wall_s``: seconds from this run's start (a resume restarts it) until the
+        frame was tracked and its mapping round done, so the last record over the
+        frames it covers is the run's time per frame.
+        """
+        map_s = 0.0
+        while self._unlogged and self._unlogged[0].finished:
+            res = self._unlogged.popleft().finish()
+            map_s += res.seconds.get("map", 0.0)
+            record = res.log_record()
+            record["t_wall_s"] = round(time.perf_counter() - self._t_start, 3)
+            self._fh.write(json.dumps(record) + "\n")
+        self._fh.flush()
+        return map_s
+
+    def write_run(self, summary: SlamSummary) -> None:
+        self._fh.write(json.dumps({"run": summary.log_record()}) + "\n")
+        self._fh.flush()
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+@dataclass
+class _RunStats:
+    """What the frame loop counts for the summary."""
+
+    tracked: int = 0
+    skipped: int = 0
+    track_s: float = 0.0
+    map_s: float = 0.0
+    inpaint_s: float = 0.0
+    fills: list[float] = field(default_factory=list)
+    reasons: dict[str, int] = field(default_factory=dict)
+    first_frame_s: float | None = None
+
+    def add(self, res: FrameResult, since_start_s: float) -> None:
+        if self.first_frame_s is None and res.T_world_cam is not None:
+            self.first_frame_s = since_start_s
+        self.track_s += res.seconds.get("track", 0.0)
+        self.inpaint_s += res.seconds.get("inpaint", 0.0)
+        if res.inpainted is not None:
+            self.fills.append(res.inpainted.filled_share)
+        if res.T_world_cam is None:
+            self.skipped += 1
+            self.reasons[res.skipped] = self.reasons.get(res.skipped, 0) + 1
+        else:
+            self.tracked += 1
+
+    def summary(
+        self, out: Path, n: int, system: SlamSystem, t_start: float, resumed_from: int | None
+    ) -> SlamSummary:
+        """The call's summary (after ``system.close()``: the mapping process's peak)."""
+        return SlamSummary(
+            out_dir=out,
+            frames=n,
+            tracked=self.tracked,
+            skipped=self.skipped,
+            keyframes=len(system.keyframes),
+            seconds=time.perf_counter() - t_start,
+            first_frame_s=self.first_frame_s,
+            track_seconds=self.track_s,
+            map_seconds=self.map_s,
+            inpaint_seconds=self.inpaint_s,
+            inpaint_filled_share=float(np.mean(self.fills)) if self.fills else None,
+            peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            mapping_peak_rss_mb=system.map.peak_rss_mb,
+            map_wait_seconds=system.map.wait_seconds,
+            resumed_from=resumed_from,
+            skipped_reasons=self.reasons,
+        )
+
+
+class _FrameOutputs:
+    """The optional per-frame outputs: ``inpainted.h5``, ``masks.h5``, a recording.
+
+    Each is written under a temporary name and put in place by :meth:`commit`; an
+    aborted run discards them (the callbacks registered on ``cleanup``)."""
+
+    def __init__(
+        self,
+        out: Path,
+        cam: PinholeCamera,
+        config: Config,
+        frames_path: Path,
+        system: SlamSystem,
+        cleanup: contextlib.ExitStack,
+        save_inpainted: bool,
+        save_masks: bool,
+        record: Path | None,
+    ):
+        self.system = system
+        self.inpainted = (
+            _inpainted_writer(out, cam, config, frames_path) if save_inpainted else None
+        )
+        if self.inpainted is not None:
+            cleanup.callback(self.inpainted.discard)  # a no-op after commit
+        self.masks = None
+        if save_masks:
+            self.masks = MasksWriter(
+                out / MASKS_FILENAME,
+                cam.width,
+                cam.height,
+                {"config_yaml": config_to_yaml(config), "source": str(frames_path)},
+            )
+            cleanup.callback(self.masks.discard)  # a no-op after commit
+        self.recording = _Recorder(record, cam, config, system) if record is not None else None
+        if self.recording is not None:
+            cleanup.callback(self.recording.close, False)  # a no-op after commit
+
+    def set_output_frame(self, T_out_world: np.ndarray) -> None:
+        if self.recording is not None:
+            self.recording.rec.set_output_frame(T_out_world)
+
+    def tracked(self, frame: PreprocessedFrame, res: FrameResult, T_out_world) -> None:
+        """A tracked frame's outputs (``inpainted.h5`` poses in the output frame as it
+        stands: the identity until the ground truth anchors it)."""
+        if self.inpainted is not None:
+            self.inpainted.append(_inpainted_frame(frame, res, self.system, T_out_world))
+        if self.masks is not None:
+            self.masks.append(frame.index, self.system.dynamic_mask(frame), res.mask)
+        if self.recording is not None:
+            self.recording.frame(frame, res)
+
+    def commit(self, complete: bool) -> None:
+        """Put the outputs in place; ``inpainted.h5`` only when every frame was done
+        (``complete``); masks and recordings cover the frames this call did."""
+        if self.inpainted is not None and complete:
+            self.inpainted.commit()
+        if self.masks is not None:
+            self.masks.commit()
+        if self.recording is not None:
+            self.recording.finish()
 
 
 def run_slam(
@@ -345,119 +628,40 @@ def run_slam(
         n = len(reader)
         if n == 0:
             raise ArtifactError(f"{frames_path} holds no frames")
-        cam = reader.camera
-        if cam.is_distorted:
-            log.warning(
-                "the frames are not undistorted; slam uses the pinhole model and ignores distortion"
-            )
-            cam = cam.undistorted()
+        cam = _slam_camera(reader)
         fingerprint = frames_fingerprint(reader.timestamps_s, n, cam.width, cam.height)
         system = SlamSystem(
             cam, config.slam, mapping_process=threads >= 2, mapping_threads=max(threads - 1, 1)
         )
         cleanup.callback(system.close)
+        T_out_world, start = np.eye(4), 0
+        if resume is not None:
+            T_out_world = _resume(system, resume, fingerprint, frames_path, config)
+            start = system.next_frame
+        _check_end(end, start, resume)
+        end = n if end is None else min(n, end)
         has_gt = reader.has_gt
         anchor_frame = int(np.argmax(has_gt)) if has_gt.any() else None
-        T_out_world = np.eye(4)
-        start = 0
-        if resume is not None:
-            ckpt = load_checkpoint(resume)
-            if int(ckpt["format_version"]) < RESUMABLE_VERSION:
-                raise ArtifactError(
-                    f"checkpoint {resume} was written by an older nidtools (format version "
-                    f"{ckpt['format_version']}), whose state this one cannot continue; run "
-                    "slam afresh (extract-mesh and info still read it)"
-                )
-            if ckpt["frames_fingerprint"] != fingerprint:
-                raise ArtifactError(
-                    f"checkpoint {resume} belongs to another sequence than {frames_path} "
-                    f"(it was made from {ckpt.get('frames_path', '?')})"
-                )
-            diffs = slam_config_differences(ckpt["config_yaml"], config)
-            if diffs:
-                raise ArtifactError(
-                    f"checkpoint {resume} was made with another slam config "
-                    f"({', '.join(diffs[:5])}{'...' if len(diffs) > 5 else ''} differ); "
-                    f"resume with the config it stores (`nid info --show-config {resume}` "
-                    "shows it) or start afresh"
-                )
-            system.load_state_dict(ckpt["state"])
-            T_out_world = ckpt["T_out_world"].numpy()
-            start = system.next_frame
-        if end is not None and end <= start:
-            raise ArtifactError(
-                f"--end {end} is not past frame {start}, where {resume} stands; give a later --end"
-                if resume is not None
-                else f"--end {end}: nothing to do, give at least 1"
-            )
-        header = (
-            f"# nid slam: camera-to-world poses of {frames_path}\n"
-            f"# in the ground truth's frame"
-            f"{f' (anchored at frame {anchor_frame})' if anchor_frame else ''}\n"
-            "# timestamp tx ty tz qx qy qz qw\n"
-        )
-        try:
-            traj = _TrajectoryWriter(out / TRAJ_FILENAME, header)
-        except OSError as exc:
-            raise ArtifactError(f"cannot write to {out}: {exc.strerror or exc}") from None
-        pending: list[tuple[float, np.ndarray]] = []  # frames before the ground-truth anchor
-        anchored = anchor_frame is None or anchor_frame == 0 or start > (anchor_frame or 0)
+        traj = cleanup.enter_context(_open_trajectory(out, frames_path, anchor_frame))
+        frame_out = _OutputFrame(traj, anchor_frame, start, T_out_world)
         for i, T in system.poses.items():  # a resumed run rewrites what the checkpoint knew
             traj.write(float(reader.timestamps_s[i]), T_out_world @ T)
-        if resume is not None:
-            _drop_superseded_records(out / LOG_FILENAME, start)
-        logf = open(out / LOG_FILENAME, "a" if resume is not None else "w")
-        if resume is not None:
-            logf.write(json.dumps({"resumed_at_frame": start}) + "\n")
-        end = n if end is None else min(n, end)
-        stats = {"tracked": 0, "skipped": 0, "track": 0.0, "map": 0.0, "inpaint": 0.0}
-        fills: list[float] = []
-        inpainted = _inpainted_writer(out, cam, config, frames_path) if save_inpainted else None
-        masks = None
-        if save_masks:
-            masks = MasksWriter(
-                out / MASKS_FILENAME,
-                cam.width,
-                cam.height,
-                {"config_yaml": config_to_yaml(config), "source": str(frames_path)},
-            )
-            cleanup.callback(masks.discard)  # a no-op after commit
-        recording = _Recorder(record, cam, config, system) if record is not None else None
-        if recording is not None:
-            cleanup.callback(recording.close, False)  # a no-op after commit
-            recording.rec.set_output_frame(T_out_world)
-        reasons: dict[str, int] = {}
+        frame_log = _FrameLog(out / LOG_FILENAME, t_start, start if resume is not None else None)
+        cleanup.callback(frame_log.close)
+        outputs = _FrameOutputs(
+            out, cam, config, frames_path, system, cleanup, save_inpainted, save_masks, record
+        )
+        outputs.set_output_frame(T_out_world)
+        stats = _RunStats()
         bar = Progress(end - start, "slam", "frame", enabled=progress)
+        cleanup.callback(bar.close)
         ckpt_path = out / CKPT_FILENAME
 
         def checkpoint() -> None:
+            state = system.state()
             save_checkpoint(
-                ckpt_path,
-                system.state_dict(),
-                config,
-                fingerprint,
-                T_out_world,
-                str(frames_path),
-                cam,
+                ckpt_path, state, config, fingerprint, frame_out.T_out_world, str(frames_path), cam
             )
-
-        unlogged: deque = deque()  # results whose mapping round still runs
-        first_frame_s: float | None = None
-
-        def log_finished() -> None:
-            """Log records in frame order, each once its mapping round has run.
-
-            ``t_wall_s``: seconds from this run's start (a resume restarts it) until
-            the frame was tracked and its mapping round done, so the last record over
-            the frames it covers is the run's time per frame.
-            """
-            while unlogged and unlogged[0].finished:
-                res = unlogged.popleft().finish()
-                stats["map"] += res.seconds.get("map", 0.0)
-                record = res.log_record()
-                record["t_wall_s"] = round(time.perf_counter() - t_start, 3)
-                logf.write(json.dumps(record) + "\n")
-            logf.flush()
 
         def first_map_progress(done: int, total: int) -> None:
             bar.set_postfix_str(f"building the map {done}/{total}")
@@ -465,100 +669,43 @@ def run_slam(
         system.map_progress = first_map_progress
         if system.map.background and not system.has_map:
             bar.set_postfix_str("starting the mapping process")
-        stop = _StopRequest()
-        cleanup.enter_context(stop)
+        stop = cleanup.enter_context(_StopRequest())
         stopped_after: int | None = None
-        try:
-            for i in range(start, end):
-                frame = reader[i]
-                res = system.process(frame)
-                if first_frame_s is None and res.T_world_cam is not None:
-                    first_frame_s = time.perf_counter() - t_start
-                unlogged.append(res)
-                stats["track"] += res.seconds.get("track", 0.0)
-                stats["inpaint"] += res.seconds.get("inpaint", 0.0)
-                if res.inpainted is not None:
-                    fills.append(res.inpainted.filled_share)
-                if inpainted is not None and res.T_world_cam is not None:
-                    inpainted.append(_inpainted_frame(frame, res, system, T_out_world))
-                if masks is not None and res.T_world_cam is not None:
-                    masks.append(frame.index, system.dynamic_mask(frame), res.mask)
-                if recording is not None and res.T_world_cam is not None:
-                    recording.frame(frame, res)
-                if res.T_world_cam is None:
-                    stats["skipped"] += 1
-                    reasons[res.skipped] = reasons.get(res.skipped, 0) + 1
-                else:
-                    stats["tracked"] += 1
-                    if not anchored:
-                        if frame.T_world_cam is not None:
-                            # Output frame: the ground truth's, fixed at its first pose.
-                            T_out_world = frame.T_world_cam @ invert_pose(res.T_world_cam)
-                            for ts, T in pending:
-                                traj.write(ts, T_out_world @ T)
-                            pending.clear()
-                            anchored = True
-                            if recording is not None:
-                                recording.rec.set_output_frame(T_out_world)
-                        else:
-                            pending.append((frame.timestamp_s, res.T_world_cam))
-                    if anchored:
-                        traj.write(frame.timestamp_s, T_out_world @ res.T_world_cam)
-                bar.update()
-                if stats["tracked"]:
-                    bar.set_postfix_str(f"fps={bar.n / max(bar.elapsed_s, 1e-9):.2f}")
-                if (i + 1) % max(config.slam.checkpoint_every, 1) == 0:
-                    checkpoint()
-                log_finished()
-                if stop.signum is not None:
-                    stopped_after = i + 1  # a frame boundary: checkpoint and stop
-                    break
-            final = system.finish_map() if end == n and stopped_after is None else None
-            system.map.drain()
-            log_finished()
-            if final is not None:
-                stats["map"] += final.result().seconds
-            pending.clear()  # the ground truth never started: identity frame
-            # The final estimate: every frame relative to its keyframe's refined pose.
-            traj.rewrite(
-                [(float(reader.timestamps_s[i]), T_out_world @ T) for i, T in system.poses.items()]
+        for i in range(start, end):
+            frame = reader[i]
+            res = system.process(frame)
+            stats.add(res, time.perf_counter() - t_start)
+            frame_log.add(res)
+            if res.T_world_cam is not None:
+                outputs.tracked(frame, res, frame_out.T_out_world)
+                if frame_out.tracked(frame, res.T_world_cam):
+                    outputs.set_output_frame(frame_out.T_out_world)
+            bar.update()
+            if stats.tracked:
+                bar.set_postfix_str(f"fps={bar.n / max(bar.elapsed_s, 1e-9):.2f}")
+            if (i + 1) % max(config.slam.checkpoint_every, 1) == 0:
+                checkpoint()
+            stats.map_s += frame_log.write_finished()
+            if stop.signum is not None:
+                stopped_after = i + 1  # a frame boundary: checkpoint and stop
+                break
+        final = system.finish_map() if end == n and stopped_after is None else None
+        system.map.drain()
+        stats.map_s += frame_log.write_finished()
+        if final is not None:
+            stats.map_s += final.result().seconds
+        frame_out.final(reader.timestamps_s, system.poses)
+        outputs.commit(complete=stopped_after is None)
+        checkpoint()
+        if stopped_after is not None:
+            assert stop.signum is not None
+            raise Interrupted(
+                f"stopped by {signal.Signals(stop.signum).name} after frame {stopped_after} "
+                f"of {n}; the checkpoint is written: continue with "
+                f"`nid slam {frames_path} -o {out} --resume {ckpt_path}`",
+                128 + stop.signum,
             )
-            if inpainted is not None and stopped_after is None:
-                inpainted.commit()
-            if masks is not None:
-                masks.commit()
-            if recording is not None:
-                recording.finish()
-            checkpoint()
-        finally:
-            bar.close()
-            traj.close()
-            logf.close()
-            if inpainted is not None:
-                inpainted.discard()  # no-op after commit
-    if stopped_after is not None:
-        name = signal.Signals(stop.signum).name
-        raise Interrupted(
-            f"stopped by {name} after frame {stopped_after} of {n}; the checkpoint is written: "
-            f"continue with `nid slam {frames_path} -o {out} --resume {ckpt_path}`",
-            128 + stop.signum,
-        )
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    mapping_peak = system.map.peak_rss_mb
-    return SlamSummary(
-        out_dir=out,
-        frames=n,
-        tracked=stats["tracked"],
-        skipped=stats["skipped"],
-        keyframes=len(system.keyframes),
-        seconds=time.perf_counter() - t_start,
-        first_frame_s=first_frame_s,
-        track_seconds=stats["track"],
-        map_seconds=stats["map"],
-        inpaint_seconds=stats["inpaint"],
-        inpaint_filled_share=float(np.mean(fills)) if fills else None,
-        peak_rss_mb=peak,
-        mapping_peak_rss_mb=mapping_peak,
-        resumed_from=start if resume is not None else None,
-        skipped_reasons=reasons,
-    )
+        system.close()  # the mapping process reports its peak memory as it exits
+        summary = stats.summary(out, n, system, t_start, start if resume is not None else None)
+        frame_log.write_run(summary)
+    return summary

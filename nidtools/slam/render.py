@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import torch
 
-from nidtools.slam.neural_map import LEVELS, NeuralMap
+from nidtools.slam.maps import Detail, SceneMap
 
 
 @dataclass
@@ -33,14 +33,10 @@ class RayBatch:
     Attributes:
         origins: (R, 3) camera centres.
         dirs: (R, 3) directions scaled so that one unit advances z-depth by 1 m.
-        depth: (R,) measured z-depth, 0 where invalid.
-        color: (R, 3) measured colour in [0, 1] (or None).
     """
 
     origins: torch.Tensor
     dirs: torch.Tensor
-    depth: torch.Tensor
-    color: torch.Tensor | None = None
 
 
 @dataclass
@@ -49,8 +45,7 @@ class RenderResult:
     color: torch.Tensor | None  # (R, 3)
     depth_var: torch.Tensor  # (R,)
     acc: torch.Tensor  # (R,) sum of weights
-    z: torch.Tensor  # (R, S) sample depths
-    occupancy: torch.Tensor  # (R, S)
+    occupancy: torch.Tensor  # (R, S), at the sample depths given
 
 
 def sample_depths(
@@ -103,17 +98,18 @@ def sample_depths(
 
 
 def render(
-    nmap: NeuralMap,
+    nmap: SceneMap,
     rays: RayBatch,
     z: torch.Tensor,
-    levels: tuple[str, ...] = LEVELS,
+    detail: Detail = None,
     with_color: bool = True,
     drop_outside: bool = True,
 ) -> RenderResult:
     """Render depth, colour and depth variance of rays at sample depths z (R, S).
 
-    With ``drop_outside`` false (an ablation), samples outside the map are decoded
-    too, from the features at the box's border.
+    ``detail``: the map's level of detail (None: everything). With ``drop_outside``
+    false (an ablation), samples outside the map are decoded too (the grids: from the
+    features at the box's border).
     """
     R, S = z.shape
     pts = rays.origins[:, None, :] + rays.dirs[:, None, :] * z[..., None]  # (R, S, 3)
@@ -122,16 +118,16 @@ def render(
     if not drop_outside or bool(
         inside.all()
     ):  # the usual case once the map covers the view: no scatter
-        logit, rgb = nmap.query(flat, levels, with_color)
-        occ = torch.sigmoid(logit)
+        field, rgb = nmap.query(flat, detail, with_color)
+        occ = nmap.to_occupancy(field)
     else:
         occ = torch.zeros(R * S, dtype=z.dtype)
         rgb = torch.zeros(R * S, 3, dtype=z.dtype) if with_color else None
         keep = inside.nonzero().squeeze(1)
         if keep.numel():
-            logit, col = nmap.query(flat[keep], levels, with_color)
-            occ = occ.index_put((keep,), torch.sigmoid(logit))
-            if with_color:
+            field, col = nmap.query(flat[keep], detail, with_color)
+            occ = occ.index_put((keep,), nmap.to_occupancy(field))
+            if rgb is not None and col is not None:
                 rgb = rgb.index_put((keep,), col)
     occ = occ.view(R, S)
     # w_i = o_i * prod_{j<i} (1 - o_j), as an exclusive cumulative product.
@@ -141,5 +137,5 @@ def render(
     w = occ * trans
     depth = (w * z).sum(1)
     var = (w * (z - depth[:, None]) ** 2).sum(1)
-    color = (w[..., None] * rgb.view(R, S, 3)).sum(1) if with_color else None
-    return RenderResult(depth, color, var, w.sum(1), z, occ)
+    color = (w[..., None] * rgb.view(R, S, 3)).sum(1) if rgb is not None else None
+    return RenderResult(depth, color, var, w.sum(1), occ)

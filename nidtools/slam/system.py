@@ -21,7 +21,7 @@ The loop per frame (paper, Algorithm 1, with our tracking):
 A frame's pose is stored relative to its reference keyframe, so when the graph
 moves keyframes, the frames tracked against them follow; :meth:`poses` gives the
 current estimate of all of them, which is what ``traj.txt`` ends up holding.
-Everything the loop depends on is in :meth:`state_dict`, so a resumed run
+Everything the loop depends on is in :meth:`SlamSystem.state`, so a resumed run
 continues exactly where the checkpoint was taken.
 """
 
@@ -40,6 +40,7 @@ from nidtools.camera import PinholeCamera
 from nidtools.config import SlamConfig
 from nidtools.errors import ConfigError
 from nidtools.geometry import invert_pose, rotation_angle_deg
+from nidtools.slam.checkpoint import SystemState, TrackerState
 from nidtools.slam.inpaint import InpaintResult, inpaint
 from nidtools.slam.keyframes import (
     Keyframe,
@@ -59,8 +60,6 @@ from nidtools.slam.tracker import Tracker
 
 MIN_VALID_SHARE = 0.01
 """Frames with less valid (static) depth than this are skipped."""
-MAP_STATE_KEYS = ("map", "map_geometry", "optimizer", "map_rng", "map_generator")
-"""Checkpoint entries the map server owns."""
 PYRAMID_CACHE = 6
 """Keyframe pyramids kept for re-use (about 4 MB each at 640x480)."""
 OVERLAP_POINTS = 400
@@ -184,7 +183,6 @@ class SlamSystem:
         """Pose-graph constraints between keyframes."""
         self._pyramids: OrderedDict[int, list[Level]] = OrderedDict()
         self._last_tracked: int | None = None
-        self._last_request: RoundRequest | None = None
         self.map_progress: Callable[[int, int], None] | None = None
         """Called with (iterations done, total) while the first round builds the map."""
         self.view_depths: dict[int, np.ndarray] = {}
@@ -352,8 +350,7 @@ class SlamSystem:
 
     def _apply_pose_updates(self, done: RoundResult) -> None:
         """Keyframe poses the round refined (``mapping.refine_poses``: no mapping process)."""
-        refined = [k for k, _, refine in self._last_request.keyframes if refine]
-        for k, T_new in zip(refined, done.stats.pose_updates, strict=False):
+        for k, T_new in zip(done.refined, done.stats.pose_updates, strict=False):
             if np.all(np.isfinite(T_new)):
                 self.keyframes[k].T_world_cam = T_new
 
@@ -438,7 +435,10 @@ class SlamSystem:
                 self._choose_reference(depth)
             ref_index = self.tracker.ref_keyframe
             ref = self.keyframes[ref_index]
-            neural = self.map.server.nmap if self.cfg.tracking.neural_iters > 0 else None
+            neural = None
+            if self.cfg.tracking.neural_iters > 0:
+                assert isinstance(self.map, LocalMap)  # map feedback keeps mapping here
+                neural = self.map.server.nmap
             if self._motion_on:
                 # Movers the segmenter missed, seen from the predicted pose, are kept out
                 # of the first alignment already: they would pull it off.
@@ -457,6 +457,7 @@ class SlamSystem:
             track = self.tracker.track(
                 pyramid, ref.T_world_cam, neural, frame.color_rgb, depth, self.generator, self.rng
             )
+            kf_pyramid: list[Level] | None = pyramid
             if self._motion_on:
                 t1 = time.perf_counter()
                 track, mask, depth, motion = self._motion_and_retrack(
@@ -464,7 +465,7 @@ class SlamSystem:
                 )
                 if motion.any():
                     # Only a keyframe keeps its pyramid: build it then, from the final mask.
-                    pyramid = None
+                    kf_pyramid = None
                 result.motion_share = float(motion.mean())
                 dynamic_share = float(mask.mean())
                 result.dynamic_share = dynamic_share
@@ -479,9 +480,9 @@ class SlamSystem:
                 frame.index - self.last_keyframe_frame,
                 self.cfg.keyframes,
             ):
-                if pyramid is None:
-                    pyramid = self.tracker.pyramid(frame.color_rgb, depth, mask)
-                self._add_keyframe(frame, depth, T, pyramid, dynamic_share, mask)
+                if kf_pyramid is None:
+                    kf_pyramid = self.tracker.pyramid(frame.color_rgb, depth, mask)
+                self._add_keyframe(frame, depth, T, kf_pyramid, dynamic_share, mask)
                 result.keyframe = True
                 new = len(self.keyframes) - 1
                 self.frame_refs[frame.index] = (new, np.eye(4))
@@ -519,7 +520,6 @@ class SlamSystem:
             result.seconds["inpaint"] = time.perf_counter() - t1
         if first or frame.index % max(self.cfg.mapping.every, 1) == 0:
             req, result.selection = self._round_request(color, map_depth, T, result.keyframe, first)
-            self._last_request = req
             # The first round builds the map from nothing: waited for, with progress.
             reply = self.map.call("round", req, progress=self.map_progress if first else None)
             if first:
@@ -550,87 +550,57 @@ class SlamSystem:
         self.map.close()
 
     # --------------------------------------------------------------- state
-    def state_dict(self) -> dict:
-        """Everything needed to continue exactly: map, optimiser, keyframes, poses, RNGs.
-
-        Waits for the mapping rounds still running."""
+    def state(self) -> SystemState:
+        """Everything needed to continue exactly: map, optimiser, keyframes, poses, RNGs
+        (arrays shared with the live system; :func:`~nidtools.slam.checkpoint.encode_state`
+        copies them). Waits for the mapping rounds still running."""
         if self._grow is not None:  # the map a checkpoint holds covers every keyframe
             self.map.call("grow", *self._grow)
             self._grow = None
-        return {
-            **self.map.call("state").result(),
-            "keyframes": [
-                {
-                    "frame": k.frame,
-                    "timestamp_s": k.timestamp_s,
-                    "dynamic_share": k.dynamic_share,
-                    "dynamic": None if k.dynamic is None else torch.from_numpy(k.dynamic.copy()),
-                    "voxels": torch.from_numpy(k.voxels.copy()),
-                    "color_rgb": torch.from_numpy(k.color_rgb.copy()),
-                    "depth_m": torch.from_numpy(k.depth_m.copy()),
-                    "T_world_cam": torch.from_numpy(k.T_world_cam.copy()),
-                }
-                for k in self.keyframes
-            ],
-            "poses": {i: torch.from_numpy(T.copy()) for i, T in self.poses.items()},
-            "frame_refs": {
-                i: (k, torch.from_numpy(T.copy())) for i, (k, T) in self.frame_refs.items()
-            },
-            "edges": [
-                (e.i, e.j, torch.from_numpy(e.T_i_j.copy()), torch.from_numpy(e.information))
-                for e in self.edges
-            ],
-            "last_tracked": self._last_tracked,
-            "view_depths": {i: torch.from_numpy(d.copy()) for i, d in self.view_depths.items()},
-            "view_depth_stride": VIEW_DEPTH_STRIDE,
-            "tracker": {
-                "ref_keyframe": self.tracker.ref_keyframe,
-                "prev": None
-                if self.tracker.prev is None
-                else torch.from_numpy(self.tracker.prev.copy()),
-                "velocity": torch.from_numpy(self.tracker.velocity.copy()),
-            },
-            "last_keyframe_frame": self.last_keyframe_frame,
-            "next_frame": self.next_frame,
-            "map_rounds": self.map_rounds,
-            "finalized": self.finalized,
-            "rng": self.rng.bit_generator.state,
-            "torch_generator": self.generator.get_state(),
-        }
+        return SystemState(
+            map=self.map.call("state").result(),
+            keyframes=list(self.keyframes),
+            poses=self.poses,
+            frame_refs=dict(self.frame_refs),
+            edges=list(self.edges),
+            last_tracked=self._last_tracked,
+            view_depths=dict(self.view_depths),
+            view_depth_stride=VIEW_DEPTH_STRIDE,
+            tracker=TrackerState(
+                self.tracker.ref_keyframe, self.tracker.prev, self.tracker.velocity
+            ),
+            last_keyframe_frame=self.last_keyframe_frame,
+            next_frame=self.next_frame,
+            map_rounds=self.map_rounds,
+            finalized=self.finalized,
+            rng=dict(self.rng.bit_generator.state),
+            torch_generator=self.generator.get_state(),
+        )
 
-    def load_state_dict(self, state: dict) -> None:
-        self.map.call("load", {k: state[k] for k in MAP_STATE_KEYS})
-        self.has_map = state["map"] is not None
+    def restore(self, state: SystemState) -> None:
+        """Continue from a :meth:`state` (of a system with the same camera and config).
+
+        The keyframes and arrays are taken over, not copied: pass a state decoded from
+        a checkpoint, or one no other system goes on using."""
+        self.map.call("load", state.map)
+        self.has_map = state.map["map"] is not None
         self.keyframes = []
-        for k in state["keyframes"]:
-            kf = Keyframe(
-                k["frame"],
-                k["timestamp_s"],
-                k["color_rgb"].numpy(),
-                k["depth_m"].numpy(),
-                k["T_world_cam"].numpy(),
-                k["dynamic_share"],
-                None if k["dynamic"] is None else k["dynamic"].numpy(),
-            )
-            kf.voxels = k["voxels"].numpy()
+        for kf in state.keyframes:
             self.map.call("add_keyframe", len(self.keyframes), kf.color_rgb, kf.depth_m)
             self.keyframes.append(kf)
-        self.frame_refs = {int(i): (int(k), T.numpy()) for i, (k, T) in state["frame_refs"].items()}
-        self.edges = [
-            Edge(int(i), int(j), T.numpy(), info.numpy()) for i, j, T, info in state["edges"]
-        ]
-        self._last_tracked = state["last_tracked"]
+        self.frame_refs = dict(state.frame_refs)
+        self.edges = list(state.edges)
+        self._last_tracked = state.last_tracked
         self._pyramids.clear()
-        self.view_depths = {int(i): d.numpy() for i, d in state["view_depths"].items()}
-        tr = state["tracker"]
-        self.tracker.prev = None if tr["prev"] is None else tr["prev"].numpy()
-        self.tracker.velocity = tr["velocity"].numpy()
+        self.view_depths = dict(state.view_depths)
+        self.tracker.prev = state.tracker.prev
+        self.tracker.velocity = state.tracker.velocity
         if self.keyframes:
-            k = int(tr["ref_keyframe"])
+            k = state.tracker.ref_keyframe
             self.tracker.set_reference(k, self._keyframe_pyramid(k))
-        self.last_keyframe_frame = state["last_keyframe_frame"]
-        self.next_frame = state["next_frame"]
-        self.map_rounds = state["map_rounds"]
-        self.finalized = bool(state["finalized"])
-        self.rng.bit_generator.state = state["rng"]
-        self.generator.set_state(state["torch_generator"])
+        self.last_keyframe_frame = state.last_keyframe_frame
+        self.next_frame = state.next_frame
+        self.map_rounds = state.map_rounds
+        self.finalized = state.finalized
+        self.rng.bit_generator.state = state.rng
+        self.generator.set_state(state.torch_generator)

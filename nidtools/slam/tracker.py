@@ -23,7 +23,7 @@ from nidtools.camera import PinholeCamera
 from nidtools.config import RenderConfig, TrackingConfig
 from nidtools.geometry import invert_pose, orthonormalize_pose
 from nidtools.slam.lie import se3_exp
-from nidtools.slam.neural_map import NeuralMap
+from nidtools.slam.maps import SceneMap
 from nidtools.slam.odometry import AlignConfig, Level, align, build_pyramid
 from nidtools.slam.rays import pixel_rays
 from nidtools.slam.render import RayBatch, render, sample_depths
@@ -36,7 +36,6 @@ class TrackResult:
     """The same pose relative to the reference keyframe (what the alignment measured)."""
     overlap: float
     """Share of the frame's valid pixels matched in the reference keyframe."""
-    gn_iterations: int
     neural_loss: float | None
     hessian: np.ndarray | None = None
     """(6, 6) information of ``T_ref_cur`` from the alignment (see
@@ -51,13 +50,7 @@ class Tracker:
         self.camera = camera
         self.cfg = cfg
         self.render_cfg = render_cfg
-        self.align_cfg = AlignConfig(
-            iterations=tuple(cfg.iterations),
-            sigma_geo_m=cfg.sigma_geo_m,
-            sigma_photo=cfg.sigma_photo,
-            photo_weight=cfg.photo_weight,
-            max_points=cfg.max_points,
-        )
+        self.align_cfg = AlignConfig.from_tracking(cfg)
         probe = [0] * (len(cfg.iterations) - 1) + [1]
         self._probe_cfg = replace(self.align_cfg, iterations=tuple(probe))
         self.ref_pyramid: list[Level] | None = None
@@ -78,6 +71,7 @@ class Tracker:
 
     def predict(self) -> np.ndarray:
         """Constant-velocity guess of the next pose (world frame)."""
+        assert self.prev is not None, "no pose tracked yet"
         return orthonormalize_pose(self.prev @ self.velocity)
 
     def accept(self, T_world_cam: np.ndarray) -> None:
@@ -90,7 +84,7 @@ class Tracker:
         self,
         pyramid: list[Level],
         T_world_ref: np.ndarray,
-        nmap: NeuralMap | None,
+        nmap: SceneMap | None,
         color_rgb: np.ndarray,
         depth_m: np.ndarray,
         generator: torch.Generator,
@@ -103,6 +97,7 @@ class Tracker:
             T_world_ref: the reference keyframe's (refined) pose.
             nmap: the neural map for the refinement steps (None skips them).
         """
+        assert self.ref_pyramid is not None, "no reference keyframe yet"
         if self.cfg.prealign:
             init = invert_pose(T_world_ref) @ self.predict()
             res = align(self.ref_pyramid, pyramid, init, self.align_cfg)
@@ -121,12 +116,12 @@ class Tracker:
             # The keyframe rules need the overlap: one alignment step at the pose measures
             # it (the step itself is not kept).
             res = align(self.ref_pyramid, pyramid, T_ref_cur, self._probe_cfg)
-            return TrackResult(T, T_ref_cur, res.inlier_share, 0, loss, None)
-        return TrackResult(T, T_ref_cur, res.inlier_share, res.iterations, loss, hessian)
+            return TrackResult(T, T_ref_cur, res.inlier_share, loss, None)
+        return TrackResult(T, T_ref_cur, res.inlier_share, loss, hessian)
 
     def _refine(
         self,
-        nmap: NeuralMap,
+        nmap: SceneMap,
         T0: np.ndarray,
         color_rgb: np.ndarray,
         depth_m: np.ndarray,
@@ -168,8 +163,9 @@ class Tracker:
                     rc.tau3_m,
                     generator,
                 )
-                out = render(nmap, RayBatch(o, d, depth), z, drop_outside=rc.drop_outside)
+                out = render(nmap, RayBatch(o, d), z, drop_outside=rc.drop_outside)
                 l_g = ((out.depth - depth).abs() / torch.sqrt(out.depth_var.detach() + 1e-6)).mean()
+                assert out.color is not None  # rendered with colour
                 loss = l_g + cfg.lambda_pt * (out.color - color).abs().mean()
                 if not torch.isfinite(loss):
                     break

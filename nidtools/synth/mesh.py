@@ -32,8 +32,6 @@ class SeenCells:
     """
 
     def __init__(self, scene: Scene, cell_m: float):
-        self.scene = scene
-        self.cell_m = cell_m
         n_keys = 6 * len(scene.boxes)
         self._nu = np.zeros(n_keys, np.int64)
         self._nv = np.zeros(n_keys, np.int64)

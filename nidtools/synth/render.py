@@ -46,7 +46,6 @@ class Render:
     people_mask: np.ndarray
     static_color: np.ndarray
     static_depth_m: np.ndarray
-    static_cos_incidence: np.ndarray
     static_box: np.ndarray
     static_face: np.ndarray
     static_uv: np.ndarray
@@ -160,7 +159,6 @@ class Renderer:
         normal = np.where(dyn[:, None], n_ac, n_st)
         color = np.where(dyn[:, None], c_ac, c_st)
         cos_dyn = np.abs(np.einsum("ij,ij->i", normal, d))
-        cos_st = np.abs(np.einsum("ij,ij->i", n_st, d))
         return Render(
             color=color.reshape(H, W, 3).astype(np.float32),
             depth_m=(t * self._z_per_t).reshape(H, W).astype(np.float32),
@@ -169,7 +167,6 @@ class Renderer:
             people_mask=(dyn & person).reshape(H, W),
             static_color=c_st.reshape(H, W, 3).astype(np.float32),
             static_depth_m=(t_st * self._z_per_t).reshape(H, W).astype(np.float32),
-            static_cos_incidence=cos_st.reshape(H, W).astype(np.float32),
             static_box=box_id.reshape(H, W),
             static_face=face.reshape(H, W),
             static_uv=uv.reshape(H, W, 2),

@@ -25,6 +25,18 @@ CAMERA_START = np.array([-2.0, 0.0, 1.45])
 LOOK_AT = np.array([1.2, 0.0, 0.75])
 
 
+def _shuttle_position(
+    start: np.ndarray, end: np.ndarray, speed_mps: float, phase: float, t_s: float
+) -> np.ndarray:
+    """(3,) point at time ``t_s`` on a back-and-forth walk between ``start`` and ``end``."""
+    length = float(np.linalg.norm(end - start))
+    if length < 1e-9 or speed_mps <= 0:
+        return start.copy()
+    # s goes 0 -> 1 -> 0 ...; the mean speed along the line is speed_mps.
+    s = 0.5 - 0.5 * np.cos(np.pi * (speed_mps * t_s / length + phase))
+    return start + s * (end - start)
+
+
 @dataclass
 class Actor:
     """A person walking back and forth between ``start`` and ``end`` (floor points).
@@ -45,12 +57,7 @@ class Actor:
 
     def position(self, t_s: float) -> np.ndarray:
         """(3,) floor point under the actor at time ``t_s``."""
-        length = float(np.linalg.norm(self.end - self.start))
-        if length < 1e-9 or self.speed_mps <= 0:
-            return self.start.copy()
-        # s goes 0 -> 1 -> 0 ...; the mean speed along the line is speed_mps.
-        s = 0.5 - 0.5 * np.cos(np.pi * (self.speed_mps * t_s / length + self.phase))
-        return self.start + s * (self.end - self.start)
+        return _shuttle_position(self.start, self.end, self.speed_mps, self.phase, t_s)
 
     def shapes(self, t_s: float) -> list[Capsule | Sphere]:
         """Body capsule and head sphere at time ``t_s``."""
@@ -80,7 +87,9 @@ class PushedBox:
     texture: int
     kind: str = "object"
 
-    position = Actor.position
+    def position(self, t_s: float) -> np.ndarray:
+        """(3,) floor point under the box's centre at time ``t_s``."""
+        return _shuttle_position(self.start, self.end, self.speed_mps, self.phase, t_s)
 
     @property
     def height_m(self) -> float:
@@ -319,10 +328,32 @@ def build_scene(cfg: SynthConfig) -> Scene:
         for sy in (-1, 1):
             xy = top_c[:2] + R @ (np.array([sx, sy]) * (top_h[:2] - 0.06))
             boxes.append(
-                Box([xy[0], xy[1], 0.3575], [0.03, 0.03, 0.3575], yaw, wood, name="table leg")
+                Box(
+                    np.array([xy[0], xy[1], 0.3575]),
+                    np.array([0.03, 0.03, 0.3575]),
+                    yaw,
+                    wood,
+                    name="table leg",
+                )
             )
-    boxes.append(Box([2.5, -1.3, 0.55], [0.28, 0.6, 0.55], 0.0, tex("box", 1.0), name="cabinet"))
-    boxes.append(Box([1.4, 2.18, 0.9], [0.55, 0.2, 0.9], 0.0, tex("wood", 1.0), name="shelf"))
+    boxes.append(
+        Box(
+            np.array([2.5, -1.3, 0.55]),
+            np.array([0.28, 0.6, 0.55]),
+            0.0,
+            tex("box", 1.0),
+            name="cabinet",
+        )
+    )
+    boxes.append(
+        Box(
+            np.array([1.4, 2.18, 0.9]),
+            np.array([0.55, 0.2, 0.9]),
+            0.0,
+            tex("wood", 1.0),
+            name="shelf",
+        )
+    )
     # Boxes on the floor, away from the table, the walking lines and the walls.
     placed = attempts = 0
     while placed < 3 and attempts < 1000:
@@ -344,18 +375,18 @@ def build_scene(cfg: SynthConfig) -> Scene:
         )
     )
 
-    actors = []
+    actors: list[Actor | PushedBox] = []
     distances = cfg.actor_distance_m or [1.5]
     for k in range(cfg.actors):
         distance = distances[k % len(distances)]
         x = CAMERA_START[0] + distance
         # Walk a little past the edges of the view, so actors are in it most of the time.
-        half = min(0.75 * distance + 0.5, 2.1)
+        half_len = min(0.75 * distance + 0.5, 2.1)
         direction = 1 if k % 2 == 0 else -1
         actors.append(
             Actor(
-                start=np.array([x, -half * direction, 0.0]),
-                end=np.array([x, half * direction, 0.0]),
+                start=np.array([x, -half_len * direction, 0.0]),
+                end=np.array([x, half_len * direction, 0.0]),
                 speed_mps=cfg.actor_speed_mps * rng.uniform(0.85, 1.15),
                 height_m=cfg.actor_height_m * rng.uniform(0.95, 1.05),
                 radius_m=cfg.actor_radius_m,

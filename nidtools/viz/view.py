@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -58,6 +59,7 @@ def build_recording(
         ConfigError: rerun-sdk is not installed.
     """
     from nidtools.artifacts.frames import FramesReader
+    from nidtools.artifacts.masks import MOTION, SEGMENTER
     from nidtools.viz.recording import SlamRecording, keyframe_points, require_rerun
 
     require_rerun()
@@ -108,7 +110,7 @@ def build_recording(
                 frame = reader[i]
                 codes = masks.get(i)
                 if codes is not None:
-                    seg, motion = codes == 1, codes == 2
+                    seg, motion = codes == SEGMENTER, codes == MOTION
                 else:
                     seg, motion = frame.mask, None
                 rep = inpainted.get(frame.timestamp_s) if inpainted is not None else None
@@ -123,7 +125,11 @@ def build_recording(
             if (run / "mesh.ply").is_file():
                 import trimesh
 
-                mesh = trimesh.load(run / "mesh.ply", force="mesh", process=False)
+                # force="mesh" concatenates the file into one Trimesh; trimesh.load's
+                # return type is the Geometry base it has for loads without force.
+                mesh = cast(
+                    "trimesh.Trimesh", trimesh.load(run / "mesh.ply", force="mesh", process=False)
+                )
                 colors = getattr(mesh.visual, "vertex_colors", None)
                 rec.mesh(mesh.vertices, mesh.faces, colors)
                 sources.append("mesh.ply")
@@ -149,17 +155,16 @@ def _frames_path(run: Path, given: Path | None, from_ckpt: str | None) -> Path:
 
 
 def _poses_from_trajectory(path: Path, timestamps_s: np.ndarray) -> dict[int, np.ndarray]:
-    """Frame index -> pose of ``traj.txt`` (nearest timestamp within 1 ms)."""
+    """Frame index -> pose of ``traj.txt`` (its lines matched to the frames by timestamp,
+    within 1 ms)."""
+    from nidtools.association import associate_greedy
     from nidtools.trajectory import read_tum_trajectory
 
     if not path.is_file():
         raise ArtifactError(f"{path.parent} has neither ckpt.pt nor traj.txt: no poses to show")
     traj = read_tum_trajectory(path)
-    idx = np.searchsorted(timestamps_s, traj.timestamps_s).clip(1, len(timestamps_s) - 1)
-    left = idx - 1 + (np.abs(timestamps_s[idx] - traj.timestamps_s) <
-                      np.abs(timestamps_s[idx - 1] - traj.timestamps_s))  # fmt: skip
-    ok = np.abs(timestamps_s[left] - traj.timestamps_s) < 1e-3
-    return {int(i): T for i, T, good in zip(left, traj.T_world_cam, ok, strict=True) if good}
+    idx_frame, idx_line = associate_greedy(timestamps_s, traj.timestamps_s, 1e-3)
+    return {int(i): traj.T_world_cam[j] for i, j in zip(idx_frame, idx_line, strict=True)}
 
 
 def _masks(path: Path) -> dict[int, np.ndarray]:

@@ -13,7 +13,7 @@ import pytest
 from nidtools.cli.common import setup_logging
 from nidtools.cli.main import nid
 from nidtools.config import EvaluateConfig, field_info, resolve_config
-from tests.cli.helpers import run_nid
+from tests.helpers.cli import run_nid
 
 COMMANDS = sorted(nid.commands)
 SECTION = {"preprocess": "preprocess", "slam": "slam", "extract-mesh": "mesh", "evaluate":

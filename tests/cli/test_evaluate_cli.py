@@ -10,9 +10,9 @@ from scipy.spatial.transform import Rotation
 
 from nidtools.geometry import pose_from_quat_xyzw
 from nidtools.trajectory import Trajectory
-from tests.cli.helpers import assert_one_line_error, run_nid
-from tests.evaluate import synthetic
-from tests.evaluate.meshes import looking_down, plane
+from tests.helpers import synthetic_trajectories as synthetic
+from tests.helpers.cli import assert_one_line_error, run_nid
+from tests.helpers.meshes import looking_down, plane
 
 
 def _helix(n=200, t0=1000.0):

@@ -16,8 +16,8 @@ import pytest
 
 from nidtools.artifacts.frames import FramesWriter
 from nidtools.trajectory import read_tum_trajectory
-from tests.cli.helpers import assert_one_line_error, run_nid
-from tests.slam.conftest import FAST
+from tests.helpers.cli import assert_one_line_error, run_nid
+from tests.helpers.slam_frames import FAST
 
 REPO = Path(__file__).resolve().parents[2]
 GT_XYZ = REPO.parent / "shared" / "data" / "tum" / "rgbd_dataset_freiburg1_xyz_first10"

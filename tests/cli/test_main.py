@@ -2,7 +2,7 @@ import pytest
 
 from nidtools import __version__
 from nidtools.cli.main import nid
-from tests.cli.helpers import run_nid
+from tests.helpers.cli import run_nid
 
 
 def test_version(capsys):

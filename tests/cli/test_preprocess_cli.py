@@ -10,8 +10,8 @@ import pytest
 
 from nidtools.artifacts import FramesReader
 from nidtools.datasets import open_sequence
-from tests.cli.helpers import assert_one_line_error, run_nid
-from tests.preprocess.onnx_graphs import single_output_model
+from tests.helpers.cli import assert_one_line_error, run_nid
+from tests.helpers.onnx_graphs import single_output_model
 
 
 def _leftovers(out_dir):

@@ -5,8 +5,8 @@ import pytest
 from nidtools.config import config_from_yaml
 from nidtools.slam.checkpoint import load_checkpoint
 from nidtools.trajectory import read_tum_trajectory
-from tests.cli.helpers import assert_one_line_error, run_nid
-from tests.slam.conftest import FAST
+from tests.helpers.cli import assert_one_line_error, run_nid
+from tests.helpers.slam_frames import FAST
 
 pytestmark = pytest.mark.slow
 
@@ -55,6 +55,7 @@ def test_slam_then_extract_mesh(capsys, synth_frames, tmp_path):
     assert code == 0, err
     assert "nid slam log, frames 0-7 (8 records" in stdout and "resumed at frame 6" in stdout
     assert "s per frame" in stdout and "motion masks only" in stdout
+    assert "memory: peak" in stdout  # from the log's closing run record
     gt = synth_frames.parent.parent / "seq" / "groundtruth.txt"
     assert run_nid(capsys, "evaluate", out / "traj.txt", "--gt", gt, "-o", out / "m.json")[0] == 0
     code, stdout, err = run_nid(capsys, "info", out / "m.json")

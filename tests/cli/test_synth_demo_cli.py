@@ -4,7 +4,7 @@ import pytest
 import yaml
 
 from nidtools.artifacts import FramesReader
-from tests.cli.helpers import assert_one_line_error, run_nid
+from tests.helpers.cli import assert_one_line_error, run_nid
 
 
 def test_synth_writes_a_tum_sequence_with_ground_truth(capsys, tmp_path):
@@ -67,7 +67,7 @@ def test_synth_presets_and_bad_values(capsys, tmp_path):
 
 @pytest.mark.slow
 def test_demo_runs_end_to_end(capsys, tmp_path):
-    from tests.slam.conftest import FAST
+    from tests.helpers.slam_frames import FAST
 
     out = tmp_path / "demo"
     sets = [x for item in FAST for x in ("--set", item)]

@@ -8,7 +8,7 @@ from nidtools.config import DatasetConfig, resolve_config
 from nidtools.datasets import detect_layout, open_sequence
 from nidtools.errors import DatasetError
 from nidtools.trajectory import read_tum_trajectory
-from tests.tiny_sequence import FX, render_frame
+from tests.helpers.tiny_sequence import FX, render_frame
 
 
 def test_fr1_rpy_associates_all_200_frames(fr1_rpy):
@@ -85,7 +85,7 @@ def test_tiny_sequence_depth_is_exact_and_intrinsics_come_from_yaml(tiny_tum):
 
 
 def test_missing_depth_frames_skipped_with_one_warning(tmp_path, caplog):
-    from tests.tiny_sequence import make_tiny_tum
+    from tests.helpers.tiny_sequence import make_tiny_tum
 
     root = make_tiny_tum(tmp_path / "s", drop_depth=(1, 4))
     with caplog.at_level(logging.WARNING, logger="nidtools"):

@@ -13,8 +13,8 @@ import pytest
 from nidtools.config import EvaluateConfig
 from nidtools.evaluate import evaluate_trajectory
 from nidtools.trajectory import read_trajectory
-from tests.evaluate import synthetic
-from tests.evaluate.evo_reference import (
+from tests.helpers import synthetic_trajectories as synthetic
+from tests.helpers.evo_reference import (
     evo_from_poses,
     evo_metrics,
     max_abs_difference,

@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 from nidtools.errors import DatasetError
 from nidtools.geometry import pose_from_quat_xyzw
 from nidtools.trajectory import read_trajectory, read_tum_trajectory
-from tests.evaluate.synthetic import write_matrix
+from tests.helpers.synthetic_trajectories import write_matrix
 
 TUM = "# timestamp tx ty tz qx qy qz qw\n1.0 0 0 0 0 0 0 1\n2.0 1 0 0 0 0 0 1\n3.0 2 0 0 0 0 0 1\n"
 

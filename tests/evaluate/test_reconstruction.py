@@ -10,7 +10,7 @@ from nidtools.config import EvaluateConfig
 from nidtools.errors import ArtifactError, EvaluationError
 from nidtools.evaluate import evaluate_reconstruction
 from nidtools.evaluate.reconstruction import cull_mesh, frustum_visibility
-from tests.evaluate.meshes import CAMERA, looking_down, plane, sphere, upper_half
+from tests.helpers.meshes import CAMERA, looking_down, plane, sphere, upper_half
 
 MM = 0.1  # 1 mm in the cm the metrics are reported in
 

@@ -7,7 +7,7 @@ import pytest
 import trimesh
 
 from nidtools.evaluate.render import render_depth
-from tests.evaluate.meshes import CAMERA, plane, sphere
+from tests.helpers.meshes import CAMERA, plane, sphere
 
 K, W, H = CAMERA.K, CAMERA.width, CAMERA.height
 

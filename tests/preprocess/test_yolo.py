@@ -7,7 +7,7 @@ from nidtools.config import YoloConfig
 from nidtools.errors import ConfigError, ModelError
 from nidtools.preprocess.onnx_dequant import dequantize_conv_integer
 from nidtools.preprocess.yolo import YoloSegmenter, letterbox, nms_per_class
-from tests.preprocess.onnx_graphs import constant_yolo_model, float_conv_model, single_output_model
+from tests.helpers.onnx_graphs import constant_yolo_model, float_conv_model, single_output_model
 
 NC, NM, A = 2, 2, 4
 

@@ -14,7 +14,7 @@ from nidtools.evaluate.dynamic import actor_vertex_share, inpainting_metrics
 from nidtools.mesh import extract_mesh
 from nidtools.slam import run_slam
 from nidtools.trajectory import read_tum_trajectory
-from tests.slam.conftest import FAST, make_frames
+from tests.helpers.slam_frames import FAST, make_frames
 
 pytestmark = pytest.mark.slow
 

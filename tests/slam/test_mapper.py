@@ -3,14 +3,14 @@
 import numpy as np
 
 from nidtools.camera import PinholeCamera
-from nidtools.config import MappingConfig, RenderConfig
+from nidtools.config import MapConfig, MappingConfig, RenderConfig
 from nidtools.slam.mapper import Mapper, MapSource, area_cdf
-from nidtools.slam.neural_map import MapSpec, NeuralMap
+from nidtools.slam.maps import build_map
 
 
 def _mapper() -> Mapper:
     cam = PinholeCamera(40, 30, 30.0, 30.0, 19.5, 14.5)
-    nmap = NeuralMap(np.full(3, -1.0), np.full(3, 3.0), MapSpec())
+    nmap = build_map(MapConfig(), np.full(3, -1.0), np.full(3, 3.0), seed=0)
     return Mapper(nmap, cam, MappingConfig(), RenderConfig())
 
 

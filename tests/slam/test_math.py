@@ -5,11 +5,13 @@ import pytest
 import torch
 import torch.nn.functional as F
 
+from nidtools.config import MapConfig
 from nidtools.geometry import se3_exp as se3_exp_np
 from nidtools.geometry import se3_log
-from nidtools.slam.grid import FeatureGrid, interpolate
 from nidtools.slam.lie import se3_exp
-from nidtools.slam.neural_map import MapSpec, NeuralMap
+from nidtools.slam.maps import build_map, restore_map
+from nidtools.slam.maps.feature_grid import FeatureGrid, interpolate
+from nidtools.slam.maps.grids import GridMap
 from nidtools.slam.render import RayBatch, render, sample_depths
 
 
@@ -53,9 +55,9 @@ def test_growing_keeps_features_at_their_world_positions():
     torch.testing.assert_close(after, before)
 
 
-def _step_map(z_wall: float) -> NeuralMap:
+def _step_map(z_wall: float) -> GridMap:
     """A map whose occupancy is a sharp step: empty before x = z_wall, solid after."""
-    nmap = NeuralMap(np.array([-1.0, -1.0, -1.0]), np.array([5.0, 1.0, 1.0]), MapSpec())
+    nmap = GridMap.create(MapConfig(), np.array([-1.0, -1.0, -1.0]), np.array([5.0, 1.0, 1.0]), 0)
 
     def query(points, levels=None, with_color=True):
         logit = 2000.0 * (points[:, 0] - z_wall)  # a 0.5 -> 1 transition in ~1 mm
@@ -72,8 +74,8 @@ def test_render_of_a_known_step_gives_its_depth_and_colour():
     dirs = torch.zeros(R, 3)
     dirs[:, 0] = 1.0  # rays along +x: depth = x
     dirs[:, 1] = torch.linspace(-0.2, 0.2, R)
-    rays = RayBatch(torch.zeros(R, 3), dirs, torch.full((R,), 2.0))
-    z = sample_depths(rays.depth, 0.05, 4.0, 32, 16, 0.05, None)
+    rays = RayBatch(torch.zeros(R, 3), dirs)
+    z = sample_depths(torch.full((R,), 2.0), 0.05, 4.0, 32, 16, 0.05, None)
     out = render(nmap, rays, z)
     # The first sample past the step carries the weight: within one sample spacing.
     torch.testing.assert_close(out.depth, torch.full((R,), 2.0), atol=0.007, rtol=0)
@@ -83,8 +85,8 @@ def test_render_of_a_known_step_gives_its_depth_and_colour():
 
 def test_samples_outside_the_map_count_as_empty():
     nmap = _step_map(10.0)  # the wall lies outside the box (x <= 5)
-    rays = RayBatch(torch.zeros(4, 3), torch.tensor([[1.0, 0, 0]] * 4), torch.zeros(4))
-    z = sample_depths(rays.depth, 0.05, 12.0, 32, 16, 0.05, None)
+    rays = RayBatch(torch.zeros(4, 3), torch.tensor([[1.0, 0, 0]] * 4))
+    z = sample_depths(torch.zeros(4), 0.05, 12.0, 32, 16, 0.05, None)
     out = render(nmap, rays, z)
     assert torch.all(out.acc < 1e-6)
 
@@ -101,12 +103,10 @@ def test_surface_samples_sit_around_the_depth():
 
 @pytest.mark.parametrize("dims", [(8, 16, 16)])
 def test_map_geometry_round_trip(dims):
-    nmap = NeuralMap(
-        np.array([-1.0, -2.0, 0.0]), np.array([2.0, 1.0, 1.5]), MapSpec(feature_dims=dims)
-    )
+    cfg = MapConfig(feature_dims=list(dims))
+    nmap = build_map(cfg, np.array([-1.0, -2.0, 0.0]), np.array([2.0, 1.0, 1.5]), seed=0)
     nmap.grow_to(np.array([-2.0, -2.0, 0.0]), np.array([2.0, 3.0, 1.5]))
-    copy = NeuralMap.from_geometry(nmap.spec, nmap.geometry())
-    copy.load_state_dict(nmap.state_dict())
+    copy = restore_map(cfg, nmap.describe(), nmap.state_dict())
     pts = torch.rand(100, 3) * 3 - 1
     with torch.no_grad():
         torch.testing.assert_close(copy.occupancy(pts), nmap.occupancy(pts))
@@ -123,10 +123,9 @@ def test_growth_draws_new_features_from_the_generator_it_is_given():
 
 def test_a_map_with_colour_on_the_fine_level_loads_and_queries_as_it_was_made():
     """Checkpoints from before slam.map.color_level kept colour on the fine level."""
-    old = NeuralMap(np.zeros(3), np.full(3, 1.28), MapSpec(color_level="fine"), seed=3)
+    old = GridMap.create(MapConfig(color_level="fine"), np.zeros(3), np.full(3, 1.28), seed=3)
     assert old.grids["fine"].channels == 32 and old.grids["mid"].channels == 16
-    new = NeuralMap.from_geometry(MapSpec(), old.geometry())  # today's default: mid
-    new.load_state_dict(old.state_dict())
+    new = restore_map(MapConfig(), old.describe(), old.state_dict())  # today's default: mid
     pts = torch.rand(100, 3) * 1.28
     for a, b in zip(old.query(pts), new.query(pts), strict=True):
         torch.testing.assert_close(a, b)

@@ -10,7 +10,7 @@ from nidtools.config import MotionConfig, resolve_config
 from nidtools.slam import run_slam
 from nidtools.slam.motion import depth_sigma_m, motion_mask, predict_depth, warp_slack_px
 from nidtools.trajectory import read_tum_trajectory
-from tests.slam.conftest import FAST
+from tests.helpers.slam_frames import FAST
 
 CAM = PinholeCamera(160, 120, 130.0, 130.0, 79.5, 59.5)
 

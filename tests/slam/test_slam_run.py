@@ -14,7 +14,7 @@ from nidtools.mesh import extract_mesh
 from nidtools.slam import run_slam
 from nidtools.slam.checkpoint import load_checkpoint
 from nidtools.trajectory import read_tum_trajectory
-from tests.slam.conftest import FAST, make_frames
+from tests.helpers.slam_frames import FAST, make_frames
 
 pytestmark = pytest.mark.slow
 
@@ -33,9 +33,13 @@ def test_tracks_maps_and_writes_its_outputs(synth_frames, fast_config, tmp_path)
     assert res.ate_trans_m.rmse < 0.01  # metres, on 16 frames at 160x120
     # The output frame is the ground truth's: the first pose is the ground truth's.
     np.testing.assert_allclose(est.T_world_cam[0], _gt(synth_frames).T_world_cam[0], atol=1e-6)
-    records = [json.loads(line) for line in (out / "log.jsonl").read_text().splitlines()]
+    *records, closing = [json.loads(line) for line in (out / "log.jsonl").read_text().splitlines()]
     assert len(records) == 16 and all("t_track_s" in r for r in records)
     assert records[0]["keyframe"] is True
+    # The call's figures close the log (bench_slam reads peak memory there).
+    run = closing["run"]
+    assert run["tracked"] == 16 and run["keyframes"] == summary.keyframes
+    assert run["peak_rss_mb"] == round(summary.peak_rss_mb, 1) > 0
     payload = load_checkpoint(out / "ckpt.pt")
     assert payload["state"]["next_frame"] == 16
     mesh = extract_mesh(out / "ckpt.pt", out / "mesh.ply", fast_config.mesh)
@@ -115,7 +119,8 @@ def test_a_frame_without_valid_depth_is_skipped_and_logged(synth_frames, fast_co
     traj = read_tum_trajectory(tmp_path / "o" / "traj.txt")
     assert len(traj) == 7 and np.isfinite(traj.T_world_cam).all()
     records = [json.loads(line) for line in (tmp_path / "o" / "log.jsonl").read_text().splitlines()]
-    assert [r["frame"] for r in records if r["skipped"]] == [5, 6]
+    assert [r["frame"] for r in records if r.get("skipped")] == [5, 6]
+    assert records[-1]["run"]["skipped_reasons"] == {"no valid static depth": 2}
 
 
 def test_a_diverging_step_never_reaches_the_map_or_the_trajectory(
@@ -138,7 +143,7 @@ def test_a_diverging_step_never_reaches_the_map_or_the_trajectory(
     one_thread = resolve_config(overrides=[*FAST, "slam.threads=1"])
     run_slam(synth_frames, tmp_path / "o", one_thread, progress=False, end=6)
     records = [json.loads(line) for line in (tmp_path / "o" / "log.jsonl").read_text().splitlines()]
-    assert sum(r["map_skipped_steps"] for r in records) > 0
+    assert sum(r.get("map_skipped_steps", 0) for r in records) > 0
     traj = read_tum_trajectory(tmp_path / "o" / "traj.txt")
     assert len(traj) == 6 and np.isfinite(traj.T_world_cam).all()
     state = load_checkpoint(tmp_path / "o" / "ckpt.pt")["state"]["map"]

@@ -10,7 +10,7 @@ from nidtools.synth.scene import CAMERA_START, build_scene, camera_path
 from nidtools.synth.sensor import exact_depth
 from nidtools.synth.sequence import synth_camera
 from nidtools.trajectory import read_tum_trajectory
-from tests.cli.helpers import assert_one_line_error, run_nid
+from tests.helpers.cli import assert_one_line_error, run_nid
 
 # Poses of the hand-held path as it was before camera_motion existed (rows 0-2 of
 # T_world_cam, seeds 0 and 3 at t = 0, 1.7 and 4.9 s): the default must not change.

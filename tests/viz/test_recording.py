@@ -7,7 +7,7 @@ from collections import defaultdict
 
 import pytest
 
-from tests.cli.helpers import assert_one_line_error, run_nid
+from tests.helpers.cli import assert_one_line_error, run_nid
 
 rr = pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402

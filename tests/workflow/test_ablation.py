@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from nidtools.evaluate.summary import read_csv
-from tests.workflow.test_snakefile import nid_command
+from tests.helpers.workflow import nid_command
 
 REPO = Path(__file__).resolve().parents[2]
 SCRIPT = REPO / "examples" / "ablation.sh"

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -15,18 +14,13 @@ import yaml
 from nidtools.config import config_from_yaml
 from nidtools.evaluate.summary import read_csv
 from nidtools.slam.checkpoint import load_checkpoint
+from tests.helpers.workflow import nid_command
 
 pytest.importorskip("snakemake")
 
 REPO = Path(__file__).resolve().parents[2]
 SNAKEFILE = REPO / "workflow" / "Snakefile"
 TINY = {"frames": 8, "width": 128, "height": 96}
-
-
-def nid_command() -> str:
-    """The `nid` of this Python (the workflow's jobs run it as a shell command)."""
-    beside = Path(sys.executable).with_name("nid")
-    return str(beside) if beside.exists() else shutil.which("nid") or "nid"
 
 
 def write_config(tmp_path: Path, sequences: list[dict], variants: list[dict], **extra) -> Path:

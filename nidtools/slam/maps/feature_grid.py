@@ -50,7 +50,8 @@ class FeatureGrid(torch.nn.Module):
         super().__init__()
         self.origin = np.asarray(origin, dtype=np.float64)
         self.voxel_m = float(voxel_m)
-        self.dims = tuple(int(d) for d in dims)
+        nx, ny, nz = (int(d) for d in dims)
+        self.dims = (nx, ny, nz)
         self.channels = int(channels)
         n_vert = math.prod(d + 1 for d in self.dims)
         self.table = torch.nn.Parameter(
@@ -59,7 +60,8 @@ class FeatureGrid(torch.nn.Module):
 
     @property
     def vertex_dims(self) -> tuple[int, int, int]:
-        return tuple(d + 1 for d in self.dims)
+        nx, ny, nz = self.dims
+        return nx + 1, ny + 1, nz + 1
 
     @property
     def extent_m(self) -> np.ndarray:

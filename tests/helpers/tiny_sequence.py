@@ -1,4 +1,4 @@
-"""A tiny RGB-D sequence in the TUM layout, with exact ground truth, for tests and the README.
+"""A tiny RGB-D sequence in the TUM layout, with exact ground truth, for the tests.
 
 The scene is analytic: a textured back wall at z = ``wall_m`` and a textured floor,
 seen by a camera sliding sideways, with a box-shaped "person" in front of the wall
@@ -6,7 +6,7 @@ moving the other way. Depth is ray-plane intersection, so it is exact; the
 person's mask is written to ``masks/`` (255 = person) and ``masks_zero/`` (0 =
 person, the DynaSLAM convention).
 
-Run as ``python -m tests.tiny_sequence OUT_DIR`` to write one.
+Run as ``python -m tests.helpers.tiny_sequence OUT_DIR`` to write one.
 """
 
 from __future__ import annotations

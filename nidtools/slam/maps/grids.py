@@ -1,4 +1,4 @@
-"""The scene representation (paper, Method C; NICE-SLAM's grids, decoders trained online).
+"""``slam.map.kind: grids``, the paper's map (Method C; NICE-SLAM's grids, decoders trained online).
 
 * Geometry: feature grids at three resolutions (coarse, mid, fine). Each level has
   its own small MLP decoder ``f^l`` that maps the interpolated feature to an
@@ -6,9 +6,12 @@
   ``o(x) = sigmoid(sum_l f^l(G^l(x)))`` (the paper's eq. 1 sums occupancies; summing
   logits keeps ``o`` in [0, 1], as NICE-SLAM's mid + fine levels do).
 * Colour: a grid and a decoder ``g``, ``c(x) = sigmoid(g(C(x)))`` (eq. 2). The grid
-  sits on one geometry level's lattice (``MapSpec.color_level``: the mid one, 0.16 m,
+  sits on one geometry level's lattice (``GridSpec.color_level``: the mid one, 0.16 m,
   NICE-SLAM's colour resolution) and shares its table, so that level's geometry and
   the colour features are read by one fused gather.
+* Rendering: the field is the summed logit; :meth:`GridMap.to_occupancy` squashes it.
+* Mapping: the first round builds the map coarse to fine (NICE-SLAM's stages:
+  :meth:`GridMap.schedule`); a query's ``detail`` is the tuple of levels taking part.
 
 Decoders see features only (no positional input), as NICE-SLAM's do; no pretrained
 weights exist here, so everything is trained online from the first frame.
@@ -22,27 +25,42 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import torch
 from torch import nn
 
-from nidtools.slam.grid import FeatureGrid, interpolate
+from nidtools.config import MapConfig
+from nidtools.slam.maps.base import Detail, SceneMap
+from nidtools.slam.maps.feature_grid import FeatureGrid, interpolate
 
 LEVELS = ("coarse", "mid", "fine")
 
 
 @dataclass(frozen=True)
-class MapSpec:
-    """Shape of the representation (the ``slam.map`` config section, resolved)."""
+class GridSpec:
+    """Shape of the grids (the ``slam.map`` config section, as tuples; the defaults
+    live in :class:`~nidtools.config.MapConfig` only)."""
 
-    voxel_m: tuple[float, float, float] = (0.64, 0.16, 0.08)
+    voxel_m: tuple[float, float, float]
     """Voxel edge of the coarse, mid and fine geometry grids (metres)."""
-    feature_dims: tuple[int, int, int] = (8, 16, 16)
-    color_dim: int = 16
-    hidden: int = 32
-    color_level: str = "mid"
+    feature_dims: tuple[int, int, int]
+    color_dim: int
+    hidden: int
+    color_level: str
     """The geometry level whose lattice (and table) the colour grid shares."""
+
+    @classmethod
+    def from_config(cls, cfg: MapConfig) -> GridSpec:
+        v, f = cfg.voxel_m, cfg.feature_dims
+        return cls(
+            (float(v[0]), float(v[1]), float(v[2])),
+            (int(f[0]), int(f[1]), int(f[2])),
+            cfg.color_dim,
+            cfg.hidden,
+            cfg.color_level,
+        )
 
 
 def _mlp(n_in: int, hidden: int, n_out: int, generator: torch.Generator) -> nn.Sequential:
@@ -56,8 +74,8 @@ def _mlp(n_in: int, hidden: int, n_out: int, generator: torch.Generator) -> nn.S
     return mlp
 
 
-class NeuralMap(nn.Module):
-    """Feature grids and decoders over an axis-aligned world box.
+class GridMap(SceneMap):
+    """Feature grids and decoders over an axis-aligned world box (``slam.map.kind: grids``).
 
     Args:
         lo, hi: (3,) world corners the map must cover, metres.
@@ -65,7 +83,9 @@ class NeuralMap(nn.Module):
         seed: initialisation seed.
     """
 
-    def __init__(self, lo: np.ndarray, hi: np.ndarray, spec: MapSpec, seed: int = 0):
+    kind = "grids"
+
+    def __init__(self, lo: np.ndarray, hi: np.ndarray, spec: GridSpec, seed: int = 0):
         super().__init__()
         self.spec = spec
         gen = torch.Generator().manual_seed(seed)
@@ -75,21 +95,31 @@ class NeuralMap(nn.Module):
         self.grids = nn.ModuleDict()
         for name, voxel, dim in zip(LEVELS, spec.voxel_m, spec.feature_dims, strict=True):
             channels = dim + (spec.color_dim if name == spec.color_level else 0)
-            dims = tuple(round(float(v)) for v in (top - origin) / voxel)
-            self.grids[name] = FeatureGrid(origin, voxel, dims, channels, 0.01, gen)
-        self.geo_decoders = nn.ModuleDict(
-            {
-                name: _mlp(dim, spec.hidden, 1, gen)
-                for name, dim in zip(LEVELS, spec.feature_dims, strict=True)
-            }
-        )
+            nx, ny, nz = (round(float(v)) for v in (top - origin) / voxel)
+            self.grids[name] = FeatureGrid(origin, voxel, (nx, ny, nz), channels, 0.01, gen)
+        decoders = {
+            name: _mlp(dim, spec.hidden, 1, gen)
+            for name, dim in zip(LEVELS, spec.feature_dims, strict=True)
+        }
+        self.geo_decoders = nn.ModuleDict(decoders)
         self.color_decoder = _mlp(spec.color_dim, spec.hidden, 3, gen)
         # A prior towards empty space: an untrained map renders nothing, not a wall.
         with torch.no_grad():
-            self.geo_decoders["coarse"][-1].bias.fill_(-3.0)
+            cast(nn.Linear, decoders["coarse"][-1]).bias.fill_(-3.0)
+
+    def grid(self, name: str) -> FeatureGrid:
+        """The level's grid (``grids`` is a ModuleDict, typed as holding any Module)."""
+        return cast(FeatureGrid, self.grids[name])
+
+    def _levels(self) -> list[tuple[str, FeatureGrid]]:
+        return [(name, self.grid(name)) for name in self.grids]
+
+    @classmethod
+    def create(cls, cfg: MapConfig, lo: np.ndarray, hi: np.ndarray, seed: int) -> GridMap:
+        return cls(lo, hi, GridSpec.from_config(cfg), seed)
 
     # ----------------------------------------------------------------- state
-    def geometry(self) -> dict:
+    def describe(self) -> dict:
         """Plain description of every grid's placement, to rebuild the map from a checkpoint."""
         return {
             name: {
@@ -98,15 +128,16 @@ class NeuralMap(nn.Module):
                 "dims": list(g.dims),
                 "channels": g.channels,
             }
-            for name, g in self.grids.items()
+            for name, g in self._levels()
         }
 
     @classmethod
-    def from_geometry(cls, spec: MapSpec, geometry: dict) -> NeuralMap:
-        """An uninitialised map shaped like ``geometry`` (load a state dict into it).
+    def from_description(cls, cfg: MapConfig, description: dict) -> GridMap:
+        """An uninitialised map shaped like ``description`` (load a state dict into it).
 
         The colour level is the one whose table has the colour channels (checkpoints
         before ``color_level`` existed kept colour on the fine level)."""
+        spec, geometry = GridSpec.from_config(cfg), description
         dims = dict(zip(LEVELS, spec.feature_dims, strict=True))
         for name, g in geometry.items():
             if g["channels"] > dims[name]:
@@ -120,15 +151,25 @@ class NeuralMap(nn.Module):
             )
         return nmap
 
+    @staticmethod
+    def summary(description: dict) -> str:
+        g = description["coarse"]
+        lo = np.asarray(g["origin"])
+        hi = lo + np.asarray(g["dims"]) * g["voxel_m"]
+        levels = ", ".join(
+            f"{k} {v['voxel_m']:g} m x {v['channels']} ch" for k, v in description.items()
+        )
+        corners = " .. ".join("(" + ", ".join(f"{x:.2f}" for x in c) + ")" for c in (lo, hi))
+        return f"{levels} over {corners} m"
+
     # ----------------------------------------------------------------- extent
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        g = self.grids["coarse"]
+        g = self.grid("coarse")
         return g.origin.copy(), g.origin + g.extent_m
 
     def contains(self, points: torch.Tensor) -> torch.Tensor:
-        """(N,) bool: points inside the map's box."""
-        return self.grids["coarse"].contains(points)
+        return self.grid("coarse").contains(points)
 
     def grow_to(
         self, lo: np.ndarray, hi: np.ndarray, generator: torch.Generator | None = None
@@ -136,7 +177,7 @@ class NeuralMap(nn.Module):
         """Extend every grid to cover [lo, hi]; True if anything grew.
 
         The new box is aligned to the coarse lattice; features already learnt are
-        kept in place. Optimisers holding the old tables must be rebuilt.
+        kept in place, new ones drawn from ``generator``.
         """
         cur_lo, cur_hi = self.bounds
         if np.all(lo >= cur_lo) and np.all(hi <= cur_hi):
@@ -145,7 +186,7 @@ class NeuralMap(nn.Module):
         lo = np.floor(np.minimum(lo, cur_lo) / coarse) * coarse
         hi = np.ceil(np.maximum(hi, cur_hi) / coarse) * coarse
         for name in LEVELS:
-            self.grids[name] = self.grids[name].grown(lo, hi, generator)
+            self.grids[name] = self.grid(name).grown(lo, hi, generator)
         return True
 
     # ----------------------------------------------------------------- queries
@@ -165,33 +206,51 @@ class NeuralMap(nn.Module):
             if name == self.spec.color_level and color_level_features is not None:
                 feat = color_level_features
             else:
-                grid = self.grids[name]
+                grid = self.grid(name)
                 idx, w = grid.corners(points)
                 feat = interpolate(grid.table, idx, w)
             logit = logit + self.geo_decoders[name](feat[:, : dims[name]]).squeeze(-1)
         return logit
 
     def query(
-        self, points: torch.Tensor, levels: tuple[str, ...] = LEVELS, with_color: bool = True
+        self, points: torch.Tensor, detail: Detail = None, with_color: bool = True
     ) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """Occupancy logits (N,) and colours (N, 3) in [0, 1] (or None) at points (N, 3)."""
+        """Summed occupancy logits (N,) of the levels in ``detail`` (None: all) and
+        colours (N, 3) in [0, 1] (or None) at points (N, 3)."""
+        levels = LEVELS if detail is None else detail
         shared = None
         level = self.spec.color_level
         if with_color:  # that level's geometry and the colour in one gather
-            grid = self.grids[level]
+            grid = self.grid(level)
             idx, w = grid.corners(points)
             shared = interpolate(grid.table, idx, w)
         logit = self.geometry_logits(points, levels, shared)
         rgb = None
-        if with_color:
+        if shared is not None:
             geo_dim = self.spec.feature_dims[LEVELS.index(level)]
             rgb = torch.sigmoid(self.color_decoder(shared[:, geo_dim:]))
         return logit, rgb
 
-    def occupancy(self, points: torch.Tensor, levels: tuple[str, ...] = LEVELS) -> torch.Tensor:
-        """(N,) occupancy in [0, 1]; 0 outside the box."""
-        inside = self.contains(points)
-        out = torch.zeros(points.shape[0], dtype=points.dtype)
-        if inside.any():
-            out[inside] = torch.sigmoid(self.geometry_logits(points[inside], levels))
-        return out
+    def to_occupancy(self, field: torch.Tensor) -> torch.Tensor:
+        return torch.sigmoid(field)
+
+    # ------------------------------------------------------------ optimisation
+    def param_groups(self) -> dict[str, list[nn.Parameter]]:
+        return {
+            "features": [g.table for _, g in self._levels()],
+            "decoders": [p for n, p in self.named_parameters() if not n.startswith("grids.")],
+        }
+
+    def schedule(self, iterations: int, first: bool) -> list[tuple[Detail, bool]]:
+        """Later rounds: every level with colour. The first: geometry coarse to fine
+        (the coarse level for 15% of the steps, + mid to 35%, + fine to 65%), then
+        everything with colour (NICE-SLAM's order)."""
+        if not first:
+            return [(LEVELS, True)] * iterations
+        a, b, c = int(0.15 * iterations), int(0.35 * iterations), int(0.65 * iterations)
+        return (
+            [(("coarse",), False)] * a
+            + [(("coarse", "mid"), False)] * (b - a)
+            + [(LEVELS, False)] * (c - b)
+            + [(LEVELS, True)] * (iterations - c)
+        )

@@ -1,4 +1,4 @@
-"""Meshes with known geometry for the reconstruction tests, built with trimesh."""
+"""Meshes with known geometry for the reconstruction and rendering tests, built with trimesh."""
 
 from __future__ import annotations
 

@@ -1,3 +1,5 @@
+"""Run ``nid`` in-process; check a failure: exit code 1 and a single ``error: ...`` line."""
+
 from __future__ import annotations
 
 import pytest
