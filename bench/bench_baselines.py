@@ -47,7 +47,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench._common import REPO, TUM, nid
 from bench._common import SHARED_MODEL as MODEL
-from nidtools.artifacts.slam_log import LOG_FILENAME, frame_records, read_records
+from nidtools.artifacts.slam_log import LOG_FILENAME, frame_records, last_run, read_records
 
 
 @dataclass(frozen=True)
@@ -125,7 +125,8 @@ def prepare(seq: Sequence, work: Path) -> tuple[Path, Path, Path]:
 def run_nid(frames: Path, gt: Path, out: Path, sets: list[str]) -> dict:
     nid("slam", frames, "-o", out, *sets)
     records = read_records(out / LOG_FILENAME)
-    run = records[-1]["run"]  # the call's closing record
+    run = last_run(records)  # the call's closing record
+    assert run is not None, f"nid slam wrote no closing run record in {out}"
     recs = frame_records(records)
     tracked, seconds = run["tracked"], run["seconds"]
     total = tracked + run["skipped"]

@@ -24,7 +24,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench._common import FR1_RPY_200, SHARED_MODEL, nid
-from nidtools.artifacts.slam_log import LOG_FILENAME, frame_records, read_records
+from nidtools.artifacts.slam_log import LOG_FILENAME, frame_records, last_run, read_records
 
 FR1 = FR1_RPY_200
 MODEL = SHARED_MODEL
@@ -35,7 +35,8 @@ def slam_figures(frames: Path, out: Path, gt: Path, overrides: list[str]) -> dic
     nid("slam", frames, "-o", out, *sets)
     lines = read_records(out / LOG_FILENAME)
     records = frame_records(lines)
-    run = lines[-1]["run"]  # the call's closing record: peak memory of both processes
+    run = last_run(lines)  # the call's closing record: peak memory of both processes
+    assert run is not None, f"nid slam wrote no closing run record in {out}"
     n = len(records)
     track = sum(r.get("t_track_s") or 0 for r in records) / n
     mapping = sum(r.get("t_map_s") or 0 for r in records) / n

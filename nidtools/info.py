@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 from collections import Counter
 from pathlib import Path
-from typing import cast
 
 import h5py
 import numpy as np
@@ -93,14 +92,9 @@ def describe_trajectory(path: Path) -> list[str]:
 
 
 def describe_mesh(path: Path) -> list[str]:
-    import trimesh
+    from nidtools.artifacts.mesh_file import read_mesh
 
-    try:
-        # force="mesh" concatenates the file into one Trimesh; trimesh.load's return type
-        # is the Geometry base it has for loads without force.
-        mesh = cast("trimesh.Trimesh", trimesh.load(path, force="mesh", process=False))
-    except Exception as exc:  # trimesh raises many types on bad files
-        raise ArtifactError(f"cannot read mesh {path}: {exc}") from None
+    mesh = read_mesh(path)
     lo, hi = mesh.bounds if len(mesh.vertices) else (np.zeros(3), np.zeros(3))
     colours = "with" if getattr(mesh.visual, "kind", None) == "vertex" else "without"
     return [
@@ -188,19 +182,15 @@ def describe_metrics(path: Path) -> list[str]:
 
 def describe_log(path: Path) -> list[str]:
     """Summary of a ``nid slam`` ``log.jsonl``: frames, keyframes, masks, time."""
-    from nidtools.artifacts.slam_log import parse_records
+    from nidtools.artifacts.slam_log import last_run, parse_records
     from nidtools.evaluate.summary import wall_seconds_per_frame
 
     all_records = parse_records(_read_text(path))
     records: dict[int, dict] = {}
     resumed = []
-    run: dict | None = None
     for rec in all_records:
         if "resumed_at_frame" in rec:
             resumed.append(int(rec["resumed_at_frame"]))
-            run = None  # a call that never completed writes no run record
-        elif isinstance(rec.get("run"), dict):
-            run = rec["run"]  # each completed call's figures: the last one counts
         elif "frame" in rec:
             records[int(rec["frame"])] = rec  # a resumed run redoes frames: the last counts
     if not records:
@@ -224,6 +214,7 @@ def describe_log(path: Path) -> list[str]:
     timing = wall_seconds_per_frame(all_records)
     if timing:
         lines.append(f"  time: {timing[1]:.3f} s per frame (wall)")
+    run = last_run(all_records)
     if run is not None and run.get("peak_rss_mb"):
         mapping = run.get("mapping_peak_rss_mb") or 0
         lines.append(

@@ -15,6 +15,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from nidtools.artifacts.base import atomic_output
+
 LOG_FILENAME = "log.jsonl"
 
 
@@ -39,3 +41,23 @@ def read_records(path: Path) -> list[dict]:
 def frame_records(records: list[dict]) -> list[dict]:
     """The per-frame records (those with a ``frame``)."""
     return [r for r in records if "frame" in r]
+
+
+def last_run(records: list[dict]) -> dict | None:
+    """The closing ``run`` record's figures of the log's last call, or None when that call
+    did not complete (it was stopped or killed) or wrote none (an older nidtools)."""
+    run = records[-1].get("run") if records else None
+    return run if isinstance(run, dict) else None
+
+
+def drop_frames_from(path: Path, start: int) -> None:
+    """Before a resume at frame ``start``: drop the records of frames >= ``start`` (they
+    are redone) and lines cut by a kill, so the log holds one record per frame;
+    rewritten atomically. A missing log is left missing."""
+    try:
+        records = read_records(path)
+    except FileNotFoundError:
+        return
+    kept = [r for r in records if int(r.get("frame", -1)) < start]
+    with atomic_output(Path(path)) as tmp:
+        tmp.write_text("".join(json.dumps(r) + "\n" for r in kept))

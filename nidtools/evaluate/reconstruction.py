@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from nidtools.artifacts.mesh_file import read_mesh
 from nidtools.camera import PinholeCamera
 from nidtools.config import EvaluateConfig
 from nidtools.errors import ArtifactError, ConfigError, EvaluationError
@@ -51,16 +52,8 @@ def load_mesh(path: Path, what: str = "mesh"):
         ArtifactError: missing or unreadable file, or a file without faces (a point
             cloud) or without surface area.
     """
-    import trimesh
-
-    path = Path(path)
-    if not path.is_file():
-        raise ArtifactError(f"{what} {path} does not exist")
-    try:
-        mesh = trimesh.load(path, force="mesh", process=False)
-    except Exception as exc:  # trimesh raises many types on bad files
-        raise ArtifactError(f"cannot read {what} {path}: {exc}") from None
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+    mesh = read_mesh(path, what)
+    if len(mesh.faces) == 0:
         raise ArtifactError(f"{what} {path} has no faces (a point cloud?): it needs a surface")
     if not np.isfinite(mesh.vertices).all():
         raise ArtifactError(f"{what} {path} has NaN or inf vertices")

@@ -46,7 +46,7 @@ from nidtools.artifacts.base import atomic_output
 from nidtools.artifacts.frames import FramesReader, FramesWriter, PreprocessedFrame
 from nidtools.artifacts.lock import output_lock
 from nidtools.artifacts.masks import MASKS_FILENAME, MasksWriter
-from nidtools.artifacts.slam_log import LOG_FILENAME
+from nidtools.artifacts.slam_log import LOG_FILENAME, drop_frames_from
 from nidtools.camera import PinholeCamera
 from nidtools.config import Config, config_to_yaml
 from nidtools.errors import ArtifactError, Interrupted
@@ -145,26 +145,6 @@ class SlamSummary:
             f"{self.out_dir / LOG_FILENAME}"
         )
         return out
-
-
-def _drop_superseded_records(log_path: Path, start: int) -> None:
-    """Before a resume at ``start``: drop the records of frames >= ``start`` (they are
-    redone), so the log holds one record per frame; rewritten atomically."""
-    try:
-        lines = log_path.read_text().splitlines()
-    except FileNotFoundError:
-        return
-    kept = []
-    for line in lines:
-        try:
-            rec = json.loads(line)
-        except json.JSONDecodeError:
-            continue  # a line cut by a kill
-        if isinstance(rec, dict) and int(rec.get("frame", -1)) >= start:
-            continue
-        kept.append(line + "\n")
-    with atomic_output(log_path) as tmp:
-        tmp.write_text("".join(kept))
 
 
 class _TrajectoryWriter:
@@ -404,7 +384,7 @@ class _OutputFrame:
     def __init__(self, traj: _TrajectoryWriter, anchor_frame: int | None, start: int, T_out_world):
         self.traj = traj
         self.T_out_world = T_out_world
-        self.anchored = anchor_frame is None or anchor_frame == 0 or start > (anchor_frame or 0)
+        self.anchored = anchor_frame is None or anchor_frame == 0 or start > anchor_frame
         self._pending: list[tuple[float, np.ndarray]] = []
 
     def tracked(self, frame: PreprocessedFrame, T_world_cam: np.ndarray) -> bool:
@@ -441,7 +421,7 @@ class _FrameLog:
 
     def __init__(self, path: Path, t_start: float, resumed_at: int | None):
         if resumed_at is not None:
-            _drop_superseded_records(path, resumed_at)
+            drop_frames_from(path, resumed_at)
         self._fh = open(path, "a" if resumed_at is not None else "w")
         if resumed_at is not None:
             self._fh.write(json.dumps({"resumed_at_frame": resumed_at}) + "\n")

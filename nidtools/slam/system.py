@@ -406,8 +406,9 @@ class SlamSystem:
         """Track (and map) one frame; frames must come in order."""
         t0 = time.perf_counter()
         self.next_frame = frame.index + 1
-        depth = self.static_depth(frame)
+        measured = self.measured_depth(frame)
         mask = self.dynamic_mask(frame)
+        depth = np.where(mask, np.float32(0), measured)  # what static_depth gives
         segmenter_mask, segmenter_depth = mask, depth
         dynamic_share = float(mask.mean())
         result = FrameResult(frame.index, frame.timestamp_s, None, dynamic_share=dynamic_share)
@@ -443,7 +444,6 @@ class SlamSystem:
                 # Movers the segmenter missed, seen from the predicted pose, are kept out
                 # of the first alignment already: they would pull it off.
                 t1 = time.perf_counter()
-                measured = self.measured_depth(frame)
                 views = self._motion_views(ref_index)
                 predicted = self.tracker.predict()
                 slack = self._warp_slack()

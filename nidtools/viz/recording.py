@@ -27,12 +27,12 @@ import cv2
 import numpy as np
 
 from nidtools.artifacts.base import AtomicFile
+from nidtools.artifacts.masks import MOTION, SEGMENTER
 from nidtools.camera import PinholeCamera
 from nidtools.config import VizConfig
 from nidtools.errors import ConfigError
 
-SEGMENTER, MOTION = 1, 2
-"""Class ids of ``world/slam/camera/image/mask`` (as in masks.h5)."""
+# ``world/slam/camera/image/mask`` uses masks.h5's class ids, SEGMENTER and MOTION.
 CAMERA = "world/slam/camera"
 IMAGE = f"{CAMERA}/image"
 MAX_PATH_POINTS = 2000

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import cast
 
 import numpy as np
 
@@ -123,13 +122,9 @@ def build_recording(
                 bar.update()
             bar.close()
             if (run / "mesh.ply").is_file():
-                import trimesh
+                from nidtools.artifacts.mesh_file import read_mesh
 
-                # force="mesh" concatenates the file into one Trimesh; trimesh.load's
-                # return type is the Geometry base it has for loads without force.
-                mesh = cast(
-                    "trimesh.Trimesh", trimesh.load(run / "mesh.ply", force="mesh", process=False)
-                )
+                mesh = read_mesh(run / "mesh.ply")
                 colors = getattr(mesh.visual, "vertex_colors", None)
                 rec.mesh(mesh.vertices, mesh.faces, colors)
                 sources.append("mesh.ply")

@@ -75,3 +75,20 @@ def test_without_rerun_the_flag_says_what_to_install(capsys, synth_frames, tmp_p
     code, _, err = run_nid(capsys, "slam", synth_frames, "-o", out, "--record", out / "x.rrd")
     assert_one_line_error(code, err, "pip install 'nidtools[viz]'")
     assert not out.exists()  # refused before any work
+
+
+def test_view_with_an_unreadable_mesh_is_one_line_and_leaves_no_file(
+    capsys, synth_frames, tmp_path
+):
+    from nidtools.artifacts.frames import FramesReader
+    from nidtools.trajectory import format_tum_line
+
+    run = tmp_path / "run"
+    run.mkdir()
+    with FramesReader(synth_frames) as reader:
+        lines = [format_tum_line(f.timestamp_s, f.T_world_cam) for f in reader]
+    (run / "traj.txt").write_text("\n".join(lines) + "\n")
+    (run / "mesh.ply").write_bytes(b"ply\nformat nonsense\n")
+    code, _, err = run_nid(capsys, "view", run, "--frames-file", synth_frames, "-q")
+    assert_one_line_error(code, err, "cannot read mesh")
+    assert not (run / "slam.rrd").exists() and not list(run.glob(".*.tmp"))
