@@ -11,6 +11,8 @@ SHARED = REPO.parent / "shared"
 """The workplace's real data and model (../shared); every bench takes its paths from here."""
 SHARED_MODEL = SHARED / "models" / "yolov8n-seg_int8.onnx"
 TUM = SHARED / "data" / "tum"
+BONN = SHARED / "data" / "bonn"
+"""Bonn RGB-D Dynamic segments (TUM layout), e.g. ``rgbd_bonn_crowd_frames206-430``."""
 FR1_RPY_200 = TUM / "rgbd_dataset_freiburg1_rpy_first200"
 
 

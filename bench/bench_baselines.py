@@ -1,16 +1,21 @@
 """``nid slam`` against Open3D's dense RGB-D SLAM, side by side, on real and synthetic data.
 
     python bench/bench_baselines.py                        # every sequence
-    python bench/bench_baselines.py --only real            # the TUM segments of ../shared
+    python bench/bench_baselines.py --only real            # the TUM and Bonn segments of ../shared
+    python bench/bench_baselines.py --only crowd           # people pasted into fr1/rpy
     python bench/bench_baselines.py --only rpy_first200 --only synth-loop
     python bench/bench_baselines.py --set slam.graph.enabled=false   # nid with overrides
     python bench/bench_baselines.py --cache /tmp/nidbench  # keep the sequences for reruns
 
 Sequences:
 
-* every TUM folder in ``../shared/data/tum`` with depth, ground truth and at least
-  ``--min-frames`` frames (fr1/rpy first 200, fr1/rpy from 600, fr1/xyz first 10;
-  shorter ones are listed as skipped);
+* every TUM folder in ``../shared/data/tum`` and every Bonn RGB-D Dynamic folder in
+  ``../shared/data/bonn`` with depth, ground truth and at least ``--min-frames`` frames
+  (fr1/rpy first 200, fr1/rpy from 600, fr1/xyz first 10, the Bonn ``crowd`` segment
+  206-430; shorter ones, and a missing folder, are listed as skipped);
+* crowds on real frames where no real crowd is at hand: ``bench/crowd.py`` pastes three
+  walking people (cut from fr3/walking_xyz) into fr1/rpy first 200 and from 600, on
+  30-76% of the view (``fr1_rpy_crowd``, ``fr1_rpy600_crowd``; YOLO finds them);
 * ``nid synth`` rooms with different motion (static scenes, exact ground truth):
   slow hand-held (300 frames, half the default camera speed), fast rotation in place
   like fr1/rpy (``synth-rotation``, 200 frames) and one closed loop through the room
@@ -45,7 +50,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench._common import REPO, TUM, nid
+from bench._common import BONN, REPO, TUM, nid
 from bench._common import SHARED_MODEL as MODEL
 from nidtools.artifacts.slam_log import LOG_FILENAME, frame_records, last_run, read_records
 
@@ -53,9 +58,9 @@ from nidtools.artifacts.slam_log import LOG_FILENAME, frame_records, last_run, r
 @dataclass(frozen=True)
 class Sequence:
     name: str
-    kind: str  # "real" or "synth"
+    kind: str  # "real", "crowd" (people pasted into a real sequence) or "synth"
     synth_args: tuple[str, ...] = ()
-    path: Path | None = None  # real: the TUM folder
+    path: Path | None = None  # real: the TUM folder; crowd: the static folder it pastes into
 
 
 SYNTH = [
@@ -70,11 +75,28 @@ SYNTH = [
 
 
 def real_sequences(min_frames: int) -> tuple[list[Sequence], list[str]]:
-    """TUM folders with depth and ground truth; and why others were left out."""
+    """TUM and Bonn folders with depth and ground truth, and the crowds pasted into the
+    fr1/rpy segments; and why others were left out."""
     found, skipped = [], []
-    if not TUM.is_dir():
-        return [], [f"{TUM} is missing (see ../shared/data/README.md)"]
-    for d in sorted(TUM.iterdir()):
+    for root in (TUM, BONN):
+        if not root.is_dir():
+            skipped.append(f"{root} is missing (see ../shared/data/README.md)")
+            continue
+        more, why = _folders(root, min_frames)
+        found += more
+        skipped += why
+    for src, name, seed in (
+        ("rgbd_dataset_freiburg1_rpy_first200", "fr1_rpy_crowd", 0),
+        ("rgbd_dataset_freiburg1_rpy_from600", "fr1_rpy600_crowd", 1),
+    ):
+        if (TUM / src).is_dir():
+            found.append(Sequence(name, "crowd", (f"--seed={seed}",), TUM / src))
+    return found, skipped
+
+
+def _folders(root: Path, min_frames: int) -> tuple[list[Sequence], list[str]]:
+    found, skipped = [], []
+    for d in sorted(root.iterdir()):
         if not (d / "rgb.txt").is_file():
             continue
         if not (d / "depth.txt").is_file() or not (d / "groundtruth.txt").is_file():
@@ -84,8 +106,10 @@ def real_sequences(min_frames: int) -> tuple[list[Sequence], list[str]]:
         if n_depth < min_frames:
             skipped.append(f"{d.name}: {n_depth} depth frames (< {min_frames})")
             continue
-        short = d.name.replace("rgbd_dataset_freiburg1_", "fr1_").replace(
-            "rgbd_dataset_freiburg3_", "fr3_"
+        short = (
+            d.name.replace("rgbd_dataset_freiburg1_", "fr1_")
+            .replace("rgbd_dataset_freiburg3_", "fr3_")
+            .replace("rgbd_bonn_", "bonn_")
         )
         found.append(Sequence(short, "real", path=d))
     return found, skipped
@@ -110,11 +134,16 @@ def ate_cm(traj: Path, gt: Path, out: Path) -> float:
 def prepare(seq: Sequence, work: Path) -> tuple[Path, Path, Path]:
     """(dataset folder, frames.h5, ground truth) of a sequence, made once per cache."""
     data = seq.path if seq.kind == "real" else work / "data"
+    if seq.kind == "crowd":  # the folder name keeps the camera (freiburg1) detectable
+        data = work / "rgbd_dataset_freiburg1_crowd"
     frames = work / "pre" / "frames.h5"
     if seq.kind == "synth" and not (data / "rgb.txt").is_file():
         nid("synth", data, *seq.synth_args, "-q")
+    if seq.kind == "crowd" and not (data / "rgb.txt").is_file():
+        crowd = [sys.executable, str(REPO / "bench" / "crowd.py"), str(seq.path), str(data)]
+        subprocess.run([*crowd, *seq.synth_args], check=True, cwd=REPO, capture_output=True)
     if not frames.is_file():
-        if seq.kind == "real":
+        if seq.kind in ("real", "crowd"):
             seg = ["--model", MODEL] if MODEL.exists() else ["--segmenter", "none"]
         else:
             seg = ["--segmenter", "none"]
@@ -122,8 +151,25 @@ def prepare(seq: Sequence, work: Path) -> tuple[Path, Path, Path]:
     return data, frames, data / "groundtruth.txt"
 
 
+def motion_outside_share(masks_h5: Path, dilate_px: int = 7) -> float:
+    """Mean share of a frame that only the motion masks flagged, farther than
+    ``dilate_px`` from the segmenter's mask (the crowds issue's bar: under 2%)."""
+    import cv2
+    import numpy as np
+
+    from nidtools.artifacts.masks import MOTION, SEGMENTER, read_masks
+
+    _, masks = read_masks(masks_h5)
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * dilate_px + 1,) * 2)
+    shares = [
+        np.mean((m == MOTION) & (cv2.dilate((m == SEGMENTER).astype(np.uint8), k) == 0))
+        for m in masks
+    ]
+    return float(np.mean(shares)) if shares else 0.0
+
+
 def run_nid(frames: Path, gt: Path, out: Path, sets: list[str]) -> dict:
-    nid("slam", frames, "-o", out, *sets)
+    nid("slam", frames, "-o", out, "--save-masks", *sets)
     records = read_records(out / LOG_FILENAME)
     run = last_run(records)  # the call's closing record
     assert run is not None, f"nid slam wrote no closing run record in {out}"
@@ -143,6 +189,9 @@ def run_nid(frames: Path, gt: Path, out: Path, sets: list[str]) -> dict:
         "first_frame_s": run["first_frame_s"],
         "peak_mb": run["peak_rss_mb"] + run["mapping_peak_rss_mb"],
         "keyframes": run["keyframes"],
+        "lost": run.get("lost", 0),
+        "recovered": run.get("recovered", 0),
+        "motion_outside_pct": 100 * motion_outside_share(out / "masks.h5"),
         "ate_cm": ate_cm(out / "traj.txt", gt, out / "metrics.json"),
         **{f"{k}_s": v for k, v in parts.items()},
     }
@@ -274,7 +323,8 @@ def print_row(fig: dict, header: bool) -> None:
         print(
             f"{'sequence':<22}{'frames':>7}{'path m':>8} | {'nid ATE':>8}{'O3D ATE':>9}"
             f"{'ratio':>7} | {'nid s/f':>8}{'O3D s/f':>8}{'ratio':>7} | {'track':>6}{'graph':>6}"
-            f"{'map':>6}{'init s':>7}{'1st s':>6}{'kf':>4}{'peak MB':>8}"
+            f"{'map':>6}{'init s':>7}{'1st s':>6}{'kf':>4}{'lost':>5}{'rec':>4}{'mot%':>6}"
+            f"{'peak MB':>8}"
         )
     n, o = fig["nid"], fig["open3d"]
     o_ate = f"{o['ate_cm']:>9.2f}" if o else f"{'-':>9}"
@@ -285,8 +335,8 @@ def print_row(fig: dict, header: bool) -> None:
         f"{fig['name']:<22}{n['frames']:>7}{fig['path_m']:>8.2f} | {n['ate_cm']:>8.2f}{o_ate}"
         f"{r_ate} | {n['s_per_frame']:>8.3f}{o_spf}{r_spf} | {n['track_s']:>6.3f}"
         f"{n['graph_s']:>6.3f}{n['map_s']:>6.3f}{n['first_map_s']:>7.2f}"
-        f"{n['first_frame_s']:>6.1f}{n['keyframes']:>4}"
-        f"{n['peak_mb']:>8.0f}",
+        f"{n['first_frame_s']:>6.1f}{n['keyframes']:>4}{n['lost']:>5}{n['recovered']:>4}"
+        f"{n['motion_outside_pct']:>6.2f}{n['peak_mb']:>8.0f}",
         flush=True,
     )
 
@@ -308,7 +358,9 @@ def print_footer(rows: list[dict]) -> None:
         "ATE in cm (RMSE, SE(3)-aligned); s/f = seconds per frame of the SLAM loop; track/"
         "graph/map = nid's seconds per frame in each part (mapping runs beside tracking);"
         " init = the first frame's map building, 1st s = seconds from the start to the first"
-        " frame tracked and mapped; peak MB = nid's tracking + mapping processes"
+        " frame tracked and mapped; lost / rec = frames nid found lost / recovered;"
+        " mot% = share of a frame only the motion masks flagged, over 7 px from the"
+        " segmenter's mask; peak MB = nid's tracking + mapping processes"
     )
 
 

@@ -9,7 +9,7 @@ import threading
 import click
 
 from nidtools import __version__
-from nidtools.errors import Interrupted, NidError
+from nidtools.errors import Interrupted, NidError, StopNow
 from nidtools.threads import prefer_passive_openmp
 
 # Before any command imports torch: idle OpenMP workers sleep rather than spin, so a
@@ -78,9 +78,15 @@ def main(argv: list[str] | None = None) -> None:
     except click.ClickException as exc:
         exc.show()
         sys.exit(exc.exit_code)
-    except click.exceptions.Abort:
+    except click.exceptions.Abort as exc:
+        if isinstance(exc.__cause__, StopNow):  # click wraps the KeyboardInterrupt
+            click.echo(f"interrupted: {exc.__cause__}", err=True)
+            sys.exit(exc.__cause__.exit_code)
         click.echo("interrupted; nothing partial was left behind", err=True)
         sys.exit(143 if _terminated else 130)
+    except StopNow as exc:
+        click.echo(f"interrupted: {exc}", err=True)
+        sys.exit(exc.exit_code)
     except KeyboardInterrupt as exc:
         click.echo("interrupted; nothing partial was left behind", err=True)
         sys.exit(143 if isinstance(exc, Terminated) or _terminated else 130)

@@ -85,8 +85,10 @@ class DatasetConfig:
     """Take every ``stride``-th frame."""
     association_tolerance_s: float = 0.02
     """Largest colour-depth timestamp difference (TUM tools use 0.02 s)."""
-    gt_tolerance_s: float = 0.02
-    """Ground truth is interpolated between samples at most this far from a frame."""
+    gt_tolerance_s: float = 0.1
+    """Ground truth is interpolated at a frame when the samples before and after it are at
+    most this far apart (motion capture at 30 Hz, as Bonn's, is 0.033 s apart; at 100 Hz,
+    as TUM's, 0.01 s); frames in longer gaps or outside its time range get none."""
     depth_scale: float | None = None
     """Depth PNG units per metre; ``None`` takes the layout's default (TUM 5000,
     Replica from ``cam_params.json``, a folder from its ``intrinsics.yaml``)."""
@@ -242,6 +244,13 @@ class MapConfig:
     extent from the depth of the first frame and grows it as the camera sees further."""
     margin_m: float = 0.3
     """Space kept around observed points when the extent is derived or grown."""
+    max_memory_mb: float | None = None
+    """The map's budget: growth that would take it past this much memory (parameters,
+    gradients and optimiser state) is refused with a warning and counted, and a frame
+    whose view would need it is treated as lost (a runaway track must not grow the map
+    until the machine runs out of memory). None: a quarter of the memory the process may
+    use (the machine's, or its cgroup's limit), at most 8 GB; with the default grids 1 GB
+    covers about 1300 m^3 (an 18 x 18 x 4 m floor)."""
 
 
 @dataclass
@@ -264,8 +273,64 @@ class RenderConfig:
 
 
 @dataclass
+class FeatureConfig:
+    """ORB features of the ``hybrid`` front-end (``nidtools/slam/features.py``): matched
+    against the reference keyframe, solved by RANSAC PnP on its depth; the pose guides
+    and anchors the dense alignment."""
+
+    n_features: int = 1000
+    """ORB keypoints per frame (at most)."""
+    fast_threshold: int = 12
+    """FAST corner threshold (OpenCV's default is 20; lower keeps corners in dim or
+    blurred frames)."""
+    mask_dilate_px: int = 7
+    """Keypoints within this many pixels of the dynamic mask are dropped."""
+    ratio: float = 0.8
+    """Lowe's ratio test on the two nearest descriptors."""
+    reproj_px: float = 3.0
+    """RANSAC inlier threshold (pixels)."""
+    ransac_iterations: int = 200
+    min_inliers: int = 25
+    """Fewer PnP inliers than this: no feature hypothesis for the frame."""
+    sigma_px: float = 1.5
+    """Noise of a matched keypoint, for the anchors in the dense alignment."""
+    anchor_weight: float = 4.0
+    """Weight of one anchor residual against one dense residual."""
+
+
+@dataclass
+class LostConfig:
+    """When a tracked frame counts as lost (``nidtools/slam/lost.py``): it is then
+    re-tracked from other hypotheses, and if none holds it is logged as lost and kept out
+    of the keyframes and the map."""
+
+    enabled: bool = True
+    max_speed_mps: float = 3.0
+    """Camera speed no hand-held or robot camera reaches in a frame's time."""
+    max_turn_dps: float = 360.0
+    """Turn rate (deg/s) past any recorded in TUM fr1/rpy (about 190 deg/s)."""
+    min_overlap: float = 0.2
+    """Share of the frame's static pixels matched in the reference keyframe below which
+    the alignment is not trusted."""
+    max_feature_gap_m: float = 0.1
+    max_feature_gap_deg: float = 5.0
+    """Disagreement with a strong feature pose (PnP, ``2 * features.min_inliers``
+    inliers) beyond which the dense result is not trusted."""
+    hypotheses: int = 3
+    """Older keyframes (most overlapping the predicted view) tried for a lost frame."""
+
+
+@dataclass
 class TrackingConfig:
     """Tracking: dense RGB-D pre-alignment, then neural refinement (paper eq. 6)."""
+
+    frontend: Literal["dense", "hybrid"] = "dense"
+    """The tracker (``nidtools.slam.frontends.FRONTENDS``): ``dense``, coarse-to-fine
+    RGB-D alignment to the reference keyframe from a constant-velocity guess; ``hybrid``,
+    ORB features matched to the keyframe first (RANSAC PnP on its depth), whose pose
+    starts the dense alignment and whose inliers anchor it."""
+    features: FeatureConfig = field(default_factory=FeatureConfig)
+    lost: LostConfig = field(default_factory=LostConfig)
 
     pyramid_levels: int = 3
     first_level: int = 1
@@ -388,6 +453,13 @@ class KeyframeConfig:
     ``max_dynamic_share`` (ours: keeps the tracking reference fresh)."""
     max_dynamic_share: float = 0.3
     every_n: int = 10
+    min_static_overlap: float = 0.5
+    """A frame whose static overlap with its reference keyframe (R_o) falls below this
+    becomes a keyframe whatever its dynamic share (ours). The paper's rule alone starves
+    in a crowd: with people on 30-65% of the view, R_d + R_o < tau2 needs R_o < 0.1-0.3,
+    so frames were tracked against a keyframe they barely overlapped until the track
+    jumped (Bonn crowd, 6 keyframes in 225 frames). In a static scene R_o < 0.5 already
+    passes the paper's rule, so nothing changes there."""
 
 
 @dataclass

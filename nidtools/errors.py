@@ -45,3 +45,13 @@ class Interrupted(NidError):
     def __init__(self, message: str, exit_code: int):
         super().__init__(message)
         self.exit_code = exit_code
+
+
+class StopNow(KeyboardInterrupt):
+    """A second SIGINT/SIGTERM while a stage was stopping cleanly: it stops at once. A
+    KeyboardInterrupt, so that every atomic write on the way out discards its temporary
+    file; the message says what was left, ``exit_code`` is the signal's (130, 143)."""
+
+    def __init__(self, message: str, exit_code: int):
+        super().__init__(message)
+        self.exit_code = exit_code

@@ -183,19 +183,21 @@ def interpolate_poses(
     timestamps_s: np.ndarray,
     T_world_cam: np.ndarray,
     query_s: np.ndarray,
-    max_gap_s: float,
+    max_span_s: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Poses at query times, interpolated between the two bracketing samples.
 
     Translation is interpolated linearly and rotation by slerp. A query gets a pose
-    only if it lies within ``max_gap_s`` of a sample on *both* sides (or exactly on
-    one), so nothing is extrapolated past the ends of a trajectory or across gaps.
+    only if the samples before and after it are at most ``max_span_s`` apart (or it
+    falls exactly on one), so nothing is extrapolated past the ends of a trajectory or
+    across gaps. (The bracketing samples of 30 Hz motion capture are 0.033 s apart, so
+    a frame is rarely within 0.02 s of one on *both* sides, the rule this replaced.)
 
     Args:
         timestamps_s: (M,) strictly increasing sample times.
         T_world_cam: (M, 4, 4) sampled poses.
         query_s: (N,) query times.
-        max_gap_s: largest allowed distance to each bracketing sample.
+        max_span_s: largest allowed time between the two bracketing samples.
 
     Returns:
         ``(poses, valid)``: (N, 4, 4) poses (NaN where invalid) and (N,) bool.
@@ -212,7 +214,7 @@ def interpolate_poses(
     exact = np.abs(ts[hi] - q) < 1e-9
     lo = np.where(exact, hi, lo)
     inside = (ts[lo] <= q + 1e-9) & (ts[hi] >= q - 1e-9)
-    close = (q - ts[lo] <= max_gap_s) & (ts[hi] - q <= max_gap_s)
+    close = ts[hi] - ts[lo] <= max_span_s + 1e-9
     valid = inside & close
     if not np.any(valid):
         return out, valid

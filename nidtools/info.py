@@ -23,6 +23,17 @@ def _fmt_bytes(n: int) -> str:
     return f"{size:.1f} GB"
 
 
+def _gt_gaps(attrs) -> str:
+    """Why frames lack a ground-truth pose, as preprocess recorded it."""
+    why = []
+    if attrs.get("gt_outside_range"):
+        why.append(f"{attrs['gt_outside_range']} outside its time range")
+    if attrs.get("gt_in_gaps"):
+        span = attrs.get("gt_max_span_s")
+        why.append(f"{attrs['gt_in_gaps']} in gaps between its samples over {span:g} s")
+    return f" ({', '.join(why)})" if why else ""
+
+
 def describe_frames(path: Path) -> list[str]:
     """Summary lines of a ``frames.h5``."""
     from nidtools.artifacts.frames import FramesReader
@@ -48,7 +59,7 @@ def describe_frames(path: Path) -> list[str]:
                 if a.get("skipped_no_depth")
                 else ""
             ),
-            f"ground truth: {int(r.has_gt.sum())} of {n} frames",
+            f"ground truth: {int(r.has_gt.sum())} of {n} frames" + _gt_gaps(a),
         ]
         seg = a.get("segmenter", "?")
         model = (

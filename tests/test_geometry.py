@@ -58,7 +58,7 @@ def test_interpolation_exact_at_samples_and_slerp_midway():
     ts = np.array([0.0, 1.0])
     q = Rotation.from_euler("z", [[0], [90]], degrees=True).as_quat()
     T = pose_from_quat_xyzw(np.array([[0, 0, 0], [2, 0, 0.0]]), q)
-    out, valid = interpolate_poses(ts, T, np.array([0.0, 0.5, 1.0, 1.5, -0.1]), max_gap_s=1.0)
+    out, valid = interpolate_poses(ts, T, np.array([0.0, 0.5, 1.0, 1.5, -0.1]), max_span_s=1.0)
     assert valid.tolist() == [True, True, True, False, False]
     np.testing.assert_allclose(out[0], T[0], atol=1e-12)
     np.testing.assert_allclose(out[2], T[1], atol=1e-12)
@@ -71,8 +71,22 @@ def test_interpolation_exact_at_samples_and_slerp_midway():
 def test_interpolation_refuses_gaps():
     ts = np.array([0.0, 1.0])
     T = np.stack([np.eye(4)] * 2)
-    _, valid = interpolate_poses(ts, T, np.array([0.5]), max_gap_s=0.2)
+    _, valid = interpolate_poses(ts, T, np.array([0.5]), max_span_s=0.2)
     assert not valid[0]
+
+
+def test_interpolation_between_30_hz_samples():
+    """Motion capture at 30 Hz (Bonn): a frame 0.015 s after a sample and 0.018 s before
+    the next is interpolated, although neither is within 0.01 s of it."""
+    ts = np.arange(10) / 30.0
+    T = np.stack([pose_from_quat_xyzw(np.array([t, 0, 0]), np.array([0, 0, 0, 1.0])) for t in ts])
+    q = ts[:-1] + 0.015
+    out, valid = interpolate_poses(ts, T, q, max_span_s=0.1)
+    assert valid.all()
+    np.testing.assert_allclose(out[:, 0, 3], q, atol=1e-12)
+    gappy = np.delete(ts, 5)  # a 0.067 s gap: still within 0.1 s
+    _, valid = interpolate_poses(gappy, np.delete(T, 5, axis=0), q, max_span_s=0.05)
+    assert valid.tolist() == [True] * 4 + [False, False] + [True] * 3
 
 
 def test_check_shape_names_actual_and_expected():

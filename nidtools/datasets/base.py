@@ -63,6 +63,8 @@ class RGBDSequence:
         raw_camera: the calibration of the files on disk.
         depth_scale: PNG units per metre.
         skipped_no_depth: colour frames dropped for lack of a depth frame.
+        gt_range_s: (first, last) timestamp of the ground truth, or None without one.
+        gt_max_span_s: the interpolation's largest span between two ground-truth samples.
     """
 
     def __init__(
@@ -74,6 +76,8 @@ class RGBDSequence:
         depth_scale: float,
         undistort: bool = True,
         skipped_no_depth: int = 0,
+        gt_range_s: tuple[float, float] | None = None,
+        gt_max_span_s: float | None = None,
     ):
         self.root = Path(root)
         self.layout = layout
@@ -83,6 +87,18 @@ class RGBDSequence:
         self._undistorter = Undistorter(camera) if undistort and camera.is_distorted else None
         self.camera = camera.undistorted() if self._undistorter else camera
         self.skipped_no_depth = skipped_no_depth
+        self.gt_range_s = gt_range_s
+        self.gt_max_span_s = gt_max_span_s
+
+    def ground_truth_gaps(self) -> tuple[int, int]:
+        """Frames without a ground-truth pose: (outside the ground truth's time range, in
+        a gap of it longer than :attr:`gt_max_span_s`); (0, 0) without ground truth."""
+        if self.gt_range_s is None:
+            return 0, 0
+        lo, hi = self.gt_range_s
+        missing = np.array([r.timestamp_s for r in self._records if r.T_world_cam is None])
+        outside = int(np.count_nonzero((missing < lo) | (missing > hi)))
+        return outside, len(missing) - outside
 
     @property
     def undistorter(self) -> Undistorter | None:

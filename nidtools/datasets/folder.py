@@ -94,7 +94,7 @@ def open_folder(root: Path, cfg: DatasetConfig) -> RGBDSequence:
         raise DatasetError(
             f"no colour image in {root / 'rgb'} has a depth image in {root / 'depth'}"
         )
-    poses = None
+    poses, gt = None, None
     if (root / "poses.txt").is_file():
         gt = load_ground_truth(root / "poses.txt", "poses")
         poses, _ = interpolate_poses(
@@ -111,4 +111,15 @@ def open_folder(root: Path, cfg: DatasetConfig) -> RGBDSequence:
         for j, k in enumerate(keep)
     ]
     records = select(records, cfg.start, cfg.end, cfg.stride)
-    return RGBDSequence(root, "folder", records, camera, depth_scale, cfg.undistort, skipped)
+    gt_range = None if gt is None else (float(gt.timestamps_s[0]), float(gt.timestamps_s[-1]))
+    return RGBDSequence(
+        root,
+        "folder",
+        records,
+        camera,
+        depth_scale,
+        cfg.undistort,
+        skipped,
+        gt_range,
+        cfg.gt_tolerance_s,
+    )

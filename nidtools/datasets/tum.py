@@ -103,6 +103,7 @@ def open_tum(root: Path, cfg: DatasetConfig) -> RGBDSequence:
             f"no colour frame in {root} has a depth frame within {cfg.association_tolerance_s} s"
         )
     poses: np.ndarray | None = None
+    gt = None
     gt_path = root / "groundtruth.txt"
     if gt_path.is_file() and gt_path.stat().st_size > 0:
         try:
@@ -116,9 +117,7 @@ def open_tum(root: Path, cfg: DatasetConfig) -> RGBDSequence:
                 gt.timestamps_s, gt.T_world_cam, rgb_s[ia], cfg.gt_tolerance_s
             )
             if not valid.all():
-                log.info(
-                    "%d of %d frames lie outside the ground truth", int((~valid).sum()), len(ia)
-                )
+                log.info("%d of %d frames have no ground-truth pose", int((~valid).sum()), len(ia))
     records = [
         FrameRecord(
             timestamp_s=float(rgb_s[a]),
@@ -138,4 +137,6 @@ def open_tum(root: Path, cfg: DatasetConfig) -> RGBDSequence:
         cfg.depth_scale or TUM_DEPTH_SCALE,
         cfg.undistort,
         skipped,
+        None if gt is None else (float(gt.timestamps_s[0]), float(gt.timestamps_s[-1])),
+        cfg.gt_tolerance_s,
     )

@@ -115,6 +115,10 @@ def _run_preprocess(
         "undistorted": seq.undistorter is not None,
         "skipped_no_depth": seq.skipped_no_depth,
     }
+    if seq.gt_range_s is not None:
+        outside, in_gaps = seq.ground_truth_gaps()
+        attrs |= {"gt_outside_range": outside, "gt_in_gaps": in_gaps}
+        attrs["gt_max_span_s"] = seq.gt_max_span_s
     dyn_share, removed_share = [], []
     det_counts: Counter = Counter()
     # A bar on a terminal, a line every NID_PROGRESS_SECONDS in a log (nidtools/progress.py).

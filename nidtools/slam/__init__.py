@@ -2,7 +2,8 @@
 
 * :mod:`~nidtools.slam.maps`: the scene representation (one interface, ``slam.map.kind``);
 * :mod:`~nidtools.slam.render`, :mod:`~nidtools.slam.rays`: volume rendering;
-* :mod:`~nidtools.slam.odometry`, :mod:`~nidtools.slam.tracker`: tracking;
+* :mod:`~nidtools.slam.frontends` (the trackers), :mod:`~nidtools.slam.odometry`,
+  :mod:`~nidtools.slam.features`, :mod:`~nidtools.slam.lost`: tracking;
 * :mod:`~nidtools.slam.mapper`, :mod:`~nidtools.slam.keyframes`: mapping;
 * :mod:`~nidtools.slam.system`: the per-frame loop; :mod:`~nidtools.slam.pipeline`:
   files in and out; :mod:`~nidtools.slam.checkpoint`: ``ckpt.pt``.

@@ -48,7 +48,9 @@ key                        meaning
 ``view_depths``            frame index -> its depth (f16, metres) subsampled by
 ``view_depth_stride``      this (for extract-mesh's visibility culling)
 ``tracker``                ``ref_keyframe``, ``prev`` (last pose or None),
-                           ``velocity`` (constant-velocity model, (4, 4))
+                           ``velocity`` (constant-velocity model, (4, 4)),
+                           ``prev_timestamp_s`` (of ``prev``; absent in older
+                           checkpoints)
 ``last_keyframe_frame``    frame index of the newest keyframe (-1: none)
 ``next_frame``             where a resumed run starts
 ``map_rounds``             mapping rounds sent so far
@@ -100,6 +102,9 @@ class TrackerState:
     """The last tracked pose (4, 4), or None."""
     velocity: np.ndarray
     """(4, 4) relative motion of the last two poses (the constant-velocity model)."""
+    prev_timestamp_s: float | None = None
+    """Timestamp of the last tracked frame (the lost check's speed); None in
+    checkpoints that predate it."""
 
 
 @dataclass
@@ -156,6 +161,7 @@ def encode_state(s: SystemState) -> dict:
             "ref_keyframe": s.tracker.ref_keyframe,
             "prev": None if s.tracker.prev is None else _t(s.tracker.prev),
             "velocity": _t(s.tracker.velocity),
+            "prev_timestamp_s": s.tracker.prev_timestamp_s,
         },
         "last_keyframe_frame": s.last_keyframe_frame,
         "next_frame": s.next_frame,
@@ -195,6 +201,7 @@ def decode_state(state: dict) -> SystemState:
             int(tr["ref_keyframe"]),
             None if tr["prev"] is None else tr["prev"].numpy(),
             tr["velocity"].numpy(),
+            tr.get("prev_timestamp_s"),
         ),
         last_keyframe_frame=state["last_keyframe_frame"],
         next_frame=state["next_frame"],

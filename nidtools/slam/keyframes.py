@@ -6,7 +6,9 @@ Insertion (mask-guided): a tracked frame joins when ``R_d + R_o < tau2``, with
 valid static pixels that reproject inside the last keyframe with consistent depth.
 Frames full of moving objects are kept out (their inpainting is least reliable),
 frames that see new parts of the scene are let in; without dynamic objects this is
-the overlap rule.
+the overlap rule. Ours: a frame whose ``R_o`` falls below ``min_static_overlap`` joins
+whatever its ``R_d``, since in a crowd the paper's rule would otherwise leave frames
+tracked against a keyframe they hardly overlap (see :class:`KeyframeConfig`).
 
 Selection: the paper alternates a coverage-based round (the keyframes that together
 cover the largest scene area) with several overlap-based rounds (random keyframes
@@ -91,7 +93,8 @@ def needs_keyframe(
     stale = frames_since_last >= cfg.max_interval and dynamic_share <= cfg.max_dynamic_share
     if cfg.strategy == "overlap":
         return overlap < cfg.tau2 or stale
-    return dynamic_share + overlap < cfg.tau2 or stale
+    # The floor on the static overlap keeps a crowd from starving the keyframes.
+    return dynamic_share + overlap < cfg.tau2 or overlap < cfg.min_static_overlap or stale
 
 
 def round_kind(round_index: int, selection: str, period: int) -> str:

@@ -24,6 +24,8 @@ most that far ahead of the map and the queues stay small.
 from __future__ import annotations
 
 import ctypes
+import functools
+import logging
 import multiprocessing as mp
 import queue
 import signal
@@ -32,6 +34,7 @@ import traceback
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -39,9 +42,12 @@ import torch
 
 from nidtools.camera import PinholeCamera
 from nidtools.config import SlamConfig
+from nidtools.errors import NidError
 from nidtools.slam.mapper import Mapper, MapRoundStats, MapSource, area_cdf
 from nidtools.slam.maps import SceneMap, build_map, restore_map
 from nidtools.threads import limit_threads
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -67,6 +73,11 @@ class RoundResult:
     ``stats.pose_updates`` follows them when the round refined poses."""
 
 
+def _generators(cfg: SlamConfig) -> tuple[np.random.Generator, torch.Generator]:
+    """The map's own random generators (seeded apart from tracking's)."""
+    return np.random.default_rng([cfg.seed, 1]), torch.Generator().manual_seed(cfg.seed + 1)
+
+
 class MapServer:
     """The neural map, its optimiser, its generators and the keyframes it learns from."""
 
@@ -78,8 +89,7 @@ class MapServer:
         self.keyframes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         """Keyframe index -> (colour, depth); valid pixels and sampling weights are made
         per round (about 1 ms a frame) rather than kept (3 MB a keyframe)."""
-        self.rng = np.random.default_rng([cfg.seed, 1])
-        self.generator = torch.Generator().manual_seed(cfg.seed + 1)
+        self.rng, self.generator = _generators(cfg)
 
     def create(self, lo: np.ndarray, hi: np.ndarray) -> None:
         """A fresh map covering the world box [lo, hi] (metres)."""
@@ -141,6 +151,20 @@ class MapServer:
         self.generator.set_state(state["map_generator"])
 
 
+def empty_map_state(cfg: SlamConfig) -> dict:
+    """The map entries of a checkpoint without a map (its generators as a fresh server's):
+    what a checkpoint holds when the mapping process failed before any map was saved;
+    resuming from it rebuilds the map from the keyframes."""
+    rng, generator = _generators(cfg)
+    return {
+        "map": None,
+        "map_geometry": None,
+        "optimizer": None,
+        "map_rng": rng.bit_generator.state,
+        "map_generator": generator.get_state(),
+    }
+
+
 def keep_freed_memory() -> bool:
     """Ask glibc's malloc to keep freed memory for reuse rather than give big blocks
     back to the system; True if it could.
@@ -181,8 +205,42 @@ def warm_up() -> None:
     opt.step()
 
 
-class MappingError(RuntimeError):
-    """The mapping process failed or died."""
+class MappingError(NidError):
+    """The mapping process failed, died, stopped or stopped answering; the message says
+    which (and, where it is known, the memory it had reached)."""
+
+
+STOPPED_GRACE_S = 5.0
+"""A mapping process stopped (SIGSTOP) this long while tracking waits for it is a failure."""
+STOP_GRACE_S = 10.0
+"""After SIGINT/SIGTERM, tracking waits this long for a reply before it gives up on it."""
+
+
+def _proc_status(pid: int) -> dict[str, str]:
+    """``/proc/PID/status`` as a dict (empty where there is no procfs or no process)."""
+    try:
+        text = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return {}
+    return dict(line.split(":\t", 1) for line in text.splitlines() if ":\t" in line)
+
+
+def _describe_exit(exitcode: int | None, peak_mb: float) -> str:
+    """Why a mapping process ended, in words, with the memory it was last seen at."""
+    at = (
+        f" at {peak_mb / 1024:.1f} GB of memory"
+        if peak_mb >= 1024
+        else (f" at {peak_mb:.0f} MB of memory" if peak_mb > 0 else "")
+    )
+    if exitcode is not None and exitcode < 0:
+        name = signal.Signals(-exitcode).name if -exitcode in signal.valid_signals() else exitcode
+        if exitcode == -signal.SIGKILL:
+            return (
+                f"the mapping process was killed (SIGKILL){at}: the kernel's out-of-memory "
+                "killer ends processes this way when memory runs out"
+            )
+        return f"the mapping process was killed by {name}{at}"
+    return f"the mapping process exited unexpectedly (exit code {exitcode}){at}"
 
 
 class Reply:
@@ -243,9 +301,14 @@ class LocalMap:
         return 0.0
 
 
+def _report_progress(replies: mp.Queue, seq: int, done: int, total: int) -> None:
+    replies.put(("progress", seq, done, total))
+
+
 def _serve(requests: mp.Queue, replies: mp.Queue, camera: dict, cfg: SlamConfig, threads: int):
     """The mapping process: answer requests in order until ``None`` arrives, or until
-    the parent is gone (killed: it never sends ``None``)."""
+    the parent is gone (killed: it never sends ``None``). Every reply carries its
+    request's number, so a reply that could not be sent is noticed, not waited for."""
     # The parent decides when to stop (it checkpoints first), also when a scheduler
     # signals the whole process group; it dies with the parent (SIGKILL) in any case.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -253,10 +316,20 @@ def _serve(requests: mp.Queue, replies: mp.Queue, camera: dict, cfg: SlamConfig,
     _die_with_parent()
     keep_freed_memory()
     limit_threads(threads)
+    broken: list[str] = []
+
+    def feeder_failed(exc: BaseException, obj: Any) -> None:
+        # The queue's feeder thread could not send a reply (out of memory for its
+        # buffer, say): say so in a small message and stop serving.
+        broken.append(f"{type(exc).__name__}: {exc}")
+        seq = obj[1] if isinstance(obj, tuple) and len(obj) > 1 else -1
+        replies.put(("lost", seq, broken[-1]))
+
+    replies._on_queue_feeder_error = feeder_failed  # type: ignore[attr-defined]
     server = MapServer(PinholeCamera.from_dict(camera), cfg)
     warm_up()  # while the caller reads its first frame
     parent = mp.parent_process()
-    while True:
+    while not broken:
         try:
             item = requests.get(timeout=1.0)
         except queue.Empty:
@@ -265,27 +338,37 @@ def _serve(requests: mp.Queue, replies: mp.Queue, camera: dict, cfg: SlamConfig,
             continue
         if item is None:
             break
-        method, args, want_progress = item
+        seq, method, args, want_progress = item
         try:
             kwargs = {}
             if want_progress:
-                kwargs["progress"] = lambda done, total: replies.put(("progress", done, total))
-            replies.put(("ok", getattr(server, method)(*args, **kwargs)))
+                kwargs["progress"] = functools.partial(_report_progress, replies, seq)
+            replies.put(("ok", seq, getattr(server, method)(*args, **kwargs)))
         except BaseException as exc:  # reported to the parent, which raises it
-            replies.put(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
+            replies.put(("error", seq, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
     import resource
 
-    replies.put(("exit", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024))
+    replies.put(("exit", -1, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024))
 
 
 class RemoteMap:
     """:class:`MapServer` in a spawned process; requests and replies go through queues
-    (their feeder threads send big arrays without blocking the caller)."""
+    (their feeder threads send big arrays without blocking the caller).
+
+    Whatever happens to the process, a wait ends within seconds: a dead process (killed,
+    out of memory), one stopped for :data:`STOPPED_GRACE_S`, a reply it could not send,
+    and a SIGINT/SIGTERM (``stop_requested``) not answered within :data:`STOP_GRACE_S`
+    each raise :class:`MappingError`, and the process is then put down."""
 
     background = True
 
     def __init__(
-        self, camera: PinholeCamera, cfg: SlamConfig, threads: int = 1, max_pending: int = 2
+        self,
+        camera: PinholeCamera,
+        cfg: SlamConfig,
+        threads: int = 1,
+        max_pending: int = 2,
+        stop_requested: Callable[[], bool] | None = None,
     ):
         ctx = mp.get_context("spawn")  # no fork of a process with OpenMP threads
         self._requests = ctx.Queue()
@@ -297,16 +380,26 @@ class RemoteMap:
             daemon=True,
         )
         self._process.start()
-        self._waiting: deque[tuple[Reply, Callable | None]] = deque()
+        self._waiting: deque[tuple[int, Reply, Callable | None]] = deque()
         self._rounds: deque[Reply] = deque()
+        self._seq = 0
         self.max_pending = max(1, max_pending)
+        self.stop_requested = stop_requested or (lambda: False)
         self.wait_seconds = 0.0
         """Time the caller spent blocked on the mapping process (``log.jsonl``'s
         ``run.map_wait_s``): how far mapping held tracking back."""
         self._peak_rss_mb = 0.0
+        self._seen_rss_mb = 0.0
+        """The process's peak memory as last read from /proc while it ran."""
         self._closed = False
+        self.failed: str | None = None
+        """Why the process failed, once it has (later calls fail at once)."""
 
     def call(self, method: str, *args: Any, progress=None) -> Reply:
+        if self.failed is not None:  # the error is the reply's, raised where it is read
+            reply = Reply()
+            reply._set(error=MappingError(self.failed))
+            return reply
         if method == "round":
             while self._rounds and self._rounds[0].done:
                 self._rounds.popleft()
@@ -317,38 +410,89 @@ class RemoteMap:
                 self.wait_seconds += time.perf_counter() - t0
                 self._rounds.popleft()
         reply = Reply(self)
-        self._waiting.append((reply, progress))
-        self._requests.put((method, args, progress is not None))
+        self._seq += 1
+        self._waiting.append((self._seq, reply, progress))
+        self._requests.put((self._seq, method, args, progress is not None))
         if method == "round":
             self._rounds.append(reply)
         return reply
 
+    def _watch(self, since: float) -> None:
+        """Checks while waiting (``since``: when this wait began): the process alive and
+        running, no stop request left unanswered too long."""
+        status = _proc_status(self._process.pid) if self._process.pid else {}
+        hwm = status.get("VmHWM", "0 kB").split()
+        if hwm and hwm[0].isdigit():
+            self._seen_rss_mb = max(self._seen_rss_mb, int(hwm[0]) / 1024)
+        if not self._process.is_alive():
+            self._fail(_describe_exit(self._process.exitcode, self._seen_rss_mb))
+        waited = time.monotonic() - since
+        if status.get("State", "").startswith("T") and waited > STOPPED_GRACE_S:
+            self._fail(
+                f"the mapping process (pid {self._process.pid}) is stopped (SIGSTOP or "
+                f"SIGTSTP) and has not answered for {waited:.0f} s"
+            )
+        if self.stop_requested():
+            if self._stop_since is None:
+                self._stop_since = time.monotonic()
+            elif time.monotonic() - self._stop_since > STOP_GRACE_S:
+                self._fail(
+                    f"the mapping process did not answer within {STOP_GRACE_S:.0f} s of the "
+                    "stop request"
+                )
+
+    _stop_since: float | None = None
+
     def poll(self, block: bool = False) -> None:
         """Take the replies that have arrived (with ``block``, wait for at least one)."""
+        since = time.monotonic()
         while self._waiting:
+            if self.failed is not None:
+                raise MappingError(self.failed)
             try:
-                msg = self._replies.get(timeout=1.0) if block else self._replies.get_nowait()
+                msg = self._replies.get(timeout=0.5) if block else self._replies.get_nowait()
             except queue.Empty:
-                if block and not self._process.is_alive():
-                    self._fail(f"the mapping process died (exit code {self._process.exitcode})")
                 if block:
+                    self._watch(since)
                     continue
+                if not self._process.is_alive():
+                    self._watch(since)
                 return
-            reply, progress = self._waiting[0]
-            if msg[0] == "progress":
-                if progress is not None:
-                    progress(msg[1], msg[2])
+            except (OSError, EOFError, ValueError) as exc:  # the pipe broke under us
+                self._fail(f"lost the connection to the mapping process ({exc})")
+            kind, seq = msg[0], msg[1]
+            expected, reply, progress = self._waiting[0]
+            if kind == "progress":
+                if progress is not None and seq == expected:
+                    progress(msg[2], msg[3])
                 continue
+            if kind == "lost":
+                self._fail(f"the mapping process could not send its reply ({msg[2]})")
+            if seq != expected:
+                self._fail(
+                    f"the mapping process's reply to request {expected} was lost (got one to {seq})"
+                )
             self._waiting.popleft()
-            if msg[0] == "ok":
-                reply._set(msg[1])
+            if kind == "ok":
+                reply._set(msg[2])
             else:
-                reply._set(error=MappingError(f"mapping failed: {msg[1]}"))
+                text = str(msg[2])
+                head = text.splitlines()[0] if text else "?"
+                why = (
+                    f"the mapping process ran out of memory ({head})"
+                    if head.startswith("MemoryError")
+                    else f"mapping failed: {head}"
+                )
+                reply._set(error=MappingError(why))
+                log.debug("mapping process traceback:\n%s", text)
             block = False
 
     def _fail(self, why: str) -> None:
+        """Fail every waiting reply, put the process down and raise."""
+        self.failed = why
         while self._waiting:
-            self._waiting.popleft()[0]._set(error=MappingError(why))
+            self._waiting.popleft()[1]._set(error=MappingError(why))
+        self._shutdown(graceful=False)
         raise MappingError(why)
 
     def drain(self) -> None:
@@ -360,10 +504,16 @@ class RemoteMap:
 
     def close(self) -> None:
         """Stop the process (after what was sent); kill it if it does not stop."""
+        self._shutdown(graceful=self.failed is None)
+
+    def _shutdown(self, graceful: bool) -> None:
         if self._closed:
             return
         self._closed = True
-        if self._process.is_alive():
+        # Never let this process's exit wait on a feeder thread writing to a pipe that
+        # nobody reads any more (a dead or stuck mapping process).
+        self._requests.cancel_join_thread()
+        if graceful and self._process.is_alive():
             self._requests.put(None)
             deadline = time.monotonic() + 10.0
             while time.monotonic() < deadline:
@@ -373,13 +523,17 @@ class RemoteMap:
                     if not self._process.is_alive():
                         break
                     continue
+                except (OSError, EOFError, ValueError):
+                    break
                 if msg[0] == "exit":
-                    self._peak_rss_mb = float(msg[1])
+                    self._peak_rss_mb = float(msg[2])
                     break
             self._process.join(timeout=5.0)
-            if self._process.is_alive():
-                self._process.kill()
-                self._process.join()
+        if self._process.is_alive():
+            self._process.kill()
+            self._process.join(timeout=5.0)
+        if not self._peak_rss_mb:
+            self._peak_rss_mb = self._seen_rss_mb
         self._requests.close()
         self._replies.close()
 

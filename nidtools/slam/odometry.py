@@ -214,8 +214,55 @@ class AlignConfig:
         )
 
 
+@dataclass
+class Anchors:
+    """Sparse correspondences that join the dense terms as reprojection residuals:
+    current-frame points and where the reference saw them (feature matches,
+    :mod:`nidtools.slam.features`). Each contributes ``pi(T_ref_cur p) - x_ref`` in
+    normalised image coordinates (``((u - cx) / fx, (v - cy) / fy)``, so one set serves
+    every pyramid level), divided by ``sigma``, with a Huber weight times ``weight``.
+
+    Attributes:
+        points_cur: (M, 3) camera frame of the current view, metres.
+        xy_ref: (M, 2) normalised image coordinates in the reference view.
+        sigma: noise of ``xy_ref`` (pixels / focal length).
+        weight: each residual's weight against one dense residual's.
+    """
+
+    points_cur: np.ndarray
+    xy_ref: np.ndarray
+    sigma: float
+    weight: float
+
+
+def _anchor_system(T: np.ndarray, anchors: Anchors) -> tuple[np.ndarray, np.ndarray] | None:
+    """(6, 6) normal matrix and (6,) gradient of the anchors' residuals at ``T``."""
+    q = anchors.points_cur.astype(np.float64) @ T[:3, :3].T + T[:3, 3]
+    front = q[:, 2] > 1e-3
+    if front.sum() < 3:
+        return None
+    q, obs = q[front], anchors.xy_ref[front].astype(np.float64)
+    iz = 1.0 / q[:, 2]
+    r = np.concatenate([q[:, 0] * iz - obs[:, 0], q[:, 1] * iz - obs[:, 1]]) / anchors.sigma
+    zero = np.zeros_like(iz)
+    a = np.concatenate(
+        [
+            np.stack([iz, zero, -q[:, 0] * iz**2], axis=1),
+            np.stack([zero, iz, -q[:, 1] * iz**2], axis=1),
+        ]
+    )
+    qq = np.concatenate([q, q])
+    J = np.concatenate([a, np.cross(qq, a)], axis=1) / anchors.sigma
+    w = _huber_weights(r) * anchors.weight
+    return (J * w[:, None]).T @ J, (J * w[:, None]).T @ r
+
+
 def align(
-    ref: list[Level], cur: list[Level], T_ref_cur: np.ndarray, cfg: AlignConfig | None = None
+    ref: list[Level],
+    cur: list[Level],
+    T_ref_cur: np.ndarray,
+    cfg: AlignConfig | None = None,
+    anchors: Anchors | None = None,
 ) -> AlignResult:
     """Estimate ``T_ref_cur`` (4, 4) starting from the given guess.
 
@@ -223,6 +270,7 @@ def align(
         ref, cur: pyramids of the same levels, finest first (from :func:`build_pyramid`).
         T_ref_cur: initial guess, e.g. from a constant-velocity motion model.
         cfg: settings; None takes ``slam.tracking``'s defaults.
+        anchors: sparse correspondences added to every step (None: dense terms only).
     """
     cfg = cfg or AlignConfig.from_tracking(TrackingConfig())
     T = np.asarray(T_ref_cur, dtype=np.float64).copy()
@@ -299,6 +347,10 @@ def align(
                 w_p = w_p * ~r_lvl.dynamic[vn, un]
             Hm = (J_g * w_g[:, None]).T @ J_g + (J_p * w_p[:, None]).T @ J_p
             b = (J_g * w_g[:, None]).T @ r_g + (J_p * w_p[:, None]).T @ r_p
+            if anchors is not None:
+                extra = _anchor_system(T, anchors)
+                if extra is not None:
+                    Hm, b = Hm + extra[0], b + extra[1]
             try:
                 xi = -np.linalg.solve(Hm + 1e-6 * np.eye(6), b)
             except np.linalg.LinAlgError:

@@ -49,10 +49,11 @@ from nidtools.artifacts.masks import MASKS_FILENAME, MasksWriter
 from nidtools.artifacts.slam_log import LOG_FILENAME, drop_frames_from
 from nidtools.camera import PinholeCamera
 from nidtools.config import Config, config_to_yaml
-from nidtools.errors import ArtifactError, Interrupted
+from nidtools.errors import ArtifactError, Interrupted, NidError, StopNow
 from nidtools.geometry import invert_pose
 from nidtools.progress import Progress
 from nidtools.slam.checkpoint import (
+    MAP_STATE_KEYS,
     RESUMABLE_VERSION,
     decode_state,
     frames_fingerprint,
@@ -60,7 +61,7 @@ from nidtools.slam.checkpoint import (
     save_checkpoint,
     slam_config_differences,
 )
-from nidtools.slam.map_server import keep_freed_memory
+from nidtools.slam.map_server import MappingError, empty_map_state, keep_freed_memory
 from nidtools.slam.system import FrameResult, SlamSystem
 from nidtools.threads import limit_threads, resolve_threads
 from nidtools.trajectory import format_tum_line
@@ -94,6 +95,11 @@ class SlamSummary:
     inpaint_filled_share: float | None = None
     """Mean share of the masked pixels inpainting filled, over frames with a mask."""
     skipped_reasons: dict[str, int] = field(default_factory=dict)
+    lost: int = 0
+    """Frames whose first estimate was not trusted (``slam.tracking.lost``) ..."""
+    recovered: int = 0
+    """... and of those, the ones another hypothesis tracked (the rest kept the motion
+    model's guess and stayed out of the keyframes and the map)."""
 
     def log_record(self) -> dict:
         """The figures of this call, as ``log.jsonl``'s closing ``run`` record."""
@@ -103,6 +109,8 @@ class SlamSummary:
             "skipped": self.skipped,
             "skipped_reasons": self.skipped_reasons,
             "keyframes": self.keyframes,
+            "lost": self.lost,
+            "recovered": self.recovered,
             "resumed_from": self.resumed_from,
             "seconds": round(self.seconds, 3),
             "track_s": round(self.track_seconds, 3),
@@ -128,6 +136,15 @@ class SlamSummary:
                 else ""
             ),
         ]
+        if self.lost:
+            out.append(
+                f"{self.lost} frames lost, {self.recovered} of them recovered"
+                + (
+                    f"; {self.lost - self.recovered} kept the motion model's guess, unmapped"
+                    if self.lost > self.recovered
+                    else ""
+                )
+            )
         if self.first_frame_s is not None:
             out.append(f"first frame tracked and mapped {self.first_frame_s:.1f} s after the start")
         if self.inpaint_filled_share is not None:
@@ -281,7 +298,12 @@ class _StopRequest:
 
     def _handle(self, signum, frame) -> None:
         if self.signum is not None:
-            raise KeyboardInterrupt
+            raise StopNow(
+                f"stopped at once by a second {signal.Signals(signum).name}: traj.txt and "
+                "log.jsonl hold the frames tracked so far, ckpt.pt is the last periodic "
+                "checkpoint (if any)",
+                128 + signum,
+            )
         self.signum = signum
 
     def __enter__(self) -> _StopRequest:
@@ -344,6 +366,44 @@ def _resume(
         )
     system.restore(decode_state(ckpt["state"]))
     return ckpt["T_out_world"].numpy()
+
+
+def _keep_what_was_tracked(
+    exc: MappingError,
+    system: SlamSystem,
+    checkpoint,
+    saved_map: Path | None,
+    config: Config,
+    frame_out: _OutputFrame,
+    reader: FramesReader,
+    frames_path: Path,
+    out: Path,
+    signum: int | None,
+) -> NidError:
+    """After the mapping process failed: the trajectory and a checkpoint of every frame
+    tracked, with the map of the newest checkpoint that has one (or none: a resume then
+    rebuilds it from the keyframes); returns the error to raise, which says how to go on."""
+    map_state = (
+        {k: load_checkpoint(saved_map)["state"][k] for k in MAP_STATE_KEYS}
+        if saved_map is not None and saved_map.is_file()
+        else empty_map_state(config.slam)
+    )
+    frame_out.final(reader.timestamps_s, system.poses)
+    checkpoint(map_state)
+    tracked = len(system.frame_refs)
+    map_note = (
+        f"the map as of the checkpoint before, {saved_map.name}"
+        if map_state["map"] is not None and saved_map is not None
+        else "no map yet: a resume rebuilds it from the keyframes"
+    )
+    message = (
+        f"{exc}; the {tracked} frames tracked so far are in {out / TRAJ_FILENAME} and "
+        f"{out / CKPT_FILENAME} ({map_note}): continue with "
+        f"`nid slam {frames_path} -o {out} --resume {out / CKPT_FILENAME}`"
+    )
+    if signum is not None:  # asked to stop, and the mapping process did not answer
+        return Interrupted(f"stopped by {signal.Signals(signum).name}: {message}", 128 + signum)
+    return MappingError(message)
 
 
 def _check_end(end: int | None, start: int, resume: Path | None) -> None:
@@ -440,13 +500,25 @@ class _FrameLog:
         """
         map_s = 0.0
         while self._unlogged and self._unlogged[0].finished:
-            res = self._unlogged.popleft().finish()
+            res = self._unlogged[0].finish()  # a mapping error leaves it for write_unfinished
+            self._unlogged.popleft()
             map_s += res.seconds.get("map", 0.0)
             record = res.log_record()
             record["t_wall_s"] = round(time.perf_counter() - self._t_start, 3)
             self._fh.write(json.dumps(record) + "\n")
         self._fh.flush()
         return map_s
+
+    def write_unfinished(self) -> None:
+        """After a mapping failure: the records still waiting for their rounds, with
+        ``map_failed`` and no mapping figures."""
+        while self._unlogged:
+            res = self._unlogged.popleft()
+            res.map_reply = None
+            record = res.log_record() | {"map_failed": True}
+            record["t_wall_s"] = round(time.perf_counter() - self._t_start, 3)
+            self._fh.write(json.dumps(record) + "\n")
+        self._fh.flush()
 
     def write_run(self, summary: SlamSummary) -> None:
         self._fh.write(json.dumps({"run": summary.log_record()}) + "\n")
@@ -468,10 +540,14 @@ class _RunStats:
     fills: list[float] = field(default_factory=list)
     reasons: dict[str, int] = field(default_factory=dict)
     first_frame_s: float | None = None
+    lost: int = 0
+    recovered: int = 0
 
     def add(self, res: FrameResult, since_start_s: float) -> None:
         if self.first_frame_s is None and res.T_world_cam is not None:
             self.first_frame_s = since_start_s
+        self.lost += bool(res.lost)
+        self.recovered += bool(res.recovered)
         self.track_s += res.seconds.get("track", 0.0)
         self.inpaint_s += res.seconds.get("inpaint", 0.0)
         if res.inpainted is not None:
@@ -503,6 +579,8 @@ class _RunStats:
             map_wait_seconds=system.map.wait_seconds,
             resumed_from=resumed_from,
             skipped_reasons=self.reasons,
+            lost=self.lost,
+            recovered=self.recovered,
         )
 
 
@@ -610,8 +688,13 @@ def run_slam(
             raise ArtifactError(f"{frames_path} holds no frames")
         cam = _slam_camera(reader)
         fingerprint = frames_fingerprint(reader.timestamps_s, n, cam.width, cam.height)
+        stop = cleanup.enter_context(_StopRequest())
         system = SlamSystem(
-            cam, config.slam, mapping_process=threads >= 2, mapping_threads=max(threads - 1, 1)
+            cam,
+            config.slam,
+            mapping_process=threads >= 2,
+            mapping_threads=max(threads - 1, 1),
+            stop_requested=lambda: stop.signum is not None,
         )
         cleanup.callback(system.close)
         T_out_world, start = np.eye(4), 0
@@ -636,12 +719,15 @@ def run_slam(
         bar = Progress(end - start, "slam", "frame", enabled=progress)
         cleanup.callback(bar.close)
         ckpt_path = out / CKPT_FILENAME
+        saved_map = [resume]  # the newest checkpoint holding this run's map, if any
 
-        def checkpoint() -> None:
-            state = system.state()
+        def checkpoint(map_state: dict | None = None) -> None:
+            state = system.state(map_state)
             save_checkpoint(
                 ckpt_path, state, config, fingerprint, frame_out.T_out_world, str(frames_path), cam
             )
+            if map_state is None:
+                saved_map[0] = ckpt_path
 
         def first_map_progress(done: int, total: int) -> None:
             bar.set_postfix_str(f"building the map {done}/{total}")
@@ -649,31 +735,46 @@ def run_slam(
         system.map_progress = first_map_progress
         if system.map.background and not system.has_map:
             bar.set_postfix_str("starting the mapping process")
-        stop = cleanup.enter_context(_StopRequest())
         stopped_after: int | None = None
-        for i in range(start, end):
-            frame = reader[i]
-            res = system.process(frame)
-            stats.add(res, time.perf_counter() - t_start)
-            frame_log.add(res)
-            if res.T_world_cam is not None:
-                outputs.tracked(frame, res, frame_out.T_out_world)
-                if frame_out.tracked(frame, res.T_world_cam):
-                    outputs.set_output_frame(frame_out.T_out_world)
-            bar.update()
-            if stats.tracked:
-                bar.set_postfix_str(f"fps={bar.n / max(bar.elapsed_s, 1e-9):.2f}")
-            if (i + 1) % max(config.slam.checkpoint_every, 1) == 0:
-                checkpoint()
+        try:
+            for i in range(start, end):
+                frame = reader[i]
+                res = system.process(frame)
+                stats.add(res, time.perf_counter() - t_start)
+                frame_log.add(res)
+                if res.T_world_cam is not None:
+                    outputs.tracked(frame, res, frame_out.T_out_world)
+                    if frame_out.tracked(frame, res.T_world_cam):
+                        outputs.set_output_frame(frame_out.T_out_world)
+                bar.update()
+                if stats.tracked:
+                    bar.set_postfix_str(f"fps={bar.n / max(bar.elapsed_s, 1e-9):.2f}")
+                if (i + 1) % max(config.slam.checkpoint_every, 1) == 0:
+                    checkpoint()
+                stats.map_s += frame_log.write_finished()
+                if stop.signum is not None:
+                    stopped_after = i + 1  # a frame boundary: checkpoint and stop
+                    break
+            final = system.finish_map() if end == n and stopped_after is None else None
+            system.map.drain()
             stats.map_s += frame_log.write_finished()
-            if stop.signum is not None:
-                stopped_after = i + 1  # a frame boundary: checkpoint and stop
-                break
-        final = system.finish_map() if end == n and stopped_after is None else None
-        system.map.drain()
-        stats.map_s += frame_log.write_finished()
-        if final is not None:
-            stats.map_s += final.result().seconds
+            if final is not None:
+                stats.map_s += final.result().seconds
+        except MappingError as exc:
+            bar.close()
+            frame_log.write_unfinished()
+            raise _keep_what_was_tracked(
+                exc,
+                system,
+                checkpoint,
+                saved_map[0],
+                config,
+                frame_out,
+                reader,
+                frames_path,
+                out,
+                stop.signum,
+            ) from None
         frame_out.final(reader.timestamps_s, system.poses)
         outputs.commit(complete=stopped_after is None)
         checkpoint()

@@ -12,12 +12,29 @@ from nidtools.slam.keyframes import (
     select_by_coverage,
 )
 
+PAPER = KeyframeConfig(
+    strategy="mask-guided", tau2=0.6, max_interval=30, max_dynamic_share=0.3, min_static_overlap=0
+)
+"""The paper's rule alone (no floor on the static overlap)."""
 CFG = KeyframeConfig(strategy="mask-guided", tau2=0.6, max_interval=30, max_dynamic_share=0.3)
 
 
 @pytest.mark.parametrize("overlap", [0.0, 0.2, 0.9])
-def test_a_frame_60_percent_under_the_mask_is_not_inserted(overlap):
-    assert not needs_keyframe(0.6, overlap, 5, CFG)
+def test_the_papers_rule_never_inserts_a_frame_60_percent_under_the_mask(overlap):
+    assert not needs_keyframe(0.6, overlap, 5, PAPER)
+
+
+@pytest.mark.parametrize("dynamic", [0.0, 0.3, 0.6, 0.9])
+def test_below_the_static_overlap_floor_any_frame_is_inserted(dynamic):
+    assert CFG.min_static_overlap == 0.5
+    assert needs_keyframe(dynamic, 0.49, 1, CFG)
+    # Above the floor the paper's rule decides: a crowded frame stays out.
+    assert needs_keyframe(dynamic, 0.51, 1, CFG) == (dynamic + 0.51 < 0.6)
+
+
+def test_the_floor_changes_nothing_in_a_static_scene():
+    for overlap in np.linspace(0, 1, 41):
+        assert needs_keyframe(0.0, overlap, 3, CFG) == needs_keyframe(0.0, overlap, 3, PAPER)
 
 
 def test_a_frame_without_overlap_is_inserted():

@@ -104,7 +104,7 @@ def test_a_dead_mapping_process_is_an_error_not_a_hang(cfg):
         m.call("state").result()
         m._process.kill()
         m._process.join()
-        with pytest.raises(MappingError, match="died"):
+        with pytest.raises(MappingError, match=r"killed \(SIGKILL\)"):
             m.call("state").result()
     finally:
         m.close()

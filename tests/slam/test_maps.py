@@ -38,6 +38,10 @@ class WallMap(SceneMap):
     def create(cls, cfg, lo, hi, seed):
         return cls()
 
+    @classmethod
+    def memory_bytes(cls, cfg, lo, hi) -> int:
+        return 4 * 4 * 4  # its four parameters, whatever the box
+
     def describe(self) -> dict:
         return {"sharpness": self.sharpness}
 

@@ -16,7 +16,20 @@ import numpy as np
 from nidtools.config import MapConfig
 from nidtools.slam.maps.base import Detail, SceneMap
 
-__all__ = ["MAP_KINDS", "Detail", "SceneMap", "build_map", "map_class", "restore_map"]
+__all__ = [
+    "MAP_KINDS",
+    "Detail",
+    "SceneMap",
+    "build_map",
+    "map_budget_bytes",
+    "map_class",
+    "restore_map",
+]
+
+DEFAULT_BUDGET_SHARE = 0.25
+DEFAULT_BUDGET_MAX_BYTES = 8 << 30
+"""With ``slam.map.max_memory_mb: null``: this share of the memory the process may use,
+at most this much."""
 
 MAP_KINDS: dict[str, str] = {
     "grids": "nidtools.slam.maps.grids:GridMap",
@@ -42,3 +55,12 @@ def restore_map(cfg: MapConfig, description: dict, state: dict) -> SceneMap:
     nmap = map_class(cfg.kind).from_description(cfg, description)
     nmap.load_state_dict(state)
     return nmap
+
+
+def map_budget_bytes(cfg: MapConfig) -> int:
+    """The map's memory budget in bytes (``slam.map.max_memory_mb``, or the default)."""
+    if cfg.max_memory_mb is not None:
+        return int(cfg.max_memory_mb * 1e6)
+    from nidtools.memory import available_memory_bytes
+
+    return int(min(DEFAULT_BUDGET_SHARE * available_memory_bytes(), DEFAULT_BUDGET_MAX_BYTES))

@@ -54,6 +54,12 @@ class SceneMap(nn.Module, ABC):
     def create(cls, cfg: MapConfig, lo: np.ndarray, hi: np.ndarray, seed: int) -> SceneMap:
         """A freshly initialised map covering at least the world box [lo, hi] (3,)."""
 
+    @classmethod
+    @abstractmethod
+    def memory_bytes(cls, cfg: MapConfig, lo: np.ndarray, hi: np.ndarray) -> int:
+        """Bytes a map covering [lo, hi] would take while mapping: its parameters with
+        their gradients and optimiser state (what ``slam.map.max_memory_mb`` bounds)."""
+
     @abstractmethod
     def describe(self) -> dict:
         """Plain data (lists, numbers, strings) that, with the config, fixes the shapes

@@ -118,6 +118,22 @@ class GridMap(SceneMap):
     def create(cls, cfg: MapConfig, lo: np.ndarray, hi: np.ndarray, seed: int) -> GridMap:
         return cls(lo, hi, GridSpec.from_config(cfg), seed)
 
+    @classmethod
+    def memory_bytes(cls, cfg: MapConfig, lo: np.ndarray, hi: np.ndarray) -> int:
+        # Each table entry: float32 value, gradient and Adam's two moments. The
+        # decoders are a few thousand weights; they do not count.
+        spec = GridSpec.from_config(cfg)
+        coarse = spec.voxel_m[0]
+        # As the grids' own alignment (a box already on the lattice is not widened).
+        top = np.ceil(np.asarray(hi) / coarse - 1e-9) * coarse
+        extent = np.maximum(top - np.floor(np.asarray(lo) / coarse + 1e-9) * coarse, 0)
+        total = 0
+        for name, voxel, dim in zip(LEVELS, spec.voxel_m, spec.feature_dims, strict=True):
+            channels = dim + (spec.color_dim if name == spec.color_level else 0)
+            vertices = math.prod(round(float(e) / voxel) + 1 for e in extent)
+            total += vertices * channels * 4 * 4
+        return total
+
     # ----------------------------------------------------------------- state
     def describe(self) -> dict:
         """Plain description of every grid's placement, to rebuild the map from a checkpoint."""

@@ -1,0 +1,137 @@
+"""The tracker seam: what :class:`~nidtools.slam.system.SlamSystem` asks of a front-end.
+
+A front-end turns a frame into a :class:`FrameView` (whatever it aligns with: image
+pyramids, features), keeps what it needs of every keyframe (its caches are its own),
+tracks a view against one keyframe from a guess, and measures the relative pose of
+two keyframes for the pose graph. Everything else (the motion model, which keyframe is
+the reference, keyframe insertion, lost-frame checks and recovery, the pose graph, the
+map) stays in the system, so a front-end is one module plus one entry in
+:data:`nidtools.slam.frontends.FRONTENDS`, chosen by ``slam.tracking.frontend``.
+
+A front-end holds no state a checkpoint must carry: its caches are rebuilt from the
+keyframes' images on resume (:meth:`Frontend.add_keyframe` again), which gives the same
+values, so a resumed run continues exactly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from nidtools.geometry import invert_pose, orthonormalize_pose
+from nidtools.slam.keyframes import Keyframe
+
+
+@dataclass
+class FrameView:
+    """What a front-end aligns a frame with (built by :meth:`Frontend.view`).
+
+    Attributes:
+        parts: the front-end's own per-frame data (dense pyramid, features, ...).
+    """
+
+    parts: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class TrackResult:
+    """A frame tracked against one keyframe.
+
+    Attributes:
+        T_world_cam: (4, 4) the frame's pose.
+        T_ref_cur: (4, 4) the same pose relative to the keyframe (what was measured).
+        overlap: R_o, share of the frame's valid static pixels matched in the keyframe.
+        hessian: (6, 6) information of ``T_ref_cur`` (left perturbation, xi = (rho,
+            phi)), or None when the front-end has none.
+        feature_inliers: inliers of a feature pose against the keyframe (0: none).
+        T_ref_cur_features: (4, 4) that feature pose, or None.
+        start: which guess the final estimate started from (``motion``, ``features``).
+    """
+
+    T_world_cam: np.ndarray
+    T_ref_cur: np.ndarray
+    overlap: float
+    hessian: np.ndarray | None = None
+    feature_inliers: int = 0
+    T_ref_cur_features: np.ndarray | None = None
+    start: str = "motion"
+    neural_loss: float | None = None
+
+
+@dataclass
+class EdgeMeasurement:
+    """The relative pose of two keyframes, measured for the pose graph.
+
+    Attributes:
+        T_a_b: (4, 4) keyframe b in keyframe a's frame.
+        hessian: (6, 6) its information (as :attr:`TrackResult.hessian`).
+        inlier_share: share of b's valid pixels matched in a.
+    """
+
+    T_a_b: np.ndarray
+    hessian: np.ndarray
+    inlier_share: float
+
+
+class Frontend(Protocol):
+    """A tracker (see the module docstring)."""
+
+    def view(
+        self,
+        color_rgb: np.ndarray,
+        depth_m: np.ndarray,
+        dynamic: np.ndarray,
+        previous: FrameView | None = None,
+    ) -> FrameView:
+        """The view of a frame: colour (H, W, 3) uint8, depth (H, W) float32 metres with
+        dynamic pixels already 0, dynamic (H, W) bool. ``previous``: a view of the same
+        frame under a smaller mask, whose work may be reused."""
+        ...
+
+    def add_keyframe(self, k: int, kf: Keyframe, view: FrameView | None = None) -> None:
+        """Keyframe ``k`` joined (``view``: its frame's view if at hand, else it is made
+        from the keyframe's images when first needed)."""
+        ...
+
+    def clear(self) -> None:
+        """Forget every keyframe (before a restore adds them again)."""
+        ...
+
+    def track(
+        self, view: FrameView, k: int, T_world_ref: np.ndarray, T_world_guess: np.ndarray
+    ) -> TrackResult:
+        """Pose of a frame aligned to keyframe ``k`` (at ``T_world_ref``), from a guess."""
+        ...
+
+    def overlap(self, view: FrameView, k: int, T_ref_cur: np.ndarray) -> float:
+        """R_o of a frame at a given pose relative to keyframe ``k``, without moving it."""
+        ...
+
+    def relative_pose(self, a: int, b: int, T_a_b_guess: np.ndarray) -> EdgeMeasurement | None:
+        """Keyframe ``b`` aligned to keyframe ``a`` from a guess; None if it failed."""
+        ...
+
+
+class MotionModel:
+    """Constant velocity: the next pose is the last one moved as between the last two."""
+
+    def __init__(self) -> None:
+        self.prev: np.ndarray | None = None
+        """The last accepted pose (4, 4), or None."""
+        self.velocity = np.eye(4)
+        """(4, 4) ``T_prev_cur`` of the last two accepted poses."""
+        self.prev_timestamp_s: float | None = None
+
+    def predict(self) -> np.ndarray:
+        """(4, 4) guess of the next pose (world frame)."""
+        assert self.prev is not None, "no pose tracked yet"
+        return orthonormalize_pose(self.prev @ self.velocity)
+
+    def accept(self, T_world_cam: np.ndarray, timestamp_s: float | None = None) -> None:
+        """Record a tracked pose."""
+        if self.prev is not None:
+            self.velocity = orthonormalize_pose(invert_pose(self.prev) @ T_world_cam)
+        self.prev = T_world_cam.copy()
+        self.prev_timestamp_s = timestamp_s

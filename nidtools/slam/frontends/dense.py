@@ -1,0 +1,129 @@
+"""The dense front-end: coarse-to-fine RGB-D alignment of each frame to a keyframe.
+
+Hundreds of Adam steps on a rendering loss from a constant-velocity guess (NICE-SLAM)
+are slow on a CPU and fragile under fast rotation. So each frame is aligned by
+Gauss-Newton on point-to-plane and photometric residuals (:mod:`nidtools.slam.odometry`)
+to its reference keyframe, whose pose the pose graph keeps refining; optional neural
+steps against the map follow in the system (``slam.tracking.neural_iters``).
+
+Measured on TUM fr1/rpy, 200 frames (ATE RMSE with ``nid evaluate`` defaults):
+frame-to-frame alignment 3.4 cm, frame-to-keyframe 2.7 cm; adding 5 neural steps
+made it 3.1 cm, so they are off by default.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import replace
+
+import numpy as np
+
+from nidtools.camera import PinholeCamera
+from nidtools.config import TrackingConfig
+from nidtools.geometry import invert_pose, orthonormalize_pose
+from nidtools.slam.frontends.base import EdgeMeasurement, FrameView, TrackResult
+from nidtools.slam.keyframes import Keyframe
+from nidtools.slam.odometry import AlignConfig, AlignResult, Anchors, Level, align, build_pyramid
+
+PYRAMID_CACHE = 6
+"""Keyframe pyramids kept for re-use (about 4 MB each at 640x480)."""
+
+
+class DenseFrontend:
+    """Dense RGB-D alignment (see the module docstring); a :class:`Frontend`."""
+
+    name = "dense"
+
+    def __init__(self, camera: PinholeCamera, cfg: TrackingConfig):
+        self.camera = camera
+        self.cfg = cfg
+        self.align_cfg = AlignConfig.from_tracking(cfg)
+        probe = [0] * (len(cfg.iterations) - 1) + [1]
+        self._probe_cfg = replace(self.align_cfg, iterations=tuple(probe))
+        self.keyframes: dict[int, Keyframe] = {}
+        self._pyramids: OrderedDict[int, list[Level]] = OrderedDict()
+
+    # ------------------------------------------------------------------ views
+    def pyramid(
+        self, color_rgb: np.ndarray, depth_m: np.ndarray, dynamic: np.ndarray | None = None
+    ) -> list[Level]:
+        return build_pyramid(
+            color_rgb, depth_m, self.camera, self.cfg.pyramid_levels, self.cfg.first_level, dynamic
+        )
+
+    def view(
+        self,
+        color_rgb: np.ndarray,
+        depth_m: np.ndarray,
+        dynamic: np.ndarray,
+        previous: FrameView | None = None,
+    ) -> FrameView:
+        return FrameView({"pyramid": self.pyramid(color_rgb, depth_m, dynamic)})
+
+    def add_keyframe(self, k: int, kf: Keyframe, view: FrameView | None = None) -> None:
+        self.keyframes[k] = kf
+        if view is not None:
+            self._cache(k, view.parts["pyramid"])
+
+    def clear(self) -> None:
+        self.keyframes.clear()
+        self._pyramids.clear()
+
+    def _cache(self, k: int, pyramid: list[Level]) -> None:
+        self._pyramids[k] = pyramid
+        self._pyramids.move_to_end(k)
+        while len(self._pyramids) > PYRAMID_CACHE:
+            self._pyramids.popitem(last=False)
+
+    def keyframe_pyramid(self, k: int) -> list[Level]:
+        """The pyramid of keyframe ``k`` (cached, least recently used out)."""
+        if k in self._pyramids:
+            self._pyramids.move_to_end(k)
+            return self._pyramids[k]
+        kf = self.keyframes[k]
+        pyr = self.pyramid(kf.color_rgb, kf.depth_m, kf.dynamic)
+        self._cache(k, pyr)
+        return pyr
+
+    # --------------------------------------------------------------- tracking
+    def _align(
+        self,
+        view: FrameView,
+        k: int,
+        T_ref_cur: np.ndarray,
+        anchors: Anchors | None = None,
+    ) -> AlignResult:
+        return align(
+            self.keyframe_pyramid(k), view.parts["pyramid"], T_ref_cur, self.align_cfg, anchors
+        )
+
+    def track(
+        self, view: FrameView, k: int, T_world_ref: np.ndarray, T_world_guess: np.ndarray
+    ) -> TrackResult:
+        if not self.cfg.prealign:  # the neural steps alone move the pose (in the system)
+            T_ref_cur = orthonormalize_pose(invert_pose(T_world_ref) @ T_world_guess)
+            return TrackResult(T_world_guess, T_ref_cur, self.overlap(view, k, T_ref_cur))
+        res = self._align(view, k, invert_pose(T_world_ref) @ T_world_guess)
+        return self._result(res, T_world_ref, T_world_guess)
+
+    @staticmethod
+    def _result(
+        res: AlignResult, T_world_ref: np.ndarray, T_world_guess: np.ndarray, start: str = "motion"
+    ) -> TrackResult:
+        T = orthonormalize_pose(T_world_ref @ res.T_ref_cur)
+        hessian = res.hessian
+        if not np.all(np.isfinite(T)):
+            T, hessian = T_world_guess, None
+        T_ref_cur = orthonormalize_pose(invert_pose(T_world_ref) @ T)
+        return TrackResult(T, T_ref_cur, res.inlier_share, hessian, start=start)
+
+    def overlap(self, view: FrameView, k: int, T_ref_cur: np.ndarray) -> float:
+        # One alignment step at the pose measures it (the step itself is not kept).
+        res = align(self.keyframe_pyramid(k), view.parts["pyramid"], T_ref_cur, self._probe_cfg)
+        return res.inlier_share
+
+    def relative_pose(self, a: int, b: int, T_a_b_guess: np.ndarray) -> EdgeMeasurement | None:
+        res = align(self.keyframe_pyramid(a), self.keyframe_pyramid(b), T_a_b_guess, self.align_cfg)
+        if res.hessian is None:
+            return None
+        return EdgeMeasurement(res.T_ref_cur, res.hessian, res.inlier_share)

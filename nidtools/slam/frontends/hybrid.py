@@ -1,0 +1,94 @@
+"""The hybrid front-end: ORB features first, then dense alignment anchored by them.
+
+Per frame, ORB keypoints off the dilated dynamic mask are matched to the keyframe's
+and solved by RANSAC PnP on the keyframe's depth (:mod:`nidtools.slam.features`). That
+pose needs no motion model, so it starts a second dense alignment when it disagrees
+with the constant-velocity guess (the one that matches more of the frame is kept), and
+its inliers join every Gauss-Newton step as reprojection residuals, so the dense
+solution cannot slide far from what the features agree on (most useful when the
+static part of the view is small: the dense terms then carry little information and
+the anchors relatively more). Without a feature pose it is the dense front-end.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nidtools.camera import PinholeCamera
+from nidtools.config import TrackingConfig
+from nidtools.geometry import invert_pose, rotation_angle_deg
+from nidtools.slam.features import FeatureExtractor, FeatureView, anchor_points, solve_pnp
+from nidtools.slam.frontends.base import FrameView, TrackResult
+from nidtools.slam.frontends.dense import DenseFrontend
+from nidtools.slam.keyframes import Keyframe
+from nidtools.slam.odometry import Anchors
+
+SAME_START_M = 0.02
+SAME_START_DEG = 1.0
+"""A feature pose this close to the motion guess starts no second alignment."""
+
+
+class HybridFrontend(DenseFrontend):
+    """Features + dense alignment (see the module docstring); a :class:`Frontend`."""
+
+    name = "hybrid"
+
+    def __init__(self, camera: PinholeCamera, cfg: TrackingConfig):
+        super().__init__(camera, cfg)
+        self.extractor = FeatureExtractor(camera, cfg.features)
+        self._features: dict[int, FeatureView] = {}
+
+    def view(
+        self,
+        color_rgb: np.ndarray,
+        depth_m: np.ndarray,
+        dynamic: np.ndarray,
+        previous: FrameView | None = None,
+    ) -> FrameView:
+        out = super().view(color_rgb, depth_m, dynamic, previous)
+        out.parts["features"] = self.extractor.extract(color_rgb, depth_m, dynamic)
+        return out
+
+    def add_keyframe(self, k: int, kf: Keyframe, view: FrameView | None = None) -> None:
+        super().add_keyframe(k, kf, view)
+        self._features[k] = (
+            view.parts["features"]
+            if view is not None
+            else self.extractor.extract(kf.color_rgb, kf.depth_m, kf.dynamic)
+        )
+
+    def clear(self) -> None:
+        super().clear()
+        self._features.clear()
+
+    def track(
+        self, view: FrameView, k: int, T_world_ref: np.ndarray, T_world_guess: np.ndarray
+    ) -> TrackResult:
+        if not self.cfg.prealign:
+            return super().track(view, k, T_world_ref, T_world_guess)
+        fc = self.cfg.features
+        pnp = solve_pnp(self._features[k], view.parts["features"], self.camera, fc)
+        guess = invert_pose(T_world_ref) @ T_world_guess
+        if pnp is None:
+            return super().track(view, k, T_world_ref, T_world_guess)
+        points, px = anchor_points(pnp)
+        cam = self.camera
+        xy = np.stack([(px[:, 0] - cam.cx) / cam.fx, (px[:, 1] - cam.cy) / cam.fy], axis=1)
+        anchors = Anchors(points, xy, fc.sigma_px / cam.fx, fc.anchor_weight)
+        starts = [("motion", guess)]
+        d = invert_pose(guess) @ pnp.T_ref_cur
+        if (
+            np.linalg.norm(d[:3, 3]) > SAME_START_M
+            or rotation_angle_deg(d[None, :3, :3])[0] > SAME_START_DEG
+        ):
+            starts.append(("features", pnp.T_ref_cur))
+        best: TrackResult | None = None
+        for name, start in starts:
+            res = self._align(view, k, start, anchors if len(points) else None)
+            out = self._result(res, T_world_ref, T_world_guess, name)
+            if best is None or out.overlap > best.overlap:
+                best = out
+        assert best is not None
+        best.feature_inliers = pnp.inliers
+        best.T_ref_cur_features = pnp.T_ref_cur
+        return best

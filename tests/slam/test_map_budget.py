@@ -1,0 +1,98 @@
+"""The map has a budget: a runaway track cannot grow it until the machine runs out of
+memory. A tracker is made to run away on purpose (every frame 30 cm off its reference,
+every frame a keyframe, the motion checks off) and the map must stay within budget."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nidtools.artifacts import FramesReader
+from nidtools.config import resolve_config
+from nidtools.slam.frontends.dense import DenseFrontend
+from nidtools.slam.maps import map_budget_bytes
+from nidtools.slam.maps.grids import GridMap
+from nidtools.slam.system import SlamSystem
+from tests.helpers.slam_frames import FAST
+
+
+def _runaway(monkeypatch, step_m: float = 0.3) -> None:
+    real = DenseFrontend.track
+
+    def off(self, view, k, T_world_ref, T_world_guess):
+        res = real(self, view, k, T_world_ref, T_world_guess)
+        res.T_ref_cur = res.T_ref_cur.copy()
+        res.T_ref_cur[0, 3] += step_m
+        res.T_world_cam = T_world_ref @ res.T_ref_cur
+        return res
+
+    monkeypatch.setattr(DenseFrontend, "track", off)
+
+
+def _table_bytes(nmap) -> int:
+    """What the map's tables take while mapping: value, gradient, Adam's two moments."""
+    return 16 * sum(p.numel() for name, p in nmap.named_parameters() if "table" in name)
+
+
+def _config(overrides: list[str]):
+    return resolve_config(
+        overrides=[
+            *FAST,
+            "slam.keyframes.strategy=every",
+            "slam.keyframes.every_n=1",
+            "slam.tracking.lost.enabled=false",
+            "slam.graph.enabled=false",
+            *overrides,
+        ]
+    )
+
+
+def test_a_runaway_track_stays_within_the_map_budget(synth_frames, monkeypatch):
+    _runaway(monkeypatch)
+    with FramesReader(synth_frames) as reader:
+        frames = [reader[i] for i in range(len(reader))]
+        cam = reader.camera
+    # A budget of twice what the first frame's box takes.
+    first = SlamSystem(cam, resolve_config(overrides=FAST).slam)
+    first.process(frames[0])
+    assert first._box is not None
+    budget_mb = 2 * GridMap.memory_bytes(first.cfg.map, *first._box) / 1e6
+    cfg = _config([f"slam.map.max_memory_mb={budget_mb}"])
+    system = SlamSystem(cam, cfg.slam)
+    assert system.budget_bytes == int(budget_mb * 1e6)
+    results = [system.process(f) for f in frames]
+    used = _table_bytes(system.map.server.nmap)
+    assert used <= system.budget_bytes
+    assert system.growth_refused > 0 or any("budget" in r.lost for r in results)
+    lost = [r for r in results if "budget" in r.lost]
+    assert lost  # the view past the budget is not trusted ...
+    assert all(not r.keyframe and r.inpainted is None for r in lost if not r.recovered)
+    # ... and a frame that no hypothesis places inside the budget goes no further
+    # Without the budget the same run grows the map past it.
+    wide = _config(["slam.map.max_memory_mb=100000"])
+    free = SlamSystem(cam, wide.slam)
+    for f in frames:
+        free.process(f)
+    assert _table_bytes(free.map.server.nmap) > system.budget_bytes
+
+
+def test_the_default_budget_is_a_quarter_of_memory_at_most_8_gb(monkeypatch):
+    import nidtools.memory
+
+    cfg = resolve_config().slam.map
+    monkeypatch.setattr(nidtools.memory, "available_memory_bytes", lambda: 16 << 30)
+    assert map_budget_bytes(cfg) == 4 << 30
+    monkeypatch.setattr(nidtools.memory, "available_memory_bytes", lambda: 256 << 30)
+    assert map_budget_bytes(cfg) == 8 << 30
+    assert map_budget_bytes(resolve_config(overrides=["slam.map.max_memory_mb=500"]).slam.map) == (
+        500_000_000
+    )
+
+
+@pytest.mark.parametrize("extent", [1.0, 4.0])
+def test_the_grids_memory_estimate_is_what_the_tables_take(extent):
+    cfg = resolve_config().slam.map
+    lo, hi = np.zeros(3), np.full(3, extent)
+    nmap = GridMap.create(cfg, lo, hi, 0)
+    assert GridMap.memory_bytes(cfg, lo, hi) == _table_bytes(nmap)
+    assert GridMap.memory_bytes(cfg, *nmap.bounds) == _table_bytes(nmap)  # on the lattice

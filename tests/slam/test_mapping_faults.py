@@ -1,0 +1,139 @@
+"""The mapping process killed, stopped or out of memory: the run ends within seconds with
+one line, keeps a checkpoint of what it tracked, and ``--resume`` finishes it."""
+
+from __future__ import annotations
+
+import resource
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from nidtools.trajectory import read_tum_trajectory
+from tests.helpers.slam_frames import FAST, make_frames
+
+REPO = Path(__file__).resolve().parents[2]
+FRAMES = 40
+LIMIT_S = 30.0
+"""The issue's bar: every case ends this soon after the fault."""
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def frames(tmp_path_factory) -> Path:
+    return make_frames(tmp_path_factory.mktemp("faults"), frames=FRAMES)
+
+
+def _sets() -> list[str]:
+    return [a for item in FAST for a in ("--set", item)]
+
+
+def _start(frames: Path, out: Path) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "nidtools.cli.main", "slam", str(frames), "-o", str(out),
+         "--threads", "2", "-q", *_sets()],
+        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+
+
+def _cmdline(pid: str) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
+
+
+def _mapping_child(proc: subprocess.Popen, out: Path) -> int:
+    """The mapping process's pid, once a few frames are logged (the run is under way)."""
+    deadline = time.time() + 120
+    log = out / "log.jsonl"
+    while time.time() < deadline:
+        kids = Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
+        # multiprocessing also starts a resource tracker: the mapping process is the other.
+        mapping = [k for k in kids if b"resource_tracker" not in _cmdline(k)]
+        if mapping and log.exists() and len(log.read_text().splitlines()) >= 4:
+            return int(mapping[0])
+        assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
+        time.sleep(0.05)
+    pytest.fail("the run never got going")
+
+
+def _ends_with_one_line(proc: subprocess.Popen, code: int, match: str) -> str:
+    t0 = time.time()
+    try:
+        _, err = proc.communicate(timeout=LIMIT_S + 30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        pytest.fail("the run hung after the mapping process failed")
+    assert time.time() - t0 < LIMIT_S, f"took {time.time() - t0:.0f} s"
+    assert proc.returncode == code, err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert match in lines[0], err
+    return lines[0]
+
+
+def _resumes(frames: Path, out: Path) -> None:
+    tracked = len(read_tum_trajectory(out / "traj.txt"))
+    assert 4 <= tracked < FRAMES
+    res = subprocess.run(
+        [sys.executable, "-m", "nidtools.cli.main", "slam", str(frames), "-o", str(out),
+         "--resume", str(out / "ckpt.pt"), "-q", *_sets()],
+        cwd=REPO, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert len(read_tum_trajectory(out / "traj.txt")) == FRAMES
+    assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_a_killed_mapping_process_ends_the_run_and_keeps_a_resumable_checkpoint(frames, tmp_path):
+    out = tmp_path / "run"
+    proc = _start(frames, out)
+    child = _mapping_child(proc, out)
+    subprocess.run(["kill", "-KILL", str(child)], check=True)
+    line = _ends_with_one_line(proc, 1, "error: the mapping process was killed (SIGKILL) at ")
+    assert "out-of-memory" in line and "--resume" in line
+    _resumes(frames, out)
+
+
+def test_sigterm_while_the_mapping_process_is_stopped_ends_with_143(frames, tmp_path):
+    out = tmp_path / "run"
+    proc = _start(frames, out)
+    child = _mapping_child(proc, out)
+    subprocess.run(["kill", "-STOP", str(child)], check=True)
+    proc.send_signal(signal.SIGTERM)
+    try:
+        line = _ends_with_one_line(proc, 143, "interrupted: stopped by SIGTERM: ")
+    finally:
+        subprocess.run(["kill", "-KILL", str(child)], check=False)
+    assert "stopped" in line and "--resume" in line
+    _resumes(frames, out)
+
+
+def test_a_stopped_mapping_process_alone_ends_the_run(frames, tmp_path):
+    out = tmp_path / "run"
+    proc = _start(frames, out)
+    child = _mapping_child(proc, out)
+    subprocess.run(["kill", "-STOP", str(child)], check=True)
+    try:
+        _ends_with_one_line(proc, 1, "is stopped (SIGSTOP or SIGTSTP)")
+    finally:
+        subprocess.run(["kill", "-KILL", str(child)], check=False)
+    _resumes(frames, out)
+
+
+def test_a_mapping_process_out_of_memory_ends_the_run(frames, tmp_path):
+    out = tmp_path / "run"
+    proc = _start(frames, out)
+    child = _mapping_child(proc, out)
+    # Its address space capped where it stands: the next big allocation fails.
+    vm = Path(f"/proc/{child}/status").read_text().split("VmSize:")[1].split()[0]
+    cap = int(vm) * 1024
+    resource.prlimit(child, resource.RLIMIT_AS, (cap, cap))
+    line = _ends_with_one_line(proc, 1, "error: ")
+    assert "memory" in line or "could not send its reply" in line, line
+    _resumes(frames, out)
