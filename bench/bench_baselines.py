@@ -169,7 +169,7 @@ def motion_outside_share(masks_h5: Path, dilate_px: int = 7) -> float:
 
 
 def run_nid(frames: Path, gt: Path, out: Path, sets: list[str]) -> dict:
-    nid("slam", frames, "-o", out, "--save-masks", *sets)
+    nid("slam", frames, "-o", out, "--overwrite", "--save-masks", *sets)
     records = read_records(out / LOG_FILENAME)
     run = last_run(records)  # the call's closing record
     assert run is not None, f"nid slam wrote no closing run record in {out}"

@@ -70,7 +70,7 @@ def main() -> None:
         ]
         for name, pre, seq, extra in plan:
             run = tmp / ("run_" + name.replace(", ", "_").replace(" ", "_"))
-            nid("slam", pre / "frames.h5", "-o", run, "-q", *extra, *sets)
+            nid("slam", pre / "frames.h5", "-o", run, "--overwrite", "-q", *extra, *sets)
             nid("extract-mesh", run / "ckpt.pt", "-o", run / "mesh.ply", "-q")
             nid(
                 "evaluate",

@@ -73,7 +73,7 @@ def _iou(run: Path, seq: Path) -> tuple[float, float]:
 
 def _run(pre: Path, seq: Path, out: Path, motion: bool) -> dict:
     t0 = time.perf_counter()
-    nid("slam", pre / "frames.h5", "-o", out, "--save-masks", "-q",
+    nid("slam", pre / "frames.h5", "-o", out, "--overwrite", "--save-masks", "-q",
         "--set", f"slam.motion.enabled={'true' if motion else 'false'}")  # fmt: skip
     seconds = time.perf_counter() - t0
     nid("evaluate", out / "traj.txt", "--gt", seq / "groundtruth.txt", "-o", out / "m.json", "-q")

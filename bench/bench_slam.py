@@ -32,7 +32,7 @@ MODEL = SHARED_MODEL
 
 def slam_figures(frames: Path, out: Path, gt: Path, overrides: list[str]) -> dict:
     sets = [x for o in overrides for x in ("--set", o)]
-    nid("slam", frames, "-o", out, *sets)
+    nid("slam", frames, "-o", out, "--overwrite", *sets)
     lines = read_records(out / LOG_FILENAME)
     records = frame_records(lines)
     run = last_run(lines)  # the call's closing record: peak memory of both processes

@@ -20,6 +20,13 @@ from .common import common_options, out_option, report, threads_option, with_log
     help="Continue from this checkpoint (same sequence and config).",
 )
 @click.option(
+    "--overwrite",
+    is_flag=True,
+    help="Replace an earlier run in OUT (its traj.txt, log.jsonl, ckpt.pt, masks.h5 and "
+    "inpainted.h5); without it such a folder is refused, so that a rerun that fails never "
+    "leaves the old run and the new one mixed.",
+)
+@click.option(
     "--deterministic",
     is_flag=True,
     help="Fixed order, seeds, thread count and torch algorithms: a resumed run "
@@ -56,6 +63,7 @@ def slam(
     frames: Path,
     out_dir: Path,
     resume,
+    overwrite: bool,
     deterministic: bool,
     end,
     save_inpainted: bool,
@@ -95,6 +103,7 @@ def slam(
         out_dir,
         config,
         resume=resume,
+        overwrite=overwrite,
         deterministic=deterministic,
         progress=not quiet,
         end=end,

@@ -46,7 +46,7 @@ $(RUN)/%/frames.h5: $(DATA)/% $(MODEL)
 
 # One recipe makes all three (a pattern rule with several targets runs once for them).
 $(RUN)/%/traj.txt $(RUN)/%/ckpt.pt $(RUN)/%/log.jsonl: $(RUN)/%/frames.h5
-	$(NID) slam $< -o $(RUN)/$* --threads $(THREADS) $(SETS) --quiet
+	$(NID) slam $< -o $(RUN)/$* --overwrite --threads $(THREADS) $(SETS) --quiet
 
 $(RUN)/%/mesh.ply: $(RUN)/%/ckpt.pt
 	$(NID) extract-mesh $< -o $@ --threads $(THREADS) $(SETS) --quiet

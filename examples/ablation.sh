@@ -36,7 +36,7 @@ for line in "${variants[@]}"; do
     sets=()
     for o in $overrides; do sets+=(--set "$o"); done
     run="$out/$name"
-    nid slam "$out/$frames/frames.h5" -o "$run" -q "${sets[@]}"
+    nid slam "$out/$frames/frames.h5" -o "$run" --overwrite -q "${sets[@]}"
     nid extract-mesh "$run/ckpt.pt" -o "$run/mesh.ply" -q
     mesh=()
     if [ -f "$data/mesh_seen.ply" ]; then mesh=(--mesh "$run/mesh.ply" --gt-mesh "$data/mesh_seen.ply"); fi

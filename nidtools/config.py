@@ -19,18 +19,60 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import functools
+import reprlib
 import types
 import typing
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import yaml
 
 from nidtools.errors import ConfigError
 
 CONFIG_SCHEMA_VERSION = 1
+MAX_SHOWN_CHARS = 200
+"""Error messages show at most this much of a value."""
+
+
+@dataclass(frozen=True)
+class In:
+    """The range a config value must lie in, in interval notation, e.g. ``In("(0, 2]")``
+    (``inf`` for no bound); checked where the value is read (:func:`from_dict`)."""
+
+    interval: str
+
+    def _bounds(self) -> tuple[float, float, bool, bool]:
+        lo_s, hi_s = self.interval[1:-1].split(",")
+        return float(lo_s), float(hi_s), self.interval[0] == "(", self.interval[-1] == ")"
+
+    def check(self, value: Any, where: str) -> None:
+        lo, hi, lo_open, hi_open = self._bounds()
+        below = value < lo or (lo_open and value == lo)
+        above = value > hi or (hi_open and value == hi)
+        if below or above or value != value:  # NaN is in no range
+            raise ConfigError(f"{where} = {_shown(value)} is out of range: it must be in {self}")
+
+    def __str__(self) -> str:
+        return self.interval
+
+
+Positive = Annotated[float, In("(0, inf)")]
+NonNegative = Annotated[float, In("[0, inf)")]
+Share = Annotated[float, In("[0, 1]")]
+Count = Annotated[int, In("[0, inf)")]
+AtLeastOne = Annotated[int, In("[1, inf)")]
+
+
+def _shown(value: Any) -> str:
+    """``repr(value)``, cut to :data:`MAX_SHOWN_CHARS` (a value may be huge: a YAML
+    list of a million items)."""
+    shorten = reprlib.Repr()
+    shorten.maxstring = shorten.maxother = MAX_SHOWN_CHARS
+    text = shorten.repr(value)
+    return text if len(text) <= MAX_SHOWN_CHARS else text[: MAX_SHOWN_CHARS - 3] + "..."
+
 
 #: COCO class names that count as dynamic by default: people, animals, vehicles.
 DEFAULT_DYNAMIC_CLASSES: tuple[str, ...] = (
@@ -61,12 +103,12 @@ DEFAULT_DYNAMIC_CLASSES: tuple[str, ...] = (
 class IntrinsicsConfig:
     """Explicit pinhole intrinsics, overriding any preset."""
 
-    fx: float
-    fy: float
+    fx: Positive
+    fy: Positive
     cx: float
     cy: float
-    width: int
-    height: int
+    width: AtLeastOne
+    height: AtLeastOne
     distortion: list[float] = field(default_factory=list)
     """OpenCV (k1, k2, p1, p2, k3); empty for undistorted images."""
 
@@ -77,19 +119,19 @@ class DatasetConfig:
 
     layout: Literal["auto", "tum", "replica", "folder"] = "auto"
     """Folder layout; ``auto`` detects it from the files present."""
-    start: int = 0
+    start: Count = 0
     """First frame (index into the associated frame list)."""
-    end: int | None = None
+    end: AtLeastOne | None = None
     """One past the last frame; ``None`` reads to the end."""
-    stride: int = 1
+    stride: AtLeastOne = 1
     """Take every ``stride``-th frame."""
-    association_tolerance_s: float = 0.02
+    association_tolerance_s: NonNegative = 0.02
     """Largest colour-depth timestamp difference (TUM tools use 0.02 s)."""
-    gt_tolerance_s: float = 0.1
+    gt_tolerance_s: NonNegative = 0.1
     """Ground truth is interpolated at a frame when the samples before and after it are at
     most this far apart (motion capture at 30 Hz, as Bonn's, is 0.033 s apart; at 100 Hz,
     as TUM's, 0.01 s); frames in longer gaps or outside its time range get none."""
-    depth_scale: float | None = None
+    depth_scale: Positive | None = None
     """Depth PNG units per metre; ``None`` takes the layout's default (TUM 5000,
     Replica from ``cam_params.json``, a folder from its ``intrinsics.yaml``)."""
     camera: Literal["auto", "freiburg1", "freiburg2", "freiburg3", "bonn", "replica"] = "auto"
@@ -99,7 +141,7 @@ class DatasetConfig:
     undistort: bool = True
     """Undistort frames of cameras with lens distortion (TUM fr1/fr2). ``false`` ignores
     the distortion and uses the images as they are."""
-    max_depth_scale_check_m: float = 20.0
+    max_depth_scale_check_m: Positive = 20.0
     """A first frame whose median depth is outside [0.05 m, this] is refused as a wrong
     depth scale."""
 
@@ -110,11 +152,11 @@ class DepthRevisionConfig:
     """Paper, Method A: remove depth at discontinuities and outside the sensor's range."""
 
     enabled: bool = True
-    tau1_m: float = 0.1
+    tau1_m: Positive = 0.1
     """Gradient threshold tau_1 (metres per pixel): where the depth jumps by more, the
     farther pixel of the pair (the next one in the gradient direction) is zeroed."""
-    min_depth_m: float = 0.1
-    max_depth_m: float = 8.0
+    min_depth_m: NonNegative = 0.1
+    max_depth_m: Positive = 8.0
 
 
 @dataclass
@@ -123,17 +165,17 @@ class YoloConfig:
 
     model: str | None = None
     """Path of the ``.onnx`` file; required when ``segmenter: yolo``."""
-    conf_threshold: float = 0.25
-    iou_threshold: float = 0.7
+    conf_threshold: Share = 0.25
+    iou_threshold: Share = 0.7
     """NMS IoU threshold (per class), the Ultralytics default."""
-    max_detections: int = 300
-    mask_threshold: float = 0.5
+    max_detections: AtLeastOne = 300
+    mask_threshold: Share = 0.5
     dynamic_classes: list[str] = field(default_factory=lambda: list(DEFAULT_DYNAMIC_CLASSES))
     """Class names (from the model's metadata) whose masks count as dynamic."""
     dequantize: bool = True
     """Rewrite dynamically quantised convolutions (ConvInteger) to float Conv at load
     time, in memory: the same masks at several times the speed on a CPU."""
-    threads: int = 0
+    threads: Count = 0
     """onnxruntime intra-op threads; 0 = the stage's (``preprocess.threads``)."""
 
 
@@ -154,9 +196,9 @@ class RefineConfig:
     """Paper, Method A: depth-guided refinement of the mask edges."""
 
     enabled: bool = True
-    radius_px: int = 5
+    radius_px: Count = 5
     """Half-size of the square window around each boundary pixel."""
-    min_valid_share: float = 0.5
+    min_valid_share: Share = 0.5
     """Refine a connected mask part only if this share of its pixels has valid depth
     (0 = always, as the paper states it); see :mod:`nidtools.preprocess.refine`."""
 
@@ -168,9 +210,9 @@ class PreprocessConfig:
     yolo: YoloConfig = field(default_factory=YoloConfig)
     masks: MaskFilesConfig = field(default_factory=MaskFilesConfig)
     refine: RefineConfig = field(default_factory=RefineConfig)
-    compression: int = 1
+    compression: Annotated[int, In("[0, 9]")] = 1
     """gzip level of the frames artifact (0-9); 1 is fast and already compact."""
-    threads: int = 0
+    threads: Count = 0
     """CPU threads (``--threads``); 0 = what this process may use (its CPU affinity,
     cgroup quota and ``OMP_NUM_THREADS``; see :mod:`nidtools.threads`)."""
 
@@ -180,33 +222,33 @@ class PreprocessConfig:
 class SynthConfig:
     """The synthetic dynamic scene of ``nid synth`` (see :mod:`nidtools.synth`)."""
 
-    frames: int = 100
-    fps: float = 30.0
-    width: int = 640
-    height: int = 480
-    focal_px: float | None = None
+    frames: AtLeastOne = 100
+    fps: Positive = 30.0
+    width: Annotated[int, In("[8, inf)")] = 640
+    height: Annotated[int, In("[8, inf)")] = 480
+    focal_px: Positive | None = None
     """Focal length in pixels; ``None`` scales 525 px (a Kinect's) with the width."""
-    seed: int = 0
-    actors: int = 2
+    seed: Count = 0
+    actors: Count = 2
     """Number of walking people; 0 renders a static scene."""
-    actor_speed_mps: float = 1.0
+    actor_speed_mps: NonNegative = 1.0
     """Walking speed; ~0.1 gives the TUM "sitting" regime, ~1 the "walking" one."""
-    actor_height_m: float = 1.75
-    actor_radius_m: float = 0.22
-    actor_distance_m: list[float] = field(default_factory=lambda: [1.3, 2.2])
+    actor_height_m: Positive = 1.75
+    actor_radius_m: Positive = 0.22
+    actor_distance_m: list[Positive] = field(default_factory=lambda: [1.3, 2.2])
     """Distance of each actor's walking line from the camera's start (cycled); closer
     actors cover more of the frame (1.0-1.5 m: 20-40% in many frames)."""
-    objects: int = 0
+    objects: Count = 0
     """Boxes pushed back and forth across the floor: movers that are not people, so a
     segmenter that knows only people misses them (their masks are in ``masks/``, not
     in ``masks_people/``)."""
-    object_speed_mps: float = 0.4
-    object_distance_m: list[float] = field(default_factory=lambda: [1.75])
+    object_speed_mps: NonNegative = 0.4
+    object_distance_m: list[Positive] = field(default_factory=lambda: [1.75])
     """Distance of each object's line from the camera's start (cycled), between the
     default people's lines."""
-    camera_speed: float = 1.0
+    camera_speed: NonNegative = 1.0
     """Scales how fast the hand-held camera path moves (1 = about 0.25 m/s, 30 deg/s)."""
-    camera_amplitude_m: float = 0.35
+    camera_amplitude_m: NonNegative = 0.35
     camera_motion: Literal["handheld", "rotation", "loop"] = "handheld"
     """``handheld``: a smooth hand-held sway in front of the table; ``rotation``: fast
     roll/pitch/yaw turns in place, like TUM fr1/rpy; ``loop``: one closed lap through
@@ -215,9 +257,9 @@ class SynthConfig:
     """Kinect-like depth noise (sigma growing with z^2), missing depth at edges, at
     grazing angles and past the range, and slight colour noise. False renders exact
     depth and colour."""
-    max_range_m: float = 5.0
-    min_range_m: float = 0.4
-    mesh_cell_m: float = 0.05
+    max_range_m: Positive = 5.0
+    min_range_m: NonNegative = 0.4
+    mesh_cell_m: Positive = 0.05
     """Edge of the grid cells the ground-truth mesh is made of."""
 
 
@@ -229,22 +271,22 @@ class MapConfig:
     kind: Literal["grids"] = "grids"
     """The representation (:data:`nidtools.slam.maps.MAP_KINDS`); ``grids``: NICE-SLAM's
     dense feature grids with MLP decoders, the paper's map. The keys below shape it."""
-    voxel_m: list[float] = field(default_factory=lambda: [0.64, 0.16, 0.08])
+    voxel_m: list[Positive] = field(default_factory=lambda: [0.64, 0.16, 0.08])
     """Voxel edge of the coarse, mid and fine geometry grids; each divides the previous."""
-    feature_dims: list[int] = field(default_factory=lambda: [8, 16, 16])
-    color_dim: int = 16
+    feature_dims: list[AtLeastOne] = field(default_factory=lambda: [8, 16, 16])
+    color_dim: AtLeastOne = 16
     color_level: Literal["mid", "fine"] = "mid"
     """The lattice of the colour grid: ``mid`` (0.16 m, NICE-SLAM's colour resolution)
     or ``fine``. Geometry does not depend on it; ``mid`` halves the fine table, whose
     dense optimiser step and gradient dominate a mapping step's fixed cost."""
-    hidden: int = 32
+    hidden: AtLeastOne = 32
     """Width of the decoders' hidden layer."""
     bounds: list[float] | None = None
     """[xmin, ymin, zmin, xmax, ymax, zmax] in metres (the output frame); None derives the
     extent from the depth of the first frame and grows it as the camera sees further."""
-    margin_m: float = 0.3
+    margin_m: NonNegative = 0.3
     """Space kept around observed points when the extent is derived or grown."""
-    max_memory_mb: float | None = None
+    max_memory_mb: Positive | None = None
     """The map's budget: growth that would take it past this much memory (parameters,
     gradients and optimiser state) is refused with a warning and counted, and a frame
     whose view would need it is treated as lost (a runaway track must not grow the map
@@ -257,16 +299,16 @@ class MapConfig:
 class RenderConfig:
     """Ray sampling (paper, Method C)."""
 
-    n_strat: int = 16
+    n_strat: AtLeastOne = 16
     """M_strat stratified samples per ray, from near_m to far_factor x measured depth.
     16 (NICE-SLAM: 32): on the synthetic room, 3 mapping steps with 16 + 16 samples
     gave the mesh that 2 steps with 32 + 16 gave (1.99 / 1.82 cm against 1.97 / 1.85
     cm, uniform pixels) at the same cost, and more steps pay off more than more samples."""
-    n_surf: int = 16
+    n_surf: Count = 16
     """M_surf samples within tau3_m of the surface."""
-    tau3_m: float = 0.05
-    near_m: float = 0.05
-    far_factor: float = 1.2
+    tau3_m: Positive = 0.05
+    near_m: NonNegative = 0.05
+    far_factor: Positive = 1.2
     drop_outside: bool = True
     """Drop samples outside the map's box before any network runs (paper: "points
     outside these grids are excluded"); false queries them (clamped to the border)."""
@@ -278,23 +320,23 @@ class FeatureConfig:
     against the reference keyframe, solved by RANSAC PnP on its depth; the pose guides
     and anchors the dense alignment."""
 
-    n_features: int = 1000
+    n_features: AtLeastOne = 1000
     """ORB keypoints per frame (at most)."""
-    fast_threshold: int = 12
+    fast_threshold: AtLeastOne = 12
     """FAST corner threshold (OpenCV's default is 20; lower keeps corners in dim or
     blurred frames)."""
-    mask_dilate_px: int = 7
+    mask_dilate_px: Count = 7
     """Keypoints within this many pixels of the dynamic mask are dropped."""
-    ratio: float = 0.8
+    ratio: Annotated[float, In("(0, 1]")] = 0.8
     """Lowe's ratio test on the two nearest descriptors."""
-    reproj_px: float = 3.0
+    reproj_px: Positive = 3.0
     """RANSAC inlier threshold (pixels)."""
-    ransac_iterations: int = 200
-    min_inliers: int = 25
+    ransac_iterations: AtLeastOne = 200
+    min_inliers: Annotated[int, In("[6, inf)")] = 25
     """Fewer PnP inliers than this: no feature hypothesis for the frame."""
-    sigma_px: float = 1.5
+    sigma_px: Positive = 1.5
     """Noise of a matched keypoint, for the anchors in the dense alignment."""
-    anchor_weight: float = 4.0
+    anchor_weight: NonNegative = 4.0
     """Weight of one anchor residual against one dense residual."""
 
 
@@ -305,18 +347,18 @@ class LostConfig:
     of the keyframes and the map."""
 
     enabled: bool = True
-    max_speed_mps: float = 3.0
+    max_speed_mps: Positive = 3.0
     """Camera speed no hand-held or robot camera reaches in a frame's time."""
-    max_turn_dps: float = 360.0
+    max_turn_dps: Positive = 360.0
     """Turn rate (deg/s) past any recorded in TUM fr1/rpy (about 190 deg/s)."""
-    min_overlap: float = 0.2
+    min_overlap: Share = 0.2
     """Share of the frame's static pixels matched in the reference keyframe below which
     the alignment is not trusted."""
-    max_feature_gap_m: float = 0.1
-    max_feature_gap_deg: float = 5.0
+    max_feature_gap_m: Positive = 0.1
+    max_feature_gap_deg: Positive = 5.0
     """Disagreement with a strong feature pose (PnP, ``2 * features.min_inliers``
     inliers) beyond which the dense result is not trusted."""
-    hypotheses: int = 3
+    hypotheses: Count = 3
     """Older keyframes (most overlapping the predicted view) tried for a lost frame."""
 
 
@@ -332,46 +374,50 @@ class TrackingConfig:
     features: FeatureConfig = field(default_factory=FeatureConfig)
     lost: LostConfig = field(default_factory=LostConfig)
 
-    pyramid_levels: int = 3
-    first_level: int = 1
+    pyramid_levels: AtLeastOne = 3
+    first_level: Count = 1
     """Halvings of the image before the finest level used (1: 320x240 for a 640x480 camera)."""
-    iterations: list[int] = field(default_factory=lambda: [12, 8, 6])
+    iterations: list[Count] = field(default_factory=lambda: [12, 8, 6])
     """Gauss-Newton iterations per pyramid level, coarsest first."""
-    photo_weight: float = 1.0
-    sigma_geo_m: float = 0.01
-    sigma_photo: float = 0.03
-    max_points: int = 12000
+    photo_weight: NonNegative = 1.0
+    sigma_geo_m: Positive = 0.01
+    sigma_photo: Positive = 0.03
+    max_points: AtLeastOne = 12000
     """Current-frame pixels used per pyramid level, at most (a regular subsample)."""
-    gate_m: list[float] = field(default_factory=lambda: [0.2, 0.1, 0.05])
+    gate_m: list[Positive] = field(default_factory=lambda: [0.2, 0.1, 0.05])
     """Largest point-to-reference depth difference of a geometric match, per pyramid
     level, coarsest first."""
-    reference: Literal["last", "oldest"] = "last"
+    reference: Literal["last", "oldest"] = "oldest"
     """Keyframe each frame is aligned to: ``last``, the newest one; ``oldest``, the
     oldest keyframe whose overlap with the predicted view is within
-    ``reference_ratio`` of the best (it carries the least drift)."""
-    reference_ratio: float = 0.9
+    ``reference_ratio`` of the best (it carries the least drift). Measured (ATE cm, last
+    -> oldest, dense front-end, 2026-12-17): fr1/rpy with three people pasted in
+    (``bench/crowd.py``, 30-76% of the view) 5.89 -> 3.31 (first 200) and 3.80 -> 2.35
+    (from 600); static fr1/rpy 1.80 -> 1.77 and 0.94 -> 0.95; synthetic hand-held 0.19 ->
+    0.19, fast rotation 0.30 -> 0.29, 600-frame loop 0.30 -> 0.32."""
+    reference_ratio: Share = 0.9
     prealign: bool = True
     """Dense RGB-D alignment to the reference keyframe (from the constant-velocity
     guess) before any neural steps. False tracks as NID-SLAM and NICE-SLAM do: only the
     neural steps (``neural_iters`` > 0), from the constant-velocity guess."""
-    neural_iters: int = 0
+    neural_iters: Count = 0
     """Adam steps of the paper's tracking loss (L_g_var + lambda_pt L_p) after the
     pre-alignment; 0 keeps the pre-aligned pose. Off by default: on TUM fr1/rpy, 5 steps
     raised ATE RMSE from 2.66 cm to 3.11 cm and doubled tracking time (the online-trained
     map renders depth ~1-2 cm off, worse than the keyframe's own measurement)."""
-    n_rays: int = 200
+    n_rays: AtLeastOne = 200
     """N_t pixels per neural tracking step."""
-    lambda_pt: float = 0.5
-    lr: float = 0.001
+    lambda_pt: NonNegative = 0.5
+    lr: Positive = 0.001
 
 
 @dataclass
 class MappingConfig:
     """Mapping (paper eq. 5): grids, decoders and keyframe poses, optimised jointly."""
 
-    every: int = 1
+    every: AtLeastOne = 1
     """Run a mapping round every this many frames."""
-    iters: int = 2
+    iters: Count = 2
     """Steps per round. Measured on the synthetic static room (100 frames, seeds 0-2,
     area sampling, 16 + 16 samples per ray): 2 steps per frame give mesh accuracy
     1.80-1.96 cm and completion 1.80-1.86 cm; 3 steps 1.69-1.81 / 1.63-1.70 cm for 1.35x
@@ -379,13 +425,13 @@ class MappingConfig:
     Many short rounds beat few long ones at equal cost (uniform sampling: every 4th
     frame x 10 steps 1.98 / 1.99 cm against 1.86-2.07 / 1.84-1.87 for every frame x 2);
     10 steps per frame (the old default) cost 4x the time."""
-    first_iters: int = 30
+    first_iters: Count = 30
     """Steps on the first frame, which builds the map from nothing (staged coarse to
     fine; about 2 s at 640x480 on one core)."""
-    final_iters: int = 0
+    final_iters: Count = 0
     """Iterations on all keyframes together after the last frame (ours): a last pass
     over the whole scene for the mesh; the trajectory does not depend on it."""
-    n_rays: int = 1000
+    n_rays: AtLeastOne = 1000
     """N pixels per iteration, spread over the selected keyframes."""
     pixel_sampling: Literal["area", "uniform"] = "area"
     """How a frame's pixels are drawn: ``area``, with probability proportional to
@@ -394,28 +440,28 @@ class MappingConfig:
     1000 rays per frame, five seeds): mesh accuracy 1.80 cm against 1.99 cm (three
     seeds) uniform, completion 1.71 cm against 1.82 cm: most of the error sat on the
     far walls, which uniform sampling starves."""
-    keyframes: int = 5
+    keyframes: AtLeastOne = 5
     """K keyframes per round (the current frame included)."""
-    lambda_p: float = 0.2
-    free_space_weight: float = 0.1
+    lambda_p: NonNegative = 0.2
+    free_space_weight: NonNegative = 0.1
     """Weight of a direct occupancy term (ours; 0 = the paper's losses only): samples
     more than free_band_m in front of the measured depth are pushed towards empty,
     samples just behind it towards occupied. It keeps the occupancy sharp, so the
     0.5 level set that extract-mesh uses lies on the surface."""
-    free_band_m: float = 0.02
-    lr_grid: float = 0.01
-    lr_decoder: float = 0.005
+    free_band_m: NonNegative = 0.02
+    lr_grid: Positive = 0.01
+    lr_decoder: Positive = 0.005
     selection: Literal["alternate", "overlap", "coverage"] = "alternate"
     """Keyframes per round (paper, Method B): ``alternate`` runs a coverage-based round
     (the keyframes that together cover the most of the scene) every
     ``coverage_period`` rounds and overlap-based rounds (random keyframes that overlap
     the current frame) in between."""
-    coverage_period: int = 5
+    coverage_period: AtLeastOne = 5
     refine_poses: bool = False
     """Refine the selected keyframes' poses with the map (paper eq. 5). Off by default:
     on TUM fr1/rpy it raised ATE RMSE from 2.66 cm to 3.55 cm (lr 5e-4) or 3.82 cm
     (lr 1e-4) and mapping time by half (measured with bench/bench_slam.py)."""
-    lr_pose: float = 0.0005
+    lr_pose: Positive = 0.0005
 
 
 @dataclass
@@ -425,17 +471,17 @@ class GraphConfig:
     solved by Gauss-Newton over all these relative-pose constraints."""
 
     enabled: bool = True
-    edges: int = 5
+    edges: Count = 5
     """Older keyframes (besides the tracking reference) a new keyframe is aligned to."""
-    min_overlap: float = 0.3
+    min_overlap: Share = 0.3
     """Share of the new keyframe's points an older one must see to be a candidate."""
-    min_inlier_share: float = 0.3
+    min_inlier_share: Share = 0.3
     """Alignments matching fewer of the new keyframe's pixels are not used."""
-    max_correction_m: float = 0.05
-    max_correction_deg: float = 3.0
+    max_correction_m: Positive = 0.05
+    max_correction_deg: Positive = 3.0
     """Alignments that move the new keyframe relative to the older one by more than
     this (from where the graph puts it) are taken as failures and not used."""
-    iterations: int = 10
+    iterations: AtLeastOne = 10
 
 
 @dataclass
@@ -447,13 +493,13 @@ class KeyframeConfig:
     under the dynamic mask and R_o its overlap with the last keyframe (in a static
     scene this is the overlap rule); ``overlap``: R_o < tau2; ``every``: every
     ``every_n`` frames (the ablation baselines)."""
-    tau2: float = 0.6
-    max_interval: int = 30
+    tau2: Annotated[float, In("(0, 2]")] = 0.6
+    max_interval: AtLeastOne = 30
     """Also insert after this many frames without a keyframe, unless R_d exceeds
     ``max_dynamic_share`` (ours: keeps the tracking reference fresh)."""
-    max_dynamic_share: float = 0.3
-    every_n: int = 10
-    min_static_overlap: float = 0.5
+    max_dynamic_share: Share = 0.3
+    every_n: AtLeastOne = 10
+    min_static_overlap: Share = 0.5
     """A frame whose static overlap with its reference keyframe (R_o) falls below this
     becomes a keyframe whatever its dynamic share (ours). The paper's rule alone starves
     in a crowd: with people on 30-65% of the view, R_d + R_o < tau2 needs R_o < 0.1-0.3,
@@ -467,9 +513,9 @@ class InpaintConfig:
     """Background inpainting of the dynamic region from keyframes (paper, Method A)."""
 
     enabled: bool = True
-    max_keyframes: int = 5
+    max_keyframes: AtLeastOne = 5
     """Project this many of the nearest keyframes."""
-    occlusion_margin_m: float = 0.05
+    occlusion_margin_m: NonNegative = 0.05
 
 
 @dataclass
@@ -487,32 +533,32 @@ class MotionConfig:
     """
 
     enabled: bool = True
-    keyframes: int = 2
+    keyframes: AtLeastOne = 2
     """Keyframes whose static depth predicts the frame: the tracking reference and the
     ones before it."""
-    sigmas: float = 3.0
+    sigmas: Positive = 3.0
     """A pixel is in front when nearer than predicted by this many noise sigmas
     (Kinect model, both depths' noise) ..."""
-    min_margin_m: float = 0.06
+    min_margin_m: NonNegative = 0.06
     """... and by at least this much."""
-    slide_frames: float = 0.75
+    slide_frames: NonNegative = 0.75
     """A seed must be in front of the nearest prediction within the distance the image
     turns in this share of the frame's rotation since the last frame: in fast rotation
     rolling shutters and sensor timing misalign the warp (``motion.warp_slack_px``)."""
-    min_region_share: float = 0.002
+    min_region_share: Share = 0.002
     """Connected regions smaller than this share of the frame are dropped."""
-    grow_steps: int = 40
+    grow_steps: Count = 40
     """Pixels (at the detection's resolution) a region grows over continuous depth."""
-    weak_ratio: float = 0.35
+    weak_ratio: Share = 0.35
     """Growth goes only over pixels in front by this share of the threshold (or that no
     keyframe predicts): hysteresis, so a false seed cannot spread over a static surface."""
-    edge_ratio: float = 0.04
+    edge_ratio: Positive = 0.04
     """Relative depth jump that stops the growth (a depth edge)."""
-    stride: int = 2
+    stride: AtLeastOne = 2
     """Detection runs on every stride-th pixel (the mask is upsampled)."""
-    max_retracks: int = 1
+    max_retracks: Count = 1
     """Times a frame is tracked again without what motion found."""
-    retrack_share: float = 0.005
+    retrack_share: Share = 0.005
     """Track again only when motion adds at least this share of the frame."""
 
 
@@ -523,12 +569,12 @@ class SlamConfig:
     use_masks: bool = True
     """Exclude pixels under the refined dynamic mask (and the motion masks) from
     tracking, mapping and the map; false is the static baseline that trusts every pixel."""
-    seed: int = 0
-    threads: int = 0
+    seed: Count = 0
+    threads: Count = 0
     """CPU threads (``--threads``); 0 = what this process may use (its CPU affinity,
     cgroup quota and ``OMP_NUM_THREADS``; see :mod:`nidtools.threads`). With two or
     more, mapping runs in a process of its own beside tracking."""
-    checkpoint_every: int = 50
+    checkpoint_every: AtLeastOne = 50
     """Write ckpt.pt every this many frames (and at the end)."""
     map: MapConfig = field(default_factory=MapConfig)
     render: RenderConfig = field(default_factory=RenderConfig)
@@ -544,14 +590,14 @@ class SlamConfig:
 class VizConfig:
     """Rerun recordings (``nid slam --record``, ``nid view``)."""
 
-    image_scale: float = 0.5
+    image_scale: Annotated[float, In("(0, 1]")] = 0.5
     """Images are recorded at this share of their size (a 640x480 run: 320x240)."""
-    jpeg_quality: int = 85
+    jpeg_quality: Annotated[int, In("[1, 100]")] = 85
     """Colour images are stored as JPEG of this quality (depth and masks losslessly)."""
-    map_every: int = 10
+    map_every: AtLeastOne = 10
     """Every this many frames the map's points (the keyframes' static depth at their
     current poses) are recorded."""
-    map_points: int = 40000
+    map_points: AtLeastOne = 40000
     """At most this many map points per recording step."""
 
 
@@ -559,18 +605,18 @@ class VizConfig:
 class MeshConfig:
     """``nid extract-mesh``."""
 
-    voxel_m: float = 0.02
+    voxel_m: Positive = 0.02
     """Marching-cubes resolution."""
-    level: float = 0.5
+    level: Annotated[float, In("(0, 1)")] = 0.5
     """Occupancy level of the surface."""
     cull: Literal["frustum", "visible", "none"] = "visible"
     """``frustum``: keep faces inside some tracked camera's view (up to max_depth_m);
     ``visible``: also not hidden behind the surface a keyframe measured there."""
-    max_depth_m: float = 6.0
-    visibility_margin_m: float = 0.05
-    chunk: int = 262144
+    max_depth_m: Positive = 6.0
+    visibility_margin_m: NonNegative = 0.05
+    chunk: AtLeastOne = 262144
     """Points per decoder query, to bound memory."""
-    threads: int = 0
+    threads: Count = 0
     """CPU threads (``--threads``); 0 = what this process may use."""
 
 
@@ -588,7 +634,7 @@ class EvaluateConfig:
     """Pairing of estimate and ground-truth poses: ``time``, nearest timestamp within
     ``max_diff_s`` (evo's rule); ``index``, the i-th with the i-th (NICE-SLAM/Co-SLAM);
     ``auto``, by time when both files have timestamps (TUM format), else by index."""
-    max_diff_s: float = 0.02
+    max_diff_s: NonNegative = 0.02
     """Largest timestamp difference of a pair, inclusive (the TUM tools use 0.02 s;
     evo's default is 0.01 s)."""
     offset_s: float = 0.0
@@ -598,10 +644,10 @@ class EvaluateConfig:
     translation), ``sim3`` (and scale, for monocular methods), ``origin`` (first poses
     made equal, evo's ``--align_origin``), ``none``. RPE uses the same aligned estimate
     (only a scale changes it)."""
-    align_first: int | None = None
+    align_first: AtLeastOne | None = None
     """Fit the ``se3``/``sim3`` alignment on the first N matched poses only (evo's
     ``--n_to_align``); ``None`` fits on all."""
-    delta: float = 1.0
+    delta: Positive = 1.0
     """RPE: step between the two poses of a pair, in ``delta_unit``."""
     delta_unit: Literal["f", "s"] = "f"
     """RPE step unit: ``f``, matched frames (evo); ``s``, seconds (TUM's
@@ -610,13 +656,13 @@ class EvaluateConfig:
     """RPE pairs: ``consecutive`` (0-d, d-2d, ...: evo's default), ``all`` (a pair starts
     at every pose: evo's ``--all_pairs``, TUM's rule); ``auto``: consecutive for ``f``,
     all for ``s``."""
-    min_match_ratio: float = 0.9
+    min_match_ratio: Share = 0.9
     """Warn when a smaller share of the estimate's poses found a ground-truth pose."""
-    samples: int = 200000
+    samples: AtLeastOne = 200000
     """Points sampled uniformly (by area) on each mesh surface (NICE-SLAM: 200,000)."""
-    seed: int = 0
+    seed: Count = 0
     """Seed of the surface sampling."""
-    completion_threshold_m: float = 0.05
+    completion_threshold_m: Positive = 0.05
     """Completion ratio: share of ground-truth samples closer than this to the
     reconstruction's samples (NICE-SLAM: 5 cm)."""
     cull: bool = True
@@ -626,13 +672,13 @@ class EvaluateConfig:
     cull_rule: Literal["any", "all"] = "any"
     """A face is seen when ``any`` of its vertices (NICE-SLAM's rule) or ``all`` of them
     project into a frustum."""
-    cull_near_m: float = 0.0
+    cull_near_m: NonNegative = 0.0
     """Near plane of the culling frusta: depth must exceed it."""
-    cull_far_m: float | None = None
+    cull_far_m: Positive | None = None
     """Far plane of the culling frusta; ``None``: unbounded."""
-    cull_stride: int = 1
+    cull_stride: AtLeastOne = 1
     """Cull with every n-th ground-truth pose."""
-    depth_l1_views: int = 0
+    depth_l1_views: Count = 0
     """Depth L1: render depth of both meshes at this many ground-truth views, evenly
     spaced along ``--gt-traj``, at the intrinsics' resolution; 0 skips it."""
 
@@ -657,6 +703,10 @@ class Config:
 # ------------------------------------------------------------------ typed conversion
 def _type_name(tp: Any) -> str:
     origin = typing.get_origin(tp)
+    if origin is Annotated:
+        base, *meta = typing.get_args(tp)
+        ranges = [str(m) for m in meta if isinstance(m, In)]
+        return _type_name(base) + (f" in {ranges[0]}" if ranges else "")
     if origin is Literal:
         return " | ".join(repr(a) for a in typing.get_args(tp))
     if origin in (typing.Union, types.UnionType):
@@ -671,6 +721,13 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
     origin = typing.get_origin(tp)
     if tp is Any:
         return value
+    if origin is Annotated:
+        base, *meta = typing.get_args(tp)
+        value = _convert(value, base, where)
+        for m in meta:
+            if isinstance(m, In):
+                m.check(value, where)
+        return value
     if origin in (typing.Union, types.UnionType):
         args = typing.get_args(tp)
         if value is None and type(None) in args:
@@ -683,12 +740,14 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
                 return _convert(value, arg, where)
             except ConfigError as exc:
                 errors.append(str(exc))
-        raise ConfigError(f"{where}: expected {_type_name(tp)}, got {value!r}")
+        if errors and all("out of range" in e for e in errors):
+            raise ConfigError(errors[0])
+        raise ConfigError(f"{where}: expected {_type_name(tp)}, got {_shown(value)}")
     if origin is Literal:
         choices = typing.get_args(tp)
         if value not in choices:
             raise ConfigError(
-                f"{where}: {value!r} is not one of {', '.join(repr(c) for c in choices)}"
+                f"{where}: {_shown(value)} is not one of {', '.join(repr(c) for c in choices)}"
             )
         return value
     if origin is list:
@@ -696,36 +755,36 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
         if isinstance(value, tuple):
             value = list(value)
         if not isinstance(value, list):
-            raise ConfigError(f"{where}: expected a list, got {value!r}")
+            raise ConfigError(f"{where}: expected a list, got {_shown(value)}")
         return [_convert(v, item_tp, f"{where}[{i}]") for i, v in enumerate(value)]
     if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         if isinstance(value, tp):
             return value
         if not isinstance(value, dict):
-            raise ConfigError(f"{where}: expected a mapping, got {value!r}")
+            raise ConfigError(f"{where}: expected a mapping, got {_shown(value)}")
         return from_dict(tp, value, where)
     if tp is bool:
         if not isinstance(value, bool):
-            raise ConfigError(f"{where}: expected true or false, got {value!r}")
+            raise ConfigError(f"{where}: expected true or false, got {_shown(value)}")
         return value
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{where}: expected an integer, got {value!r}")
+            raise ConfigError(f"{where}: expected an integer, got {_shown(value)}")
         return value
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{where}: expected a number, got {value!r}")
+            raise ConfigError(f"{where}: expected a number, got {_shown(value)}")
         return float(value)
     if tp is str:
         if not isinstance(value, str):
-            raise ConfigError(f"{where}: expected a string, got {value!r}")
+            raise ConfigError(f"{where}: expected a string, got {_shown(value)}")
         return value
     raise TypeError(f"unsupported config annotation {tp!r} at {where}")  # a bug, not input
 
 
 def from_dict(cls: type, data: dict, where: str = "") -> Any:
     """Build dataclass ``cls`` from nested plain data, refusing unknown keys."""
-    hints = typing.get_type_hints(cls)
+    hints = typing.get_type_hints(cls, include_extras=True)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     kwargs = {}
     for key, value in data.items():
@@ -787,6 +846,42 @@ def preset_names() -> list[str]:
     )
 
 
+class _StrictYamlError(yaml.YAMLError):
+    def __init__(self, message: str, line: int):
+        super().__init__(message)
+        self.message, self.line = message, line
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """YAML for configs: no aliases (``*name`` repeats a node, and nested repeats grow
+    without bound: a "billion laughs" file) and no key given twice in a mapping (YAML
+    keeps the last, silently)."""
+
+    def compose_node(self, parent, index):  # type: ignore[no-untyped-def]
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            raise _StrictYamlError(
+                f"uses a YAML alias (*{event.anchor}); configs take plain values",
+                event.start_mark.line + 1,
+            )
+        return super().compose_node(parent, index)
+
+    def construct_mapping(self, node, deep=False):  # type: ignore[no-untyped-def]
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise _StrictYamlError(
+                    f"gives the key {_shown(key)} twice", key_node.start_mark.line + 1
+                )
+            seen.add(key)
+        return super().construct_mapping(node, deep)
+
+
+def _load_yaml(text: str) -> Any:
+    return yaml.load(text, Loader=_StrictLoader)  # a SafeLoader: no arbitrary objects
+
+
 def _read_layer(spec: str) -> dict:
     """YAML mapping of a preset name or a file path."""
     path = Path(spec)
@@ -806,7 +901,9 @@ def _read_layer(spec: str) -> dict:
             )
         text = res.read_text()
     try:
-        data = yaml.safe_load(text)
+        data = _load_yaml(text)
+    except _StrictYamlError as exc:
+        raise ConfigError(f"config {spec} {exc.message} (line {exc.line})") from None
     except yaml.YAMLError as exc:
         line = getattr(getattr(exc, "problem_mark", None), "line", None)
         at = f" at line {line + 1}" if line is not None else ""
@@ -829,7 +926,9 @@ def parse_override(item: str) -> tuple[list[str], Any]:
     if not keys:
         raise ConfigError(f"override {item!r} has an empty key")
     try:
-        value = yaml.safe_load(raw) if raw.strip() else ""
+        value = _load_yaml(raw) if raw.strip() else ""
+    except _StrictYamlError as exc:
+        raise ConfigError(f"override {_shown(item)} {exc.message}") from None
     except yaml.YAMLError:
         value = raw
     return keys, value

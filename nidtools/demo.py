@@ -76,7 +76,7 @@ def _run_demo(out_dir: Path, config: Config, progress: bool = True) -> DemoRepor
     )
 
     t0 = time.perf_counter()
-    slam = run_slam(out / "frames.h5", out, config, progress=progress)
+    slam = run_slam(out / "frames.h5", out, config, progress=progress, overwrite=True)
     report.stage_seconds["slam"] = time.perf_counter() - t0
     report.artifacts["slam"] = out / "traj.txt"
     report.notes.append(

@@ -97,3 +97,65 @@ def test_yaml_round_trip_is_exact():
 def test_newer_schema_refused():
     with pytest.raises(ConfigError, match="newer"):
         config_from_yaml("schema_version: 99\n")
+
+
+# ------------------------------------------------------------- ranges, YAML hardening
+@pytest.mark.parametrize(
+    "override, key, interval",
+    [
+        ("slam.keyframes.tau2=5", "slam.keyframes.tau2", "(0, 2]"),
+        ("slam.keyframes.tau2=0", "slam.keyframes.tau2", "(0, 2]"),
+        ("slam.mapping.n_rays=0", "slam.mapping.n_rays", "[1, inf)"),
+        ("slam.mapping.iters=-5", "slam.mapping.iters", "[0, inf)"),
+        ("slam.checkpoint_every=0", "slam.checkpoint_every", "[1, inf)"),
+        ("slam.render.n_surf=-1", "slam.render.n_surf", "[0, inf)"),
+        ("slam.seed=-1", "slam.seed", "[0, inf)"),
+        ("mesh.voxel_m=0", "mesh.voxel_m", "(0, inf)"),
+        ("mesh.voxel_m=-0.1", "mesh.voxel_m", "(0, inf)"),
+        ("mesh.level=1", "mesh.level", "(0, 1)"),
+        ("slam.map.voxel_m=[0.64, 0, 0.08]", "slam.map.voxel_m[1]", "(0, inf)"),
+        ("slam.map.max_memory_mb=0", "slam.map.max_memory_mb", "(0, inf)"),
+        ("dataset.end=0", "dataset.end", "[1, inf)"),
+        ("slam.tracking.lost.min_overlap=1.5", "slam.tracking.lost.min_overlap", "[0, 1]"),
+        ("slam.tracking.features.min_inliers=3", "slam.tracking.features.min_inliers", "[6, inf)"),
+        ("preprocess.compression=10", "preprocess.compression", "[0, 9]"),
+        ("slam.motion.sigmas=.nan", "slam.motion.sigmas", "(0, inf)"),
+    ],
+)
+def test_every_value_is_range_checked_where_it_is_declared(override, key, interval):
+    with pytest.raises(ConfigError) as err:
+        resolve_config(overrides=[override])
+    assert str(err.value).startswith(f"{key} = ")
+    assert str(err.value).endswith(f"is out of range: it must be in {interval}")
+
+
+def test_values_in_range_and_optional_nulls_pass():
+    cfg = resolve_config(
+        overrides=["slam.keyframes.tau2=2", "slam.mapping.iters=0", "slam.map.max_memory_mb=null"]
+    )
+    assert cfg.slam.keyframes.tau2 == 2.0 and cfg.slam.mapping.iters == 0
+    assert cfg.slam.map.max_memory_mb is None
+
+
+def test_a_huge_value_is_cut_in_the_message():
+    with pytest.raises(ConfigError) as err:
+        resolve_config(overrides=["mesh.voxel_m=" + "x" * 5000])
+    assert len(str(err.value)) < 300
+
+
+def test_yaml_aliases_and_duplicate_keys_are_refused(tmp_path):
+    # The "billion laughs": each level repeats the one before nine times.
+    levels = ["a0: &a0 [lol, lol, lol, lol, lol, lol, lol, lol, lol]"]
+    for i in range(1, 9):
+        levels.append(f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]")
+    bomb = tmp_path / "bomb.yaml"
+    bomb.write_text("\n".join(levels) + "\nslam:\n  map:\n    voxel_m: *a8\n")
+    with pytest.raises(ConfigError, match=r"uses a YAML alias \(\*a0\).*\(line 2\)") as err:
+        resolve_config([str(bomb)])
+    assert len(str(err.value)) < 300
+    dup = tmp_path / "dup.yaml"
+    dup.write_text("slam:\n  seed: 1\n  threads: 1\n  seed: 2\n")
+    with pytest.raises(ConfigError, match=r"gives the key 'seed' twice \(line 4\)"):
+        resolve_config([str(dup)])
+    with pytest.raises(ConfigError, match="alias"):
+        resolve_config(overrides=["slam.seed=*x"])

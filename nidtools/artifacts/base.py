@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
+import re
 import tempfile
 from collections.abc import Iterator
 from importlib import metadata
@@ -112,8 +113,19 @@ def check_writable(path: Path) -> None:
 
 
 def write_error(path: Path, exc: OSError) -> ArtifactError:
-    """``cannot write PATH: REASON`` for an OS-level write failure."""
-    return ArtifactError(f"cannot write {path}: {exc.strerror or exc}")
+    """``cannot write PATH: REASON`` for an OS-level write failure, in one line.
+
+    HDF5 reports the OS's error inside a text of its own (``Can't write unprocessed chunk
+    data (file write failed: time = ..., errno = 28, error message = 'No space left on
+    device', ...)``, over two lines): the reason is the OS's for that errno."""
+    found = re.search(r"errno = (\d+)", str(exc))
+    if exc.errno:
+        reason = os.strerror(exc.errno)
+    elif found:
+        reason = os.strerror(int(found.group(1)))
+    else:
+        reason = (exc.strerror or str(exc) or type(exc).__name__).splitlines()[0]
+    return ArtifactError(f"cannot write {path}: {reason}")
 
 
 def check_format(

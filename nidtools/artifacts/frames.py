@@ -15,6 +15,10 @@ dataset                 shape, dtype        meaning
 ``T_world_cam``         (N, 4, 4) f64       ground-truth camera-to-world; NaN where none
 ``name``                (N,) str            colour file stem (keys external masks)
 ``detections``          (M,) compound       every detection: frame, class, confidence, box
+``content_hash``        (N, 16) u8          BLAKE2b of the frame's colour, revised depth
+                                            and refined mask as stored (what slam reads):
+                                            checkpoints name the frames by it; absent in
+                                            files written before it
 ======================  ==================  ============================================
 
 Root attributes: ``format`` (= ``nidtools.frames``), ``format_version``,
@@ -29,11 +33,12 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
+import hashlib
 import json
 import zlib
 from collections import deque
 from collections.abc import Iterator
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -96,6 +101,19 @@ class PreprocessedFrame:
 
 def _utc_now() -> str:
     return _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+HASHED = ("color", "depth", "mask")
+"""What a frame's content hash covers: what slam reads."""
+
+
+def content_hash(images: dict[str, np.ndarray]) -> np.ndarray:
+    """(16,) uint8 BLAKE2b digest of a frame's :data:`HASHED` images (C-contiguous, as
+    stored)."""
+    h = hashlib.blake2b(digest_size=16)
+    for name in HASHED:
+        h.update(np.ascontiguousarray(images[name]).tobytes())
+    return np.frombuffer(h.digest(), dtype=np.uint8)
 
 
 class FramesWriter:
@@ -188,6 +206,9 @@ class FramesWriter:
         self._h5.create_dataset(
             "detections", shape=(0,), maxshape=(None,), dtype=DETECTION_DTYPE, chunks=(1024,)
         )
+        self._h5.create_dataset(
+            "content_hash", shape=(n0, 16), maxshape=(None, 16), dtype=np.uint8, chunks=(1024, 16)
+        )
         cam = self._h5.create_group("camera")
         for key, value in camera.to_dict().items():
             cam.attrs[key] = value if key != "distortion" else np.asarray(value, dtype=np.float64)
@@ -225,7 +246,7 @@ class FramesWriter:
         h5 = self._h5
         if h5["color"].shape[0] <= i:
             grow = max(64, i // 4)
-            for name in (*_PER_FRAME, "timestamp_s", "T_world_cam", "name"):
+            for name in (*_PER_FRAME, "timestamp_s", "T_world_cam", "name", "content_hash"):
                 h5[name].resize(i + grow, axis=0)
         images: dict[str, np.ndarray] = {
             "color": np.ascontiguousarray(frame.color_rgb, dtype=np.uint8),
@@ -236,13 +257,15 @@ class FramesWriter:
         }
         if self.compression:
             level = self.compression
-            jobs = {
+            jobs: dict[str, Future] = {
                 k: self._pool.submit(zlib.compress, v.tobytes(), level) for k, v in images.items()
             }
+            jobs["content_hash"] = self._pool.submit(content_hash, images)
             self._pending.append((i, jobs))
         else:
             for name, value in images.items():
                 h5[name][i] = value
+            h5["content_hash"][i] = content_hash(images)
         h5["timestamp_s"][i] = frame.timestamp_s
         h5["T_world_cam"][i] = (
             np.full((4, 4), np.nan) if frame.T_world_cam is None else frame.T_world_cam
@@ -261,6 +284,7 @@ class FramesWriter:
 
     def _flush_one(self) -> None:
         i, jobs = self._pending.popleft()
+        self._h5["content_hash"][i] = jobs.pop("content_hash").result()
         for name, job in jobs.items():
             ds = self._h5[name]
             ds.id.write_direct_chunk((i,) + (0,) * (ds.ndim - 1), job.result())
@@ -288,7 +312,7 @@ class FramesWriter:
             self._flush_one()
         self._pool.shutdown()
         self._closed = True
-        for name in (*_PER_FRAME, "timestamp_s", "T_world_cam", "name"):
+        for name in (*_PER_FRAME, "timestamp_s", "T_world_cam", "name", "content_hash"):
             self._h5[name].resize(self._n, axis=0)
         self._h5.attrs["num_frames"] = self._n
         self._h5.close()
@@ -370,6 +394,10 @@ class FramesReader:
             self._names = self._h5["name"]
             self._det = self._h5["detections"][:]
             self._det_frames = self._det["frame"]
+            self.content_hashes: np.ndarray | None = (
+                self._h5["content_hash"][:] if "content_hash" in self._h5 else None
+            )
+            """(N, 16) uint8 per-frame content hashes, or None (files that predate them)."""
         except BaseException:
             self._h5.close()
             raise
@@ -407,15 +435,24 @@ class FramesReader:
         i = index % n
         h5 = self._h5
         pose = self.T_world_cam_gt[i]
+        try:
+            images = {name: h5[name][i] for name in _PER_FRAME}
+            name = _attr_str(self._names[i])
+        except (OSError, RuntimeError) as exc:  # HDF5's own words: "Can't synchronously read"
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise ArtifactError(
+                f"cannot read frame {i} of {self.path}: the file is damaged or truncated "
+                f"({first}); preprocess it again"
+            ) from None
         return PreprocessedFrame(
             index=i,
             timestamp_s=float(self.timestamps_s[i]),
-            name=_attr_str(self._names[i]),
-            color_rgb=h5["color"][i],
-            depth_raw_m=h5["depth_raw"][i],
-            depth_m=h5["depth"][i],
-            mask_raw=h5["mask_raw"][i].astype(bool),
-            mask=h5["mask"][i].astype(bool),
+            name=name,
+            color_rgb=images["color"],
+            depth_raw_m=images["depth_raw"],
+            depth_m=images["depth"],
+            mask_raw=images["mask_raw"].astype(bool),
+            mask=images["mask"].astype(bool),
             T_world_cam=pose.copy() if np.isfinite(pose).all() else None,
             detections=self.detections(i),
         )

@@ -9,6 +9,7 @@ depth is skipped, with one warning that counts them.
 
 from __future__ import annotations
 
+import itertools
 import logging
 import re
 from pathlib import Path
@@ -46,7 +47,23 @@ def read_file_list(path: Path) -> tuple[np.ndarray, list[str]]:
         if len(parts) < 2:
             raise DatasetError(f"{path}, line {lineno}: no file name after the timestamp")
         files.append(parts[1])
-    return np.asarray(stamps, dtype=np.float64), files
+    ts = np.asarray(stamps, dtype=np.float64)
+    # Rows in time order, each once: frames must come in order, and a row listed twice
+    # is one frame, not a second one without depth.
+    order = np.argsort(ts, kind="stable")
+    if np.any(np.diff(order) < 0):
+        log.warning("%s lists its rows out of time order; they are read sorted", path)
+    rows = [(ts[k], files[k]) for k in order]
+    unique = [r for j, r in enumerate(rows) if j == 0 or r != rows[j - 1]]
+    if len(unique) < len(rows):
+        log.warning("%s lists %d rows twice; each is read once", path, len(rows) - len(unique))
+    clash = [a for a, b in itertools.pairwise(unique) if a[0] == b[0]]
+    if clash:
+        raise DatasetError(
+            f"{path} lists timestamp {clash[0][0]:.6f} for two different files "
+            f"({clash[0][1]} and another)"
+        )
+    return np.array([r[0] for r in unique], dtype=np.float64), [r[1] for r in unique]
 
 
 def camera_from_name(root: Path) -> str | None:

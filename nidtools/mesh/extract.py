@@ -116,6 +116,8 @@ def seen_vertices(
     """(V,) bool: vertices (world, map frame) some tracked camera saw (see module doc)."""
     keep = np.zeros(len(verts), dtype=bool)
     for i, T in poses.items():
+        if view_depths is not None and i not in view_depths:
+            continue  # a lost frame: never mapped, so it vouches for nothing
         keep |= camera.sees(
             verts,
             T,

@@ -64,6 +64,7 @@ from __future__ import annotations
 
 import hashlib
 import io
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -212,11 +213,21 @@ def decode_state(state: dict) -> SystemState:
     )
 
 
-def frames_fingerprint(timestamps_s: np.ndarray, n_frames: int, width: int, height: int) -> str:
-    """Identity of a frames file's sequence: its timestamps and image size."""
+def frames_fingerprint(
+    timestamps_s: np.ndarray,
+    n_frames: int,
+    width: int,
+    height: int,
+    content_hashes: np.ndarray | None = None,
+) -> str:
+    """Identity of a frames file's sequence: its timestamps, image size and (where the
+    file has them) every frame's content hash, so another sequence of the same length,
+    rate and size, or the same one preprocessed otherwise, does not pass for it."""
     h = hashlib.sha256()
     h.update(np.asarray(timestamps_s, dtype=np.float64).tobytes())
     h.update(f"{n_frames}x{width}x{height}".encode())
+    if content_hashes is not None:
+        h.update(np.ascontiguousarray(content_hashes, dtype=np.uint8).tobytes())
     return h.hexdigest()
 
 
@@ -248,11 +259,28 @@ def save_checkpoint(
         tmp.write_bytes(buffer.getbuffer())
 
 
+def _check_archive(path: Path) -> None:
+    """Refuse a checkpoint whose bytes are not what was written: torch's zip archive
+    keeps a CRC-32 of every member, which ``torch.load`` does not check (about 0.1 s
+    per 100 MB)."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            bad = archive.testzip()
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        raise ArtifactError(f"{path} is not a readable nidtools checkpoint ({exc})") from None
+    if bad is not None:
+        raise ArtifactError(
+            f"{path} is corrupted: its member {bad} fails its CRC check (a damaged copy or "
+            "disk); use another checkpoint or run slam afresh"
+        )
+
+
 def load_checkpoint(path: Path) -> dict[str, Any]:
     """The checkpoint's payload; refuses foreign, newer and unreadable files."""
     path = Path(path)
     if not path.is_file():
         raise ArtifactError(f"checkpoint {path} does not exist")
+    _check_archive(path)
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many kinds on junk

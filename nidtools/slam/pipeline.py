@@ -406,6 +406,28 @@ def _keep_what_was_tracked(
     return MappingError(message)
 
 
+RUN_FILES = (TRAJ_FILENAME, LOG_FILENAME, CKPT_FILENAME, MASKS_FILENAME, INPAINTED_FILENAME)
+"""What a slam run writes into its folder."""
+
+
+def _clear_earlier_run(out: Path, overwrite: bool) -> None:
+    """Refuse a folder that holds an earlier run, or (``overwrite``) remove that run's
+    files first, so the folder never mixes two runs (a failed rerun included)."""
+    earlier = [name for name in RUN_FILES if (out / name).exists()]
+    if not earlier:
+        return
+    if not overwrite:
+        raise ArtifactError(
+            f"{out} holds an earlier run ({', '.join(earlier)}): pass --overwrite to replace "
+            f"it, --resume {out / CKPT_FILENAME} to continue it, or another -o"
+        )
+    for name in earlier:
+        try:
+            (out / name).unlink()
+        except OSError as exc:
+            raise ArtifactError(f"cannot remove {out / name}: {exc.strerror}") from None
+
+
 def _check_end(end: int | None, start: int, resume: Path | None) -> None:
     if end is not None and end <= start:
         raise ArtifactError(
@@ -653,6 +675,7 @@ def run_slam(
     resume: Path | None = None,
     deterministic: bool = False,
     progress: bool = True,
+    overwrite: bool = False,
     end: int | None = None,
     save_inpainted: bool = False,
     save_masks: bool = False,
@@ -664,6 +687,8 @@ def run_slam(
         frames_path: ``frames.h5`` from ``nid preprocess``.
         out_dir: where ``traj.txt``, ``ckpt.pt`` and ``log.jsonl`` go.
         resume: a checkpoint of the same sequence and config to continue from.
+        overwrite: replace an earlier run in ``out_dir`` (see :func:`_clear_earlier_run`);
+            without it, and without ``resume``, such a folder is refused.
         deterministic: fixed thread count and deterministic torch algorithms.
         end: one past the last frame to process, as ``dataset.end`` in preprocess (then
             checkpoint and return); a resumed run goes on from its checkpoint to it.
@@ -683,11 +708,15 @@ def run_slam(
     keep_freed_memory()
     with FramesReader(frames_path) as reader, contextlib.ExitStack() as cleanup:
         cleanup.enter_context(output_lock(out, "nid slam"))
+        if resume is None:
+            _clear_earlier_run(out, overwrite)
         n = len(reader)
         if n == 0:
             raise ArtifactError(f"{frames_path} holds no frames")
         cam = _slam_camera(reader)
-        fingerprint = frames_fingerprint(reader.timestamps_s, n, cam.width, cam.height)
+        fingerprint = frames_fingerprint(
+            reader.timestamps_s, n, cam.width, cam.height, reader.content_hashes
+        )
         stop = cleanup.enter_context(_StopRequest())
         system = SlamSystem(
             cam,

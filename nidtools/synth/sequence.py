@@ -70,10 +70,7 @@ def synth_camera(cfg: SynthConfig) -> PinholeCamera:
 
 
 def _check(cfg: SynthConfig) -> None:
-    if cfg.frames < 1 or cfg.width < 8 or cfg.height < 8 or cfg.fps <= 0:
-        raise ConfigError("synth needs frames >= 1, width and height >= 8 and fps > 0")
-    if cfg.actors < 0 or cfg.actor_speed_mps < 0 or cfg.objects < 0 or cfg.object_speed_mps < 0:
-        raise ConfigError("synth.actors, synth.objects and their speeds must be non-negative")
+    """What no single value's range says (those the config checks where it is read)."""
     if cfg.camera_motion == "loop" and (cfg.actors > 0 or cfg.objects > 0):
         # The loop crosses the actors' walking lines: the eye would pass through them.
         raise ConfigError(

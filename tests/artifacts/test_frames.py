@@ -121,3 +121,55 @@ def test_wrong_frame_shape_is_refused(tmp_path):
     ):
         w.append(f)
     assert not (tmp_path / "f.h5").exists()
+
+
+@pytest.mark.parametrize("compression", [0, 1])
+def test_every_frame_carries_the_hash_of_what_slam_reads(tmp_path, compression):
+    from nidtools.artifacts.frames import content_hash
+
+    path = tmp_path / "frames.h5"
+    rng = np.random.default_rng(0)
+    frames = [_frame(i, rng) for i in range(4)]
+    with FramesWriter(path, CAM, {"config_yaml": "x: 1\n"}, compression=compression) as w:
+        for f in frames:
+            w.append(f)
+    with FramesReader(path) as r:
+        assert r.content_hashes is not None and r.content_hashes.shape == (4, 16)
+        for f, h in zip(frames, r.content_hashes, strict=True):
+            images = {"color": f.color_rgb, "depth": f.depth_m, "mask": f.mask.astype(np.uint8)}
+            np.testing.assert_array_equal(h, content_hash(images))
+        assert len({bytes(h) for h in r.content_hashes}) == 4
+
+
+def test_a_file_damaged_under_a_reader_names_the_file_and_frame(tmp_path):
+    path = tmp_path / "frames.h5"
+    _write(path, n=5)
+    reader = FramesReader(path)
+    try:
+        with h5py.File(path, "r") as h5:
+            offset = h5["depth"].id.get_chunk_info(3).byte_offset
+        with open(path, "r+b") as fh:  # the chunk's compressed bytes overwritten
+            fh.seek(offset)
+            fh.write(b"\x00" * 64)
+        with pytest.raises(ArtifactError, match=r"cannot read frame 3 of .*frames\.h5: the file"):
+            reader[3]
+    finally:
+        reader.close()
+
+
+def test_write_errors_are_one_line_with_the_os_reason(tmp_path):
+    import errno
+    import os
+
+    from nidtools.artifacts.base import write_error
+
+    hdf5 = OSError(
+        errno.ENOSPC,
+        "Can't write unprocessed chunk data (file write failed: time = Thu Dec 17 2026\n"
+        ", filename = 'x', errno = 28, error message = 'No space left on device')",
+    )
+    assert str(write_error(tmp_path / "f.h5", hdf5)) == (
+        f"cannot write {tmp_path / 'f.h5'}: {os.strerror(errno.ENOSPC)}"
+    )
+    bare = OSError("Can't write data (errno = 28, error message = 'No space left')")
+    assert str(write_error(tmp_path / "f.h5", bare)).endswith(os.strerror(errno.ENOSPC))

@@ -60,13 +60,14 @@ def test_preprocess_on_a_full_disk_is_one_line_and_keeps_the_old_artifact(
 @pytest.mark.slow
 def test_slam_and_evaluate_on_a_full_disk_are_one_line(capsys, synth_frames, tmp_path, monkeypatch):
     out = tmp_path / "run"
-    assert run_nid(capsys, "slam", synth_frames, "-o", out, "--end", "3", "-q", *_sets())[0] == 0
+    assert run_nid(capsys, "slam", synth_frames, "-o", out, "--end", "2", "-q", *_sets())[0] == 0
     ckpt_before = (out / "ckpt.pt").read_bytes()
     with monkeypatch.context() as m:
         m.setattr(Path, "write_bytes", _no_space)  # how checkpoints are written
         code, _, err = run_nid(
-            capsys, "slam", synth_frames, "-o", out, "--end", "3", "-q", *_sets()
-        )
+            capsys, "slam", synth_frames, "-o", out, "--resume", out / "ckpt.pt", "--end", "3",
+            "-q", *_sets(),
+        )  # fmt: skip
     assert_one_line_error(code, err, f"cannot write {out / 'ckpt.pt'}: No space left on device")
     assert (out / "ckpt.pt").read_bytes() == ckpt_before
     assert _temp_files(out) == []

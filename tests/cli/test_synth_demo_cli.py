@@ -62,7 +62,7 @@ def test_synth_presets_and_bad_values(capsys, tmp_path):
     assert code == 0, err
     assert (tmp_path / "s" / "actors.txt").read_text().count("\n") == 1  # header only
     code, _, err = run_nid(capsys, "synth", tmp_path / "t", "--frames", "0")
-    assert_one_line_error(code, err, "frames >= 1")
+    assert_one_line_error(code, err, "synth.frames = 0 is out of range: it must be in [1, inf)")
 
 
 @pytest.mark.slow

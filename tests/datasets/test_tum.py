@@ -175,3 +175,36 @@ def test_ground_truth_with_a_repeated_timestamp(tiny_tum, caplog):
         seq = open_sequence(tiny_tum)
     assert all(r.T_world_cam is not None for r in seq.records)
     assert any("duplicate timestamp" in r.getMessage() for r in caplog.records)
+
+
+def test_rows_out_of_order_are_read_sorted_and_a_row_twice_once(tiny_tum, caplog):
+    expected = open_sequence(tiny_tum).timestamps_s
+    lines = (tiny_tum / "rgb.txt").read_text().splitlines()
+    header = [ln for ln in lines if ln.startswith("#")]
+    rows = [ln for ln in lines if ln and not ln.startswith("#")]
+    (tiny_tum / "rgb.txt").write_text("\n".join([*header, *rows[::-1], rows[2]]) + "\n")
+    with caplog.at_level(logging.WARNING):
+        seq = open_sequence(tiny_tum)
+    np.testing.assert_array_equal(seq.timestamps_s, expected)
+    assert seq.skipped_no_depth == 0  # the row listed twice is no frame without depth
+    assert "out of time order" in caplog.text and "lists 1 rows twice" in caplog.text
+
+
+def test_one_timestamp_for_two_files_is_refused(tiny_tum):
+    rows = (tiny_tum / "rgb.txt").read_text().splitlines()
+    stamp = next(ln for ln in rows if ln and not ln.startswith("#")).split()[0]
+    (tiny_tum / "rgb.txt").write_text("\n".join([*rows, f"{stamp} rgb/other.png"]) + "\n")
+    with pytest.raises(DatasetError, match=f"lists timestamp {stamp} for two different files"):
+        open_sequence(tiny_tum)
+
+
+def test_frames_without_ground_truth_are_counted_by_cause(tiny_tum):
+    gt = (tiny_tum / "groundtruth.txt").read_text().splitlines()
+    rows = [ln for ln in gt if ln and not ln.startswith("#")]
+    # Keep the first two and the last samples: frames 0-1 keep their pose, the frames
+    # between them and the last lie in a gap, and the last frame lies past the end.
+    (tiny_tum / "groundtruth.txt").write_text("\n".join([*rows[:2], *rows[-3:-2]]) + "\n")
+    seq = open_sequence(tiny_tum, DatasetConfig(gt_tolerance_s=0.05))
+    outside, in_gaps = seq.ground_truth_gaps()
+    have = sum(r.T_world_cam is not None for r in seq._records)
+    assert have + outside + in_gaps == len(seq) and in_gaps > 0

@@ -89,6 +89,22 @@ class HybridFrontend(DenseFrontend):
             if best is None or out.overlap > best.overlap:
                 best = out
         assert best is not None
+        if pnp.inliers >= 2 * fc.min_inliers and self._disagree(best.T_ref_cur, pnp.T_ref_cur):
+            # Many features agree on a pose the dense terms will not settle at (on a
+            # sensor whose depth and colour disagree, say): the features win.
+            T = T_world_ref @ pnp.T_ref_cur
+            best = TrackResult(
+                T, pnp.T_ref_cur, self.overlap(view, k, pnp.T_ref_cur), start="features only"
+            )
         best.feature_inliers = pnp.inliers
         best.T_ref_cur_features = pnp.T_ref_cur
         return best
+
+    def _disagree(self, T_a: np.ndarray, T_b: np.ndarray) -> bool:
+        """Farther apart than the lost check lets a track be from its feature pose."""
+        lc = self.cfg.lost
+        d = invert_pose(T_a) @ T_b
+        return bool(
+            np.linalg.norm(d[:3, 3]) > lc.max_feature_gap_m
+            or rotation_angle_deg(d[None, :3, :3])[0] > lc.max_feature_gap_deg
+        )
