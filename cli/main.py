@@ -96,6 +96,13 @@ def main(argv: list[str] | None = None) -> None:
     except NidError as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(1)
+    except MemoryError:  # this process itself (the mapping process reports its own)
+        click.echo(
+            "error: out of memory: this machine (or the job's memory limit) gives the process "
+            "too little; give it more, or less to do (fewer frames, --set slam.map.max_memory_mb)",
+            err=True,
+        )
+        sys.exit(1)
     except OSError as exc:  # what no stage foresaw: a lost mount, a full disk
         where = f"{exc.filename}: " if exc.filename else ""
         click.echo(f"error: {where}{exc.strerror or exc}", err=True)
