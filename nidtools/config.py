@@ -370,7 +370,15 @@ class TrackingConfig:
     """The tracker (``nidtools.slam.frontends.FRONTENDS``): ``dense``, coarse-to-fine
     RGB-D alignment to the reference keyframe from a constant-velocity guess; ``hybrid``,
     ORB features matched to the keyframe first (RANSAC PnP on its depth), whose pose
-    starts the dense alignment and whose inliers anchor it."""
+    starts the dense alignment, whose inliers anchor it, and which wins where many
+    features agree on a pose the dense solution stays far from. Measured (ATE cm, dense ->
+    hybrid, reference ``oldest``, 2026-12-17): fr1/rpy first 200 1.77 -> 1.78, from 600
+    0.95 -> 0.95, fr1/xyz 0.40 -> 0.39; with three people pasted in (``bench/crowd.py``)
+    3.31 -> 3.53 and 2.35 -> 2.32; synthetic hand-held 0.19 -> 0.19, fast rotation 0.29 ->
+    0.29, 600-frame loop 0.32 -> 0.32; hybrid costs an ORB extraction and a PnP per frame.
+    So ``dense`` by default; the ``bonn`` preset takes ``hybrid``, since on that sensor an
+    ORB + PnP probe held where dense alignment drifted (no Bonn frames were at hand to
+    measure it here)."""
     features: FeatureConfig = field(default_factory=FeatureConfig)
     lost: LostConfig = field(default_factory=LostConfig)
 

@@ -218,6 +218,15 @@ def describe_log(path: Path) -> list[str]:
     ]
     if skipped:
         lines.append("  skipped: " + ", ".join(f"{n} ({why})" for why, n in skipped.items()))
+    lost = [r for r in recs if r.get("lost")]
+    if lost:
+        kept = sum(1 for r in lost if not r.get("recovered"))
+        why = Counter(str(r["lost"]).split(" ")[0] for r in lost)
+        lines.append(
+            f"  lost: {len(lost)} frames ({', '.join(f'{n} {w}' for w, n in why.most_common())})"
+            f", {len(lost) - kept} recovered"
+            + (f", {kept} kept the motion guess, unmapped" if kept else "")
+        )
     lines.append(
         f"  dynamic: {100 * float(np.mean(dyn)):.2f}% of a frame on average, "
         f"{100 * float(np.mean(mot)):.2f}% found by motion masks only"

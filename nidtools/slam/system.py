@@ -522,7 +522,7 @@ class SlamSystem:
             if self._lost_reason(frame, inp, track):
                 continue
             if best is None or track.overlap > best[0].overlap:
-                how = "features" if track.start == "features" else name
+                how = track.start if track.start.startswith("features") else name
                 best = (track, j, f"keyframe {j} from {how}")
         return best
 
