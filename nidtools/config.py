@@ -352,8 +352,11 @@ class LostConfig:
     max_turn_dps: Positive = 360.0
     """Turn rate (deg/s) past any recorded in TUM fr1/rpy (about 190 deg/s)."""
     min_overlap: Share = 0.2
-    """Share of the frame's static pixels matched in the reference keyframe below which
-    the alignment is not trusted."""
+    """Share of the frame's static pixels matched in the reference keyframe, among those
+    it could compare (``Overlap.support``: pixels on its holes, movers and depth edges
+    do not count, so the share holds at any resolution), below which the alignment is
+    not trusted. (Of all static pixels, as R_o is, 128x96 synthetic frames matched only
+    12-20% where 640x480 TUM frames match 50-85%: a frame-size effect, not a failure.)"""
     max_feature_gap_m: Positive = 0.1
     max_feature_gap_deg: Positive = 5.0
     """Disagreement with a strong feature pose (PnP, ``2 * features.min_inliers``

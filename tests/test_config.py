@@ -23,6 +23,8 @@ def test_presets_ship_and_load():
     assert {"tum", "bonn", "replica"} <= set(preset_names())
     assert resolve_config(["replica"]).preprocess.segmenter == "none"
     assert resolve_config(["bonn"]).dataset.camera == "bonn"
+    assert resolve_config(["bonn"]).slam.tracking.frontend == "hybrid"
+    assert resolve_config(["tum"]).slam.tracking.frontend == "dense"
     assert resolve_config(["tum"]).dataset.depth_scale == 5000.0
 
 

@@ -48,8 +48,9 @@ def lost_reason(
         turn = float(rotation_angle_deg(d[None, :3, :3])[0]) / dt
         if turn > lc.max_turn_dps:
             return f"turn ({turn:.0f} deg/s)"
-    if track.overlap < lc.min_overlap:
-        return f"overlap {track.overlap:.2f}"
+    support = track.overlap if np.isnan(track.support) else track.support
+    if support < lc.min_overlap:
+        return f"overlap {support:.2f}"
     strong = 2 * cfg.features.min_inliers
     if track.T_ref_cur_features is not None and track.feature_inliers >= strong:
         g = invert_pose(track.T_ref_cur_features) @ track.T_ref_cur

@@ -187,6 +187,13 @@ class AlignResult:
     """(6, 6) Gauss-Newton information of the finest level's last step, for the
     left perturbation ``T_ref_cur <- exp(xi) T_ref_cur``, xi = (rho, phi); None if
     no step was taken there."""
+    support: float = 0.0
+    """The same share, leaving out the pixels that land on a depth edge of the reference
+    (depth but no normal): those grow as the image shrinks (at 128x96 they take most of
+    a frame), so ``inlier_share`` falls with the resolution and this does not (0.21 ->
+    0.59 between consecutive 128x96 synthetic frames; +0.02 on 640x480 TUM frames).
+    Pixels falling outside the reference or on its holes and masked movers still count
+    as unmatched: they are what a crowd hides."""
 
 
 @dataclass(frozen=True)
@@ -286,7 +293,7 @@ def align(
         else ([cfg.gate_m[0]] * (n_levels - len(cfg.gate_m)) + list(cfg.gate_m))
     )
     total = 0
-    inlier_share = 0.0
+    inlier_share = support = 0.0
     hessian = None
     for li in range(n_levels - 1, -1, -1):  # coarse to fine
         r_lvl, c_lvl = ref[li], cur[li]
@@ -317,10 +324,9 @@ def align(
             n_ref = r_lvl.normal[vn, un].astype(np.float64)
             v_ref = r_lvl.vertex[vn, un].astype(np.float64)
             d_ref = r_lvl.depth_m[vn, un]
+            has_normal = np.abs(n_ref).sum(1) > 0
             geo_ok = (
-                (d_ref > 0)
-                & (np.abs(qi[:, 2] - d_ref) < gates[n_levels - 1 - li])
-                & (np.abs(n_ref).sum(1) > 0)
+                (d_ref > 0) & has_normal & (np.abs(qi[:, 2] - d_ref) < gates[n_levels - 1 - li])
             )
             r_g = np.einsum("ij,ij->i", n_ref, qi - v_ref)[geo_ok] / cfg.sigma_geo_m
             n_g = n_ref[geo_ok]
@@ -361,6 +367,10 @@ def align(
             if li == 0:
                 hessian = Hm
             inlier_share = float(geo_ok.sum()) / max(len(p), 1)
+            comparable = len(p) - int(((d_ref > 0) & ~has_normal).sum())
+            support = (
+                float(geo_ok.sum()) / comparable if comparable >= 0.1 * len(p) else inlier_share
+            )
             if np.linalg.norm(xi[:3]) < 1e-5 and np.linalg.norm(xi[3:]) < 1e-5:
                 break
-    return AlignResult(orthonormalize_pose(T), inlier_share, total, hessian)
+    return AlignResult(orthonormalize_pose(T), inlier_share, total, hessian, support)

@@ -464,7 +464,8 @@ class SlamSystem:
             track.T_world_cam, track.hessian = T, None  # no longer what the alignment measured
             track.T_ref_cur = orthonormalize_pose(invert_pose(T_world_ref) @ T)
         if not tc.prealign:  # the keyframe rules need the overlap
-            track.overlap = self.frontend.overlap(inp.view, k, track.T_ref_cur)
+            o = self.frontend.overlap(inp.view, k, track.T_ref_cur)
+            track.overlap, track.support = o.share, o.support
         return track
 
     def _mask_out(self, frame: PreprocessedFrame, inp: _FrameInputs, mask: np.ndarray) -> None:

@@ -29,6 +29,9 @@ def test_slam_then_extract_mesh(capsys, synth_frames, tmp_path):
     # --threads is the config's slam.threads, stored with the run.
     stored = config_from_yaml(load_checkpoint(out / "ckpt.pt")["config_yaml"])
     assert stored.slam.threads == 1
+    # Without --config, slam applies the shipped presets preprocess used (tum here; bonn
+    # would pick the hybrid front-end).
+    assert stored.presets == ["tum"]
     # Resume takes the checkpoint's config without it being given again.
     code, stdout, err = run_nid(
         capsys, "slam", synth_frames, "-o", out, "--resume", out / "ckpt.pt", "--end", "8"

@@ -1,6 +1,7 @@
 """The map has a budget: a runaway track cannot grow it until the machine runs out of
 memory. A tracker is made to run away on purpose (every frame 30 cm off its reference,
-every frame a keyframe, the motion checks off) and the map must stay within budget."""
+the reference always the last keyframe, every frame a keyframe, the motion checks off)
+and the map must stay within budget."""
 
 from __future__ import annotations
 
@@ -40,6 +41,9 @@ def _config(overrides: list[str]):
             *FAST,
             "slam.keyframes.strategy=every",
             "slam.keyframes.every_n=1",
+            # Each keyframe placed off the one before: the error adds up (against the
+            # oldest keyframe it would stay 30 cm).
+            "slam.tracking.reference=last",
             "slam.tracking.lost.enabled=false",
             "slam.graph.enabled=false",
             *overrides,

@@ -1,12 +1,14 @@
 """Dense RGB-D alignment recovers a known motion between two rendered views."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from nidtools.camera import PinholeCamera
-from nidtools.config import SynthConfig
+from nidtools.config import SynthConfig, resolve_config
 from nidtools.geometry import invert_pose, se3_exp, so3_log
-from nidtools.slam.odometry import align, build_pyramid
+from nidtools.slam.odometry import AlignConfig, align, build_pyramid
 from nidtools.synth.render import Renderer
 from nidtools.synth.scene import build_scene, camera_path
 from nidtools.synth.sensor import exact_depth
@@ -53,3 +55,32 @@ def test_identity_for_identical_frames(renderer):
     pyr = build_pyramid(c, d, CAM, 3, first_level=0)
     res = align(pyr, pyr, np.eye(4))
     np.testing.assert_allclose(res.T_ref_cur, np.eye(4), atol=1e-6)
+
+
+@pytest.mark.parametrize("first_level", [0, 2])
+def test_support_leaves_out_depth_edges_only(renderer, first_level):
+    """A frame against itself: every pixel with a normal matches and the pixels without
+    one (depth edges) are left out, so support is nearly 1 at any resolution (only the
+    last row and column, which the bilinear lookup cannot reach, count against it),
+    while the inlier share (of all valid pixels) falls as the image shrinks."""
+    T0 = camera_path(SynthConfig(seed=1), np.array([1.0]))[0]
+    c, d = _view(renderer, T0)
+    pyr = build_pyramid(c, d, CAM, 3, first_level=first_level)
+    res = align(pyr, pyr, np.eye(4), None)
+    fine = pyr[0]
+    with_normal = (np.abs(fine.normal).sum(-1) > 0) & (fine.depth_m > 0)
+    valid = fine.depth_m > 0
+    reachable = np.zeros_like(valid)
+    reachable[:-1, :-1] = True
+    edges = valid & ~with_normal & reachable
+    # (within 2 points: the alignment subsamples the pixels of the largest level)
+    assert res.support == pytest.approx(with_normal.sum() / (valid.sum() - edges.sum()), abs=0.02)
+    assert res.support > 0.85
+    assert res.inlier_share == pytest.approx(with_normal.sum() / valid.sum(), abs=0.02)
+    assert res.inlier_share < 0.95
+    # Turned 20 deg and only measured (one step at the finest level, as the front-end's
+    # overlap probe does): what falls outside the reference counts as unmatched.
+    probe = replace(AlignConfig.from_tracking(resolve_config().slam.tracking), iterations=(0, 0, 1))
+    c1, d1 = _view(renderer, T0 @ se3_exp(np.array([0.0, 0.0, 0.0, 0.0, 0.35, 0.0])))
+    cur = build_pyramid(c1, d1, CAM, 3, first_level=first_level)
+    assert align(pyr, cur, np.eye(4), probe).support < 0.7

@@ -21,6 +21,7 @@ from nidtools.slam.frontends.base import (
     FrameView,
     Frontend,
     MotionModel,
+    Overlap,
     TrackResult,
 )
 
@@ -30,6 +31,7 @@ __all__ = [
     "FrameView",
     "Frontend",
     "MotionModel",
+    "Overlap",
     "TrackResult",
     "build_frontend",
 ]

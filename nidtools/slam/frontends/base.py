@@ -43,6 +43,8 @@ class TrackResult:
         T_world_cam: (4, 4) the frame's pose.
         T_ref_cur: (4, 4) the same pose relative to the keyframe (what was measured).
         overlap: R_o, share of the frame's valid static pixels matched in the keyframe.
+        support: the same share without the pixels on the keyframe's depth edges (see
+            :class:`Overlap`); NaN when the front-end cannot say (``overlap`` is used).
         hessian: (6, 6) information of ``T_ref_cur`` (left perturbation, xi = (rho,
             phi)), or None when the front-end has none.
         feature_inliers: inliers of a feature pose against the keyframe (0: none).
@@ -58,6 +60,26 @@ class TrackResult:
     T_ref_cur_features: np.ndarray | None = None
     start: str = "motion"
     neural_loss: float | None = None
+    support: float = float("nan")
+
+
+@dataclass(frozen=True)
+class Overlap:
+    """How much of a frame, at a pose, the keyframe matches.
+
+    Attributes:
+        share: R_o, share of the frame's valid static pixels matched in the keyframe
+            (the keyframe rules read it).
+        support: the same share without the pixels that land on the keyframe's depth
+            edges (depth but no normal), which take most of a small image: unlike
+            ``share`` it does not fall as the image shrinks. Pixels outside the keyframe
+            or on its holes and movers still count as unmatched. The lost check reads it
+            (the keyframe rules read ``share``: the floor on ``support`` took the crowd
+            stand-in from 2.35 to 4.34 cm ATE on ``bench/crowd.py``'s fr1/rpy-from-600).
+    """
+
+    share: float
+    support: float
 
 
 @dataclass
@@ -105,8 +127,9 @@ class Frontend(Protocol):
         """Pose of a frame aligned to keyframe ``k`` (at ``T_world_ref``), from a guess."""
         ...
 
-    def overlap(self, view: FrameView, k: int, T_ref_cur: np.ndarray) -> float:
-        """R_o of a frame at a given pose relative to keyframe ``k``, without moving it."""
+    def overlap(self, view: FrameView, k: int, T_ref_cur: np.ndarray) -> Overlap:
+        """The overlap of a frame at a given pose relative to keyframe ``k``, without
+        moving it."""
         ...
 
     def relative_pose(self, a: int, b: int, T_a_b_guess: np.ndarray) -> EdgeMeasurement | None:

@@ -21,7 +21,7 @@ import numpy as np
 from nidtools.camera import PinholeCamera
 from nidtools.config import TrackingConfig
 from nidtools.geometry import invert_pose, orthonormalize_pose
-from nidtools.slam.frontends.base import EdgeMeasurement, FrameView, TrackResult
+from nidtools.slam.frontends.base import EdgeMeasurement, FrameView, Overlap, TrackResult
 from nidtools.slam.keyframes import Keyframe
 from nidtools.slam.odometry import AlignConfig, AlignResult, Anchors, Level, align, build_pyramid
 
@@ -102,7 +102,8 @@ class DenseFrontend:
     ) -> TrackResult:
         if not self.cfg.prealign:  # the neural steps alone move the pose (in the system)
             T_ref_cur = orthonormalize_pose(invert_pose(T_world_ref) @ T_world_guess)
-            return TrackResult(T_world_guess, T_ref_cur, self.overlap(view, k, T_ref_cur))
+            o = self.overlap(view, k, T_ref_cur)
+            return TrackResult(T_world_guess, T_ref_cur, o.share, support=o.support)
         res = self._align(view, k, invert_pose(T_world_ref) @ T_world_guess)
         return self._result(res, T_world_ref, T_world_guess)
 
@@ -115,12 +116,14 @@ class DenseFrontend:
         if not np.all(np.isfinite(T)):
             T, hessian = T_world_guess, None
         T_ref_cur = orthonormalize_pose(invert_pose(T_world_ref) @ T)
-        return TrackResult(T, T_ref_cur, res.inlier_share, hessian, start=start)
+        return TrackResult(
+            T, T_ref_cur, res.inlier_share, hessian, start=start, support=res.support
+        )
 
-    def overlap(self, view: FrameView, k: int, T_ref_cur: np.ndarray) -> float:
+    def overlap(self, view: FrameView, k: int, T_ref_cur: np.ndarray) -> Overlap:
         # One alignment step at the pose measures it (the step itself is not kept).
         res = align(self.keyframe_pyramid(k), view.parts["pyramid"], T_ref_cur, self._probe_cfg)
-        return res.inlier_share
+        return Overlap(res.inlier_share, res.support)
 
     def relative_pose(self, a: int, b: int, T_a_b_guess: np.ndarray) -> EdgeMeasurement | None:
         res = align(self.keyframe_pyramid(a), self.keyframe_pyramid(b), T_a_b_guess, self.align_cfg)

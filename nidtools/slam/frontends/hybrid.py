@@ -93,9 +93,8 @@ class HybridFrontend(DenseFrontend):
             # Many features agree on a pose the dense terms will not settle at (on a
             # sensor whose depth and colour disagree, say): the features win.
             T = T_world_ref @ pnp.T_ref_cur
-            best = TrackResult(
-                T, pnp.T_ref_cur, self.overlap(view, k, pnp.T_ref_cur), start="features only"
-            )
+            o = self.overlap(view, k, pnp.T_ref_cur)
+            best = TrackResult(T, pnp.T_ref_cur, o.share, start="features only", support=o.support)
         best.feature_inliers = pnp.inliers
         best.T_ref_cur_features = pnp.T_ref_cur
         return best
