@@ -6,6 +6,8 @@
 # For a synthetic sequence (its mesh_seen.ply is the ground-truth mesh):
 #   nid synth seq --config synth-walking --frames 100 --width 320 --height 240
 #   examples/ablation.sh seq ablation --masks-dir masks
+# SET="KEY=VALUE ..." adds `--set KEY=VALUE` to every stage, as in examples/Makefile,
+# e.g. SET="mesh.voxel_m=0.05" for a quick coarse mesh.
 #
 # What each switch moves: depth revision, keyframe strategy, masking and the tracking row
 # change the poses (and so the map); the rendering switch (stratified sampling) changes
@@ -15,11 +17,14 @@ set -euo pipefail
 data=${1:?usage: $0 DATASET_DIR OUT_DIR [preprocess options]}
 out=${2:?usage: $0 DATASET_DIR OUT_DIR [preprocess options]}
 shift 2
+common=()
+for o in ${SET:-}; do common+=(--set "$o"); done
 gt="$data/groundtruth.txt"
 [ -f "$gt" ] || { echo "error: $gt does not exist: the ablation needs ground truth" >&2; exit 1; }
 
-nid preprocess "$data" -o "$out/pre" -q "$@"
-nid preprocess "$data" -o "$out/pre_norev" -q --set preprocess.depth_revision.enabled=false "$@"
+nid preprocess "$data" -o "$out/pre" -q "${common[@]}" "$@"
+nid preprocess "$data" -o "$out/pre_norev" -q --set preprocess.depth_revision.enabled=false \
+    "${common[@]}" "$@"
 
 # variant  frames  slam overrides
 variants=(
@@ -33,14 +38,14 @@ variants=(
 runs=()
 for line in "${variants[@]}"; do
     read -r name frames overrides <<<"$line"
-    sets=()
+    sets=("${common[@]}")
     for o in $overrides; do sets+=(--set "$o"); done
     run="$out/$name"
     nid slam "$out/$frames/frames.h5" -o "$run" --overwrite -q "${sets[@]}"
-    nid extract-mesh "$run/ckpt.pt" -o "$run/mesh.ply" -q
+    nid extract-mesh "$run/ckpt.pt" -o "$run/mesh.ply" -q "${common[@]}"
     mesh=()
     if [ -f "$data/mesh_seen.ply" ]; then mesh=(--mesh "$run/mesh.ply" --gt-mesh "$data/mesh_seen.ply"); fi
-    nid evaluate "$run/traj.txt" --gt "$gt" "${mesh[@]}" -o "$run/metrics.json" -q
+    nid evaluate "$run/traj.txt" --gt "$gt" "${mesh[@]}" -o "$run/metrics.json" -q "${common[@]}"
     runs+=("$run")
 done
 nid summarize "${runs[@]}" --csv "$out/ablation.csv" --md "$out/ablation.md"

@@ -339,11 +339,11 @@ def _slam_camera(reader: FramesReader) -> PinholeCamera:
     return cam
 
 
-def _resume(
-    system: SlamSystem, resume: Path, fingerprint: str, frames_path: Path, config: Config
-) -> np.ndarray:
-    """Load a checkpoint into ``system`` after checking it may be continued here;
-    returns its ``T_out_world`` (4, 4)."""
+def _resumable_checkpoint(
+    resume: Path, fingerprint: str, frames_path: Path, config: Config
+) -> dict:
+    """The checkpoint payload, once it is checked that it may be continued here; read
+    before the slam system (and its mapping process) starts, so a refusal is immediate."""
     ckpt = load_checkpoint(resume)
     if int(ckpt["format_version"]) < RESUMABLE_VERSION:
         raise ArtifactError(
@@ -364,8 +364,7 @@ def _resume(
             f"resume with the config it stores (`nid info --show-config {resume}` "
             "shows it) or start afresh"
         )
-    system.restore(decode_state(ckpt["state"]))
-    return ckpt["T_out_world"].numpy()
+    return ckpt
 
 
 def _keep_what_was_tracked(
@@ -717,6 +716,9 @@ def run_slam(
         fingerprint = frames_fingerprint(
             reader.timestamps_s, n, cam.width, cam.height, reader.content_hashes
         )
+        ckpt = None
+        if resume is not None:
+            ckpt = _resumable_checkpoint(resume, fingerprint, frames_path, config)
         stop = cleanup.enter_context(_StopRequest())
         system = SlamSystem(
             cam,
@@ -727,9 +729,11 @@ def run_slam(
         )
         cleanup.callback(system.close)
         T_out_world, start = np.eye(4), 0
-        if resume is not None:
-            T_out_world = _resume(system, resume, fingerprint, frames_path, config)
+        if ckpt is not None:
+            system.restore(decode_state(ckpt["state"]))
+            T_out_world = ckpt["T_out_world"].numpy()
             start = system.next_frame
+            del ckpt  # the state now lives in the system
         _check_end(end, start, resume)
         end = n if end is None else min(n, end)
         has_gt = reader.has_gt

@@ -16,6 +16,7 @@ FAST = [
     "slam.mapping.iters=3",
     "slam.mapping.first_iters=40",
     "slam.checkpoint_every=1000",
+    "mesh.voxel_m=0.04",
 ]
 
 

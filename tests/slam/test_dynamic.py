@@ -30,7 +30,7 @@ def runs(tmp_path_factory):
         ("masked", walking, []),
         ("unmasked", walking, ["slam.use_masks=false"]),
     ):
-        cfg = resolve_config(overrides=[*FAST, "slam.mapping.iters=5", *extra])
+        cfg = resolve_config(overrides=[*FAST, "slam.mapping.iters=5", "mesh.voxel_m=0.04", *extra])
         run_slam(frames, root / name, cfg, progress=False, save_inpainted=(name == "masked"))
         extract_mesh(root / name / "ckpt.pt", root / name / "mesh.ply", cfg.mesh)
         out[name] = root / name

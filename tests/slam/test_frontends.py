@@ -27,8 +27,13 @@ def test_every_registered_front_end_builds_and_is_a_frontend():
             assert callable(getattr(frontend, method)), method
 
 
+#: The default front-end's case is tests/slam/test_slam_run.py's resume test (same frames
+#: and config), so it is not run twice.
+OTHERS = sorted(set(FRONTENDS) - {resolve_config().slam.tracking.frontend})
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("name", sorted(FRONTENDS))
+@pytest.mark.parametrize("name", OTHERS)
 def test_a_front_end_tracks_and_a_resumed_run_equals_an_uninterrupted_one(
     name, synth_frames, tmp_path
 ):

@@ -80,13 +80,17 @@ def _ends_with_one_line(proc: subprocess.Popen, code: int, match: str) -> str:
 def _resumes(frames: Path, out: Path) -> None:
     tracked = len(read_tum_trajectory(out / "traj.txt"))
     assert 4 <= tracked < FRAMES
+    # A few frames past the failure show that the checkpoint continues; one thread maps
+    # here, with no mapping process to start (threads may differ on resume).
+    end = tracked + 3
     res = subprocess.run(
         [sys.executable, "-m", "nidtools.cli.main", "slam", str(frames), "-o", str(out),
-         "--resume", str(out / "ckpt.pt"), "-q", *_sets()],
+         "--resume", str(out / "ckpt.pt"), "--end", str(end), "--threads", "1", "-q",
+         *_sets()],
         cwd=REPO, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert res.returncode == 0, res.stderr
-    assert len(read_tum_trajectory(out / "traj.txt")) == FRAMES
+    assert len(read_tum_trajectory(out / "traj.txt")) == end
     assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
 
 

@@ -30,9 +30,16 @@ pytestmark = pytest.mark.skipif(shutil.which("bash") is None, reason="no bash")
 def test_each_switch_moves_what_the_readme_says(tmp_path):
     nid = nid_command()
     env = {**os.environ, "PATH": f"{Path(nid).parent}{os.pathsep}{os.environ['PATH']}"}
+    # Every stage gets these: one thread (no mapping process to start for 8 frames), one
+    # recovery try for a lost frame (the paper's tracking loses most frames of this tiny
+    # sequence), a coarse mesh and fewer mesh samples, so the six variants are quick; the
+    # switches are what is tested.
+    env["SET"] = (
+        "slam.threads=1 slam.tracking.lost.hypotheses=1 mesh.voxel_m=0.05 evaluate.samples=20000"
+    )
     seq = tmp_path / "seq"
     subprocess.run(
-        [nid, "synth", seq, "--config", "synth-walking", "--frames", "10", "--width", "128",
+        [nid, "synth", seq, "--config", "synth-walking", "--frames", "8", "--width", "128",
          "--height", "96", "-q"],
         check=True, env=env,
     )  # fmt: skip

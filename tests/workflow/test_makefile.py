@@ -32,6 +32,10 @@ def test_no_matching_sequence_fails_loudly(tmp_path):
     assert "no sequence folder matches empty/*" in res.stderr
 
 
+QUICK = "SET=mesh.voxel_m=0.05 evaluate.samples=20000"
+"""A quick coarse mesh and mesh metrics, for every stage."""
+
+
 @pytest.mark.slow
 def test_the_chain_runs_per_sequence_in_parallel_and_reruns_nothing(tmp_path):
     for name, seed in (("a", 0), ("b", 1)):
@@ -40,11 +44,11 @@ def test_the_chain_runs_per_sequence_in_parallel_and_reruns_nothing(tmp_path):
              "128", "--height", "96", "--actors", "0", "--seed", str(seed), "-q"],
             check=True,
         )  # fmt: skip
-    make(tmp_path, "DATA=data", "-j2")
+    make(tmp_path, "DATA=data", QUICK, "-j2")
     rows = read_csv(tmp_path / "run" / "summary.csv")
     assert [r["sequence"] for r in rows] == ["a", "b"]
     assert all(float(r["ate_cm"]) >= 0 and float(r["accuracy_cm"]) > 0 for r in rows)
     for name in ("frames.h5", "traj.txt", "ckpt.pt", "log.jsonl", "mesh.ply", "metrics.json"):
         assert (tmp_path / "run" / "a" / name).exists(), name
-    res = make(tmp_path, "DATA=data", "-q", check=False)
+    res = make(tmp_path, "DATA=data", QUICK, "-q", check=False)
     assert res.returncode == 0  # -q: 0 means everything is up to date

@@ -50,9 +50,19 @@ def snakemake(workdir: Path, config: Path, *args: str, check: bool = True):
     return res
 
 
+ONE_THREAD = {"preprocess": 1, "slam": 1, "mesh": 1}
+COARSE = ["mesh.voxel_m=0.05", "evaluate.samples=20000"]  # quick mesh and mesh metrics
 SEQUENCES = [
-    {"name": "hand", "synth": {**TINY, "motion": "handheld", "actors": 1, "seed": 0}},
-    {"name": "turn", "synth": {**TINY, "motion": "rotation", "actors": 0, "seed": 1}},
+    {
+        "name": "hand",
+        "synth": {**TINY, "motion": "handheld", "actors": 1, "seed": 0},
+        "set": COARSE,
+    },
+    {
+        "name": "turn",
+        "synth": {**TINY, "motion": "rotation", "actors": 0, "seed": 1},
+        "set": COARSE,
+    },
 ]
 VARIANTS = [
     {"name": "default", "set": []},
@@ -64,7 +74,9 @@ VARIANTS = [
 def workflow_run(tmp_path_factory):
     """One real run of the workflow: 2 sequences x 2 variants, on 2 cores."""
     tmp = tmp_path_factory.mktemp("workflow")
-    config = write_config(tmp, SEQUENCES, VARIANTS)
+    # One thread per job, two jobs side by side (a slam job on one thread maps in its
+    # own process's time, so it starts no mapping process).
+    config = write_config(tmp, SEQUENCES, VARIANTS, threads=ONE_THREAD)
     snakemake(tmp, config, "--cores", "2")
     return tmp, config
 
@@ -87,7 +99,8 @@ def test_the_table_has_a_row_per_sequence_and_variant_equal_to_nid_evaluate(work
     by_hand = tmp / "by_hand.json"
     subprocess.run(
         [nid_command(), "evaluate", run / "traj.txt", "--gt", seq / "groundtruth.txt",
-         "--mesh", run / "mesh.ply", "--gt-mesh", seq / "mesh_seen.ply", "-o", by_hand, "-q"],
+         "--mesh", run / "mesh.ply", "--gt-mesh", seq / "mesh_seen.ply", "-o", by_hand, "-q",
+         *[a for kv in COARSE for a in ("--set", kv)]],
         check=True,
     )  # fmt: skip
     doc = json.loads(by_hand.read_text())
@@ -115,7 +128,10 @@ def test_a_rerun_does_nothing_and_a_changed_variant_reruns_only_its_jobs(workflo
     res = snakemake(tmp, config, "-n", "--cores", "2")
     assert "Nothing to be done" in res.stdout + res.stderr
     changed = write_config(
-        tmp_path, SEQUENCES, [VARIANTS[0], {"name": "nograph", "set": ["slam.graph.edges=2"]}]
+        tmp_path,
+        SEQUENCES,
+        [VARIANTS[0], {"name": "nograph", "set": ["slam.graph.edges=2"]}],
+        threads=ONE_THREAD,
     )
     res = snakemake(tmp, changed, "-n", "--cores", "2")
     jobs = dict(re.findall(r"^(\w+)\s+(\d+)$", res.stdout, flags=re.M))
@@ -138,7 +154,7 @@ def test_a_failed_job_leaves_nothing_taken_as_done(tmp_path):
     )
     fake.chmod(0o755)
     seqs = [{"name": "hand", "synth": {**TINY, "frames": 4, "actors": 0}}]
-    config = write_config(tmp_path, seqs, [VARIANTS[0]], nid=str(fake))
+    config = write_config(tmp_path, seqs, [VARIANTS[0]], nid=str(fake), threads=ONE_THREAD)
     res = snakemake(tmp_path, config, "--cores", "2", check=False)
     assert res.returncode != 0
     run = tmp_path / "results" / "hand" / "default"
