@@ -11,22 +11,6 @@ from nidtools.config import resolve_config
 from .common import common_options, out_option, report, threads_option, with_logging
 
 
-def _frames_presets(frames: Path) -> tuple[str, ...]:
-    """The shipped presets preprocess used for FRAMES (e.g. ``bonn``, whose ``slam``
-    section picks the front-end for that sensor); none if the file cannot say."""
-    from nidtools.artifacts import FramesReader
-    from nidtools.config import preset_names
-    from nidtools.errors import NidError
-
-    try:
-        with FramesReader(frames) as reader:
-            used = reader.config_dict.get("presets") or []
-    except NidError:
-        return ()  # run_slam reports the file's problem in its own words
-    shipped = set(preset_names())
-    return tuple(p for p in used if p in shipped)
-
-
 @click.command()
 @click.argument("frames", type=click.Path(path_type=Path))
 @out_option("out_dir", "Output folder for traj.txt, ckpt.pt and log.jsonl.")
@@ -116,8 +100,10 @@ def slam(
         from nidtools.slam.checkpoint import load_checkpoint
 
         base = config_from_yaml(load_checkpoint(resume)["config_yaml"])
-    elif resume is None and not configs:
-        configs = _frames_presets(frames)
+    elif not configs:
+        from nidtools.slam.pipeline import frames_presets
+
+        configs = frames_presets(frames)
     config = resolve_config(configs, {"slam.threads": threads}, overrides, base=base)
     summary = run_slam(
         frames,

@@ -48,7 +48,7 @@ from nidtools.artifacts.lock import output_lock
 from nidtools.artifacts.masks import MASKS_FILENAME, MasksWriter
 from nidtools.artifacts.slam_log import LOG_FILENAME, drop_frames_from
 from nidtools.camera import PinholeCamera
-from nidtools.config import Config, config_to_yaml
+from nidtools.config import Config, config_to_yaml, preset_names
 from nidtools.errors import ArtifactError, Interrupted, NidError, StopNow
 from nidtools.geometry import invert_pose
 from nidtools.progress import Progress
@@ -326,6 +326,19 @@ def _configure_torch(config: Config, deterministic: bool) -> int:
     if deterministic:
         torch.use_deterministic_algorithms(True, warn_only=True)
     return threads
+
+
+def frames_presets(frames_path: Path) -> tuple[str, ...]:
+    """The shipped presets ``nid preprocess`` used for a frames file (e.g. ``bonn``, whose
+    ``slam`` section picks the front-end for that sensor), for a run given no config of
+    its own; none if the file cannot say (:func:`run_slam` then reports its problem)."""
+    try:
+        with FramesReader(frames_path) as reader:
+            used = reader.config_dict.get("presets") or []
+    except NidError:
+        return ()
+    shipped = set(preset_names())
+    return tuple(p for p in used if p in shipped)
 
 
 def _slam_camera(reader: FramesReader) -> PinholeCamera:

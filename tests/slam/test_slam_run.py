@@ -13,6 +13,7 @@ from nidtools.evaluate import evaluate_trajectory
 from nidtools.mesh import extract_mesh
 from nidtools.slam import run_slam
 from nidtools.slam.checkpoint import load_checkpoint
+from nidtools.slam.frontends import FRONTENDS
 from nidtools.trajectory import read_tum_trajectory
 from tests.helpers.slam_frames import FAST, make_frames
 
@@ -46,16 +47,18 @@ def test_tracks_maps_and_writes_its_outputs(synth_frames, fast_config, tmp_path)
     assert mesh.faces > 1000 and mesh.faces < mesh.faces_before_culling
 
 
-def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(
-    synth_frames, fast_config, tmp_path
-):
-    run_slam(synth_frames, tmp_path / "a", fast_config, deterministic=True, progress=False)
-    run_slam(synth_frames, tmp_path / "b", fast_config, deterministic=True, progress=False, end=7)
+@pytest.mark.parametrize("frontend", sorted(FRONTENDS))
+def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(frontend, synth_frames, tmp_path):
+    cfg = resolve_config(overrides=[*FAST, f"slam.tracking.frontend={frontend}"])
+    run_slam(synth_frames, tmp_path / "a", cfg, deterministic=True, progress=False)
+    est = read_tum_trajectory(tmp_path / "a" / "traj.txt")
+    assert evaluate_trajectory(est, _gt(synth_frames), cfg.evaluate).ate_trans_m.rmse < 0.01
+    run_slam(synth_frames, tmp_path / "b", cfg, deterministic=True, progress=False, end=7)
     assert len(read_tum_trajectory(tmp_path / "b" / "traj.txt")) == 7
     summary = run_slam(
         synth_frames,
         tmp_path / "b",
-        fast_config,
+        cfg,
         resume=tmp_path / "b" / "ckpt.pt",
         deterministic=True,
         progress=False,
@@ -63,7 +66,8 @@ def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(
     assert summary.resumed_from == 7
     a = (tmp_path / "a" / "traj.txt").read_text().splitlines()
     b = (tmp_path / "b" / "traj.txt").read_text().splitlines()
-    assert a == b  # bit for bit, as printed
+    # Bit for bit, as printed: each front-end's caches are rebuilt from the keyframes.
+    assert a == b
 
 
 def test_refuses_a_checkpoint_of_another_sequence_or_config(synth_frames, fast_config, tmp_path):
