@@ -88,10 +88,15 @@ def threads_option(*keys: str) -> Callable:
     )
 
 
-def out_option(dest: str, help: str) -> Callable:
-    """The required ``-o/--out PATH`` of a command that writes an artifact."""
+def out_option(dest: str, help: str, default: str) -> Callable:
+    """``-o/--out PATH`` of a command that writes an artifact; without it the command
+    writes where ``default`` (shown in ``--help``) says."""
     return click.option(
-        "-o", "--out", dest, required=True, type=click.Path(path_type=Path), help=help
+        "-o",
+        "--out",
+        dest,
+        type=click.Path(path_type=Path),
+        help=f"{help}  [default: {default}]",
     )
 
 

@@ -18,7 +18,12 @@ log = logging.getLogger(__name__)
 
 @click.command()
 @click.argument("estimates", nargs=-1, type=_path)
-@click.option("--gt", type=_path, help="Ground-truth trajectory of the estimates.")
+@click.option(
+    "--gt",
+    type=_path,
+    help="Ground truth of the estimates: a trajectory file (TUM, KITTI, Replica), a frames.h5 "
+    "(the ground truth it carries) or a run folder (its groundtruth.txt).",
+)
 @click.option("-o", "--out", "out_json", type=_path, help="Write the metrics as JSON here.")
 @click.option(
     "--plot", "plot_png", type=_path, help="Write a PNG: trajectories from above, error in time."

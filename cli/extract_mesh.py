@@ -20,7 +20,7 @@ from .common import (
 
 @click.command("extract-mesh")
 @click.argument("ckpt", type=click.Path(path_type=Path))
-@out_option("out_path", "Mesh file; .ply, .obj or .glb.")
+@out_option("out_path", "Mesh file; .ply, .obj or .glb.", "mesh.ply beside CKPT")
 @config_option("--voxel", key="mesh.voxel_m", type=float, help="Marching-cubes voxel size, metres.")
 @config_option("--cull", key="mesh.cull", help="Remove geometry no camera saw.")
 @threads_option("mesh.threads")
@@ -37,5 +37,5 @@ def extract_mesh(
     config = resolve_config(
         configs, {"mesh.voxel_m": voxel, "mesh.cull": cull, "mesh.threads": threads}, overrides
     )
-    summary = run(ckpt, out_path, config.mesh, progress=not quiet)
+    summary = run(ckpt, out_path or ckpt.parent / "mesh.ply", config.mesh, progress=not quiet)
     report(summary.lines(), quiet)

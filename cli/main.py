@@ -67,14 +67,24 @@ def _raise_terminated(signum, frame) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Console entry point; exits with 0, 1 (error), 2 (usage), 130 (Ctrl-C) or 143
-    (SIGTERM)."""
+    """Console entry point; exits with 0, 1 (an error: bad input, a usage error such as a
+    missing argument, a fault), 130 (Ctrl-C) or 143 (SIGTERM)."""
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _raise_terminated)
     try:
         nid.main(args=argv, prog_name="nid", standalone_mode=False)
     except click.exceptions.Exit as exc:
         sys.exit(exc.exit_code)
+    except click.exceptions.NoArgsIsHelpError as exc:  # `nid` alone: its help
+        click.echo(exc.format_message())
+        sys.exit(0)
+    except click.UsageError as exc:
+        # In the project's voice, as every other bad input: one line, exit 1.
+        message = exc.format_message().strip().rstrip(".")
+        message = message[:1].lower() + message[1:]
+        where = exc.ctx.command_path if exc.ctx is not None else "nid"
+        click.echo(f"error: {message} (see `{where} --help`)", err=True)
+        sys.exit(1)
     except click.ClickException as exc:
         exc.show()
         sys.exit(exc.exit_code)

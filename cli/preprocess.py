@@ -20,7 +20,11 @@ from .common import (
 
 @click.command()
 @click.argument("dataset_dir", type=click.Path(path_type=Path))
-@out_option("out_dir", "Output folder; frames.h5 is written there.")
+@out_option(
+    "out_dir",
+    "Output folder; frames.h5 is written there.",
+    "run/NAME in the current folder, NAME the dataset folder's name",
+)
 @click.option(
     "--model",
     type=click.Path(path_type=Path),
@@ -61,7 +65,8 @@ def preprocess(
     overrides,
     quiet,
 ) -> None:
-    """Revise depth, segment movable objects and refine their masks into OUT/frames.h5.
+    """Revise depth, segment movable objects and refine their masks into OUT/frames.h5
+    (OUT: run/NAME without -o; `nid slam run/NAME/frames.h5` goes on from there).
 
     DATASET_DIR is a TUM RGB-D / Bonn folder, a Replica scene in the NICE-SLAM
     layout, or a plain folder (rgb/, depth/, intrinsics.yaml). Without --config the
@@ -69,7 +74,7 @@ def preprocess(
     """
     # Imported here, not at the top, so that `nid --help` stays fast.
     from nidtools.datasets import detect_layout, preset_for
-    from nidtools.preprocess import run_preprocess
+    from nidtools.preprocess import default_out_dir, run_preprocess
     from nidtools.preprocess.models import choose_model
 
     if not configs:
@@ -91,5 +96,6 @@ def preprocess(
     config = resolve_config(configs, flags, overrides)
     # --model, NID_MODEL, the config, the per-user model folder; none: no segmentation.
     choose_model(config, str(model) if model else None, segmenter_given=segmenter == "yolo")
+    out_dir = out_dir or default_out_dir(dataset_dir)
     summary = run_preprocess(dataset_dir, out_dir, config, progress=not quiet)
     report([f"config: {', '.join(config.presets) or 'defaults'}", *summary.lines()], quiet)

@@ -1,4 +1,4 @@
-"""``nid slam FRAMES -o OUT_DIR [--resume CKPT]``."""
+"""``nid slam FRAMES [-o OUT_DIR]`` and ``nid slam --resume CKPT``."""
 
 from __future__ import annotations
 
@@ -12,12 +12,18 @@ from .common import common_options, out_option, report, threads_option, with_log
 
 
 @click.command()
-@click.argument("frames", type=click.Path(path_type=Path))
-@out_option("out_dir", "Output folder for traj.txt, ckpt.pt and log.jsonl.")
+@click.argument("frames", type=click.Path(path_type=Path), required=False)
+@out_option(
+    "out_dir",
+    "Output folder for traj.txt, ckpt.pt, log.jsonl and groundtruth.txt.",
+    "the folder of FRAMES; with --resume, the checkpoint's",
+)
 @click.option(
     "--resume",
     type=click.Path(path_type=Path),
-    help="Continue from this checkpoint (same sequence and config).",
+    metavar="CKPT",
+    help="Continue the run of this checkpoint, with the frames and config it was made "
+    "with: `nid slam --resume run/x/ckpt.pt` alone goes on.",
 )
 @click.option(
     "--overwrite",
@@ -77,11 +83,13 @@ def slam(
     """Track the camera and map the static scene of FRAMES (a frames.h5 from preprocess).
 
     Without --config, the presets preprocess used for FRAMES apply (bonn picks the
-    hybrid front-end).
+    hybrid front-end). Without -o, the outputs go beside FRAMES.
 
     Writes OUT/traj.txt (TUM format, camera-to-world in the ground truth's frame,
     one line per frame as it is tracked), OUT/ckpt.pt (every slam.checkpoint_every
-    frames and at the end) and OUT/log.jsonl (per-frame timings and losses).
+    frames and at the end), OUT/log.jsonl (per-frame timings and losses) and, when
+    the frames carry a ground truth, OUT/groundtruth.txt (so that `nid evaluate
+    traj.txt --gt groundtruth.txt` works in OUT).
     """
     # Imported here, not at the top, so that `nid --help` stays fast.
     from nidtools.slam import run_slam
@@ -93,21 +101,15 @@ def slam(
         require_rerun()  # before any work: one line that says what to install
         check_writable(record)
 
-    base = None
-    if resume is not None and not configs:
-        # Resume with the config the checkpoint was made with, unless --config says otherwise.
-        from nidtools.config import config_from_yaml
-        from nidtools.slam.checkpoint import load_checkpoint
+    from nidtools.slam.pipeline import plan_run
 
-        base = config_from_yaml(load_checkpoint(resume)["config_yaml"])
-    elif not configs:
-        from nidtools.slam.pipeline import frames_presets
-
-        configs = frames_presets(frames)
-    config = resolve_config(configs, {"slam.threads": threads}, overrides, base=base)
+    plan = plan_run(frames, out_dir, resume, configs)
+    config = resolve_config(
+        plan.presets, {"slam.threads": threads}, overrides, base=plan.base_config
+    )
     summary = run_slam(
-        frames,
-        out_dir,
+        plan.frames_path,
+        plan.out_dir,
         config,
         resume=resume,
         overwrite=overwrite,

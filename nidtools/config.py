@@ -896,21 +896,23 @@ def _load_yaml(text: str) -> Any:
 def _read_layer(spec: str) -> dict:
     """YAML mapping of a preset name or a file path."""
     path = Path(spec)
-    if path.suffix in (".yaml", ".yml") or path.exists():
-        if not path.is_file():
-            raise ConfigError(f"config file {spec} does not exist")
+    preset = _presets_dir() / f"{spec}.yaml"
+    # A file wins over a preset of its name; a folder never does (a folder called `tum`
+    # beside the dataset must not hide the tum preset).
+    if path.is_file():
         try:
             text = path.read_text()
         except OSError as exc:
             raise ConfigError(f"cannot read config file {spec}: {exc.strerror}") from None
+    elif path.suffix in (".yaml", ".yml"):
+        raise ConfigError(f"config file {spec} does not exist")
+    elif preset.is_file() and path.name == spec:
+        text = preset.read_text()
     else:
-        res = _presets_dir() / f"{spec}.yaml"
-        if not res.is_file():
-            raise ConfigError(
-                f"{spec!r} is neither a config file nor a preset "
-                f"(presets: {', '.join(preset_names())})"
-            )
-        text = res.read_text()
+        raise ConfigError(
+            f"{spec!r} is neither a config file nor a preset "
+            f"(presets: {', '.join(preset_names())})"
+        )
     try:
         data = _load_yaml(text)
     except _StrictYamlError as exc:

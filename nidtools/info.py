@@ -119,9 +119,10 @@ def describe_mesh(path: Path) -> list[str]:
 
 def describe_checkpoint(path: Path) -> list[str]:
     """Summary lines of a slam ``ckpt.pt``."""
-    from nidtools.slam.checkpoint import load_checkpoint
+    from nidtools.slam.checkpoint import checkpoint_frames, load_checkpoint
 
     payload = load_checkpoint(path)
+    frames = checkpoint_frames(payload, path)
     state = payload["state"]
     geo = state.get("map_geometry") or {}
     lines = [
@@ -129,7 +130,8 @@ def describe_checkpoint(path: Path) -> list[str]:
         f"({_fmt_bytes(path.stat().st_size)}), "
         f"written by nidtools {payload.get('nidtools_version', '?')}",
         f"frames: {len(state['poses'])} tracked, next frame {state['next_frame']}, "
-        f"{len(state['keyframes'])} keyframes; from {payload.get('frames_path', '?')}",
+        f"{len(state['keyframes'])} keyframes; from "
+        f"{frames if frames is not None else payload.get('frames_path', '?') + ' (not found)'}",
     ]
     if geo:
         from nidtools.slam.maps import MAP_KINDS, map_class

@@ -112,6 +112,27 @@ def check_writable(path: Path) -> None:
     AtomicFile(Path(path)).discard()
 
 
+def reference(target: Path, folder: Path) -> str:
+    """How an artifact in ``folder`` records the file ``target`` it refers to: a POSIX
+    path relative to ``folder``, so that the two can be moved or opened from anywhere
+    together (``../frames.h5``, ``frames.h5``)."""
+    rel = os.path.relpath(Path(target).absolute(), Path(folder).absolute())
+    return Path(rel).as_posix()
+
+
+def resolve_reference(folder: Path, *stored: str | None) -> Path | None:
+    """The first file that exists of ``stored`` paths, each taken relative to ``folder``
+    (what :func:`reference` writes), else as written (an absolute path, or one relative
+    to the current folder, as older artifacts stored them); None if none exists."""
+    for text in stored:
+        if not text:
+            continue
+        for candidate in (Path(folder) / text, Path(text)):
+            if candidate.is_file():
+                return candidate
+    return None
+
+
 def write_error(path: Path, exc: OSError) -> ArtifactError:
     """``cannot write PATH: REASON`` for an OS-level write failure, in one line.
 

@@ -19,6 +19,9 @@ dataset                 shape, dtype        meaning
                                             and refined mask as stored (what slam reads):
                                             checkpoints name the frames by it; absent in
                                             files written before it
+``gt_timestamp_s``      (G,) f64            the ground-truth file's own rows (TUM, as
+``gt_T_world_cam``      (G, 4, 4) f64       ``nid evaluate`` reads them) within 1 s of the
+                                            frames; absent without one or in older files
 ======================  ==================  ============================================
 
 Root attributes: ``format`` (= ``nidtools.frames``), ``format_version``,
@@ -52,6 +55,7 @@ from nidtools.artifacts.base import AtomicFile, check_format, package_versions, 
 from nidtools.camera import PinholeCamera
 from nidtools.errors import ArtifactError
 from nidtools.geometry import check_shape
+from nidtools.trajectory import Trajectory
 
 FRAMES_FORMAT = "nidtools.frames"
 FRAMES_VERSION = 1
@@ -292,6 +296,17 @@ class FramesWriter:
     def __len__(self) -> int:
         return self._n
 
+    def set_ground_truth(self, trajectory: Trajectory) -> None:
+        """Store the ground-truth file's rows (``gt_*``), which ``nid slam`` writes beside
+        its trajectory and ``nid evaluate --gt frames.h5`` reads: the poses of the frames
+        are interpolated, these are what the dataset's own evaluation compares with."""
+        try:
+            self._h5.create_dataset("gt_timestamp_s", data=trajectory.timestamps_s)
+            self._h5.create_dataset("gt_T_world_cam", data=trajectory.T_world_cam)
+        except OSError as exc:
+            self.discard()
+            raise write_error(self.path, exc) from None
+
     def commit(self) -> None:
         """Finish the file and move it into place (once; later calls do nothing).
 
@@ -420,6 +435,18 @@ class FramesReader:
     def has_gt(self) -> np.ndarray:
         """(N,) bool: frames with a ground-truth pose."""
         return np.isfinite(self.T_world_cam_gt).all(axis=(1, 2))
+
+    def ground_truth(self) -> Trajectory | None:
+        """The ground truth the frames came with: the dataset file's own rows where the
+        file stores them, else the frames' (interpolated) poses; None without one."""
+        if "gt_timestamp_s" in self._h5 and "gt_T_world_cam" in self._h5:
+            stamps = self._h5["gt_timestamp_s"][:]
+            if len(stamps):
+                return Trajectory(stamps, self._h5["gt_T_world_cam"][:])
+        has = self.has_gt
+        if not has.any():
+            return None
+        return Trajectory(self.timestamps_s[has], self.T_world_cam_gt[has])
 
     def __len__(self) -> int:
         return len(self.timestamps_s)

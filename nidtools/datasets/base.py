@@ -65,6 +65,8 @@ class RGBDSequence:
         skipped_no_depth: colour frames dropped for lack of a depth frame.
         gt_range_s: (first, last) timestamp of the ground truth, or None without one.
         gt_max_span_s: the interpolation's largest span between two ground-truth samples.
+        gt_path: the ground-truth trajectory file (TUM format) the poses were
+            interpolated from, or None (none, or one pose per frame as in Replica).
     """
 
     def __init__(
@@ -78,8 +80,10 @@ class RGBDSequence:
         skipped_no_depth: int = 0,
         gt_range_s: tuple[float, float] | None = None,
         gt_max_span_s: float | None = None,
+        gt_path: Path | None = None,
     ):
         self.root = Path(root)
+        self.gt_path = gt_path
         self.layout = layout
         self._records = records
         self.raw_camera = camera
@@ -172,6 +176,21 @@ def load_ground_truth(path: Path, what: str = "ground truth") -> Trajectory:
     traj, _ = read_trajectory(path, "tum", what)
     stamps, first = np.unique(traj.timestamps_s, return_index=True)
     return Trajectory(stamps, traj.T_world_cam[first])
+
+
+def ground_truth_rows(
+    path: Path, frame_timestamps_s: np.ndarray, margin_s: float = 1.0
+) -> Trajectory:
+    """The rows of the ground-truth file ``path`` within ``margin_s`` of the frames'
+    time span, exactly as ``nid evaluate`` reads the file (repeated stamps kept), so
+    that a copy of them evaluates as the file does."""
+    traj, _ = read_trajectory(path, "tum", "ground truth")
+    lo, hi = (
+        float(np.min(frame_timestamps_s)) - margin_s,
+        float(np.max(frame_timestamps_s)) + margin_s,
+    )
+    keep = (traj.timestamps_s >= lo) & (traj.timestamps_s <= hi)
+    return Trajectory(traj.timestamps_s[keep], traj.T_world_cam[keep])
 
 
 def select(

@@ -122,4 +122,5 @@ def open_folder(root: Path, cfg: DatasetConfig) -> RGBDSequence:
         skipped,
         gt_range,
         cfg.gt_tolerance_s,
+        None if gt is None else root / "poses.txt",
     )

@@ -156,4 +156,5 @@ def open_tum(root: Path, cfg: DatasetConfig) -> RGBDSequence:
         skipped,
         None if gt is None else (float(gt.timestamps_s[0]), float(gt.timestamps_s[-1])),
         cfg.gt_tolerance_s,
+        None if gt is None else gt_path,
     )

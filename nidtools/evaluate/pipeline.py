@@ -35,6 +35,63 @@ def _camera(config: Config, frames: Path | None):
     return camera
 
 
+_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+def read_ground_truth(path: Path, fmt: str = "auto", what: str = "ground truth"):
+    """A ground truth from a trajectory file (TUM, KITTI, Replica), a ``frames.h5`` (the
+    ground truth it carries: the dataset file's rows, else the frames' poses) or a run
+    folder (its ``groundtruth.txt``, else its ``frames.h5``, else the frames file its
+    ``ckpt.pt`` was made from); returns ``(trajectory, format)``.
+
+    Raises:
+        EvaluationError: a folder or frames file without a ground truth.
+        DatasetError: a malformed trajectory file.
+    """
+    path = find_ground_truth(Path(path), what)
+    if path.is_file() and _is_hdf5(path):
+        from nidtools.artifacts import FramesReader
+
+        with FramesReader(path) as reader:
+            trajectory = reader.ground_truth()
+        if trajectory is None:
+            raise EvaluationError(f"{what} {path}: these frames carry no ground-truth pose")
+        return trajectory, "tum"
+    return read_trajectory(path, fmt, what)
+
+
+def find_ground_truth(path: Path, what: str = "ground truth") -> Path:
+    """``path``, or for a run folder the file in it that holds its ground truth."""
+    if not path.is_dir():
+        return path
+    found = _ground_truth_in_run(path)
+    if found is None:
+        raise EvaluationError(
+            f"{what} {path}: the folder has no groundtruth.txt, no frames.h5 and no "
+            "ckpt.pt whose frames file is still there; give a ground-truth file"
+        )
+    return found
+
+
+def _ground_truth_in_run(run: Path) -> Path | None:
+    for name in ("groundtruth.txt", "frames.h5"):
+        if (run / name).is_file():
+            return run / name
+    if (run / "ckpt.pt").is_file():
+        from nidtools.slam.checkpoint import checkpoint_frames, load_checkpoint
+
+        return checkpoint_frames(load_checkpoint(run / "ckpt.pt"), run / "ckpt.pt")
+    return None
+
+
+def _is_hdf5(path: Path) -> bool:
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(8) == _HDF5_SIGNATURE
+    except OSError:
+        return False
+
+
 def run_evaluate(
     config: Config,
     estimates: Sequence[Path] = (),
@@ -49,7 +106,8 @@ def run_evaluate(
     Args:
         config: the resolved config; its ``evaluate`` section holds the conventions.
         estimates: estimated trajectory files (one result each, in order).
-        gt: the ground-truth trajectory; required with ``estimates``.
+        gt: the ground truth (:func:`read_ground_truth`: a trajectory file, a
+            ``frames.h5`` or a run folder); required with ``estimates``.
         mesh, gt_mesh: reconstructed and ground-truth meshes (both or neither).
         gt_traj: ground-truth camera poses for culling and Depth L1 (any trajectory
             format, camera-to-world in the meshes' frame).
@@ -75,7 +133,8 @@ def run_evaluate(
     if estimates:
         check_trajectory_config(cfg)
         assert gt is not None  # estimates without --gt were refused above
-        gt_trajectory, gt_format = read_trajectory(Path(gt), cfg.format, "ground truth")
+        gt = find_ground_truth(Path(gt))
+        gt_trajectory, gt_format = read_ground_truth(gt, cfg.format, "ground truth")
         report.gt, report.gt_format, report.gt_poses = str(gt), gt_format, len(gt_trajectory)
         names = [str(e) for e in estimates]
         for path, name in zip(estimates, names, strict=True):
@@ -87,7 +146,9 @@ def run_evaluate(
         assert gt_mesh is not None  # --mesh without --gt-mesh was refused above
         poses = None
         if gt_traj is not None:
-            poses = read_trajectory(Path(gt_traj), cfg.format, "ground-truth poses")[0].T_world_cam
+            poses = read_ground_truth(Path(gt_traj), cfg.format, "ground-truth poses")[
+                0
+            ].T_world_cam
         camera = _camera(config, frames) if poses is not None else None
         report.reconstruction = evaluate_reconstruction(
             Path(mesh), Path(gt_mesh), cfg, poses, camera

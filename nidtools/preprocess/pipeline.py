@@ -14,6 +14,7 @@ from nidtools.artifacts.frames import FramesWriter, PreprocessedFrame
 from nidtools.artifacts.lock import output_lock
 from nidtools.config import Config, config_to_yaml
 from nidtools.datasets import open_sequence
+from nidtools.datasets.base import ground_truth_rows
 from nidtools.prefetch import prefetch
 from nidtools.preprocess.depth_revision import revise_depth
 from nidtools.preprocess.refine import refine_mask
@@ -23,6 +24,14 @@ from nidtools.threads import limit_threads, resolve_threads
 from nidtools.timing import StageTimer
 
 FRAMES_FILENAME = "frames.h5"
+
+
+def default_out_dir(dataset_dir: Path) -> Path:
+    """Where ``nid preprocess DATASET`` writes without ``-o``: ``run/NAME`` in the
+    current folder, NAME the dataset folder's own name (``tum/fr1_rpy`` and
+    ``tum/fr1_rpy/`` and ``.`` inside it all give ``run/fr1_rpy``), as the Makefile
+    and Snakemake workflow lay out their runs."""
+    return Path("run") / Path(dataset_dir).absolute().resolve().name
 
 
 @dataclass
@@ -128,6 +137,8 @@ def _run_preprocess(
         with FramesWriter(
             out_path, seq.camera, attrs, pcfg.compression, len(seq), workers=min(threads, 2)
         ) as writer:
+            if seq.gt_path is not None:
+                writer.set_ground_truth(ground_truth_rows(seq.gt_path, seq.timestamps_s))
             frames = prefetch(seq.__getitem__, len(seq), ahead=3)
             for frame in timer.timed_iter(frames, "read"):
                 raw = frame.depth_m

@@ -17,7 +17,9 @@ key                      meaning
 ``nidtools_version``     the version that wrote it
 ``config_yaml``          the resolved config (every stage's section)
 ``frames_fingerprint``   :func:`frames_fingerprint` of the frames file
-``frames_path``          where that file was
+``frames_path``          where that file was, relative to the checkpoint's
+                         folder (older checkpoints: as given to ``nid slam``)
+``frames_path_absolute`` where that file was, absolute (absent in older ones)
 ``camera``               the pinhole intrinsics slam used (``PinholeCamera.to_dict``)
 ``T_out_world``          (4, 4) f64: slam world -> output (ground-truth) frame
 ``state``                the system state, below
@@ -74,7 +76,7 @@ import torch
 import yaml
 
 from nidtools import __version__
-from nidtools.artifacts.base import atomic_output, check_format
+from nidtools.artifacts.base import atomic_output, check_format, reference, resolve_reference
 from nidtools.camera import PinholeCamera
 from nidtools.config import Config, config_from_yaml, config_to_yaml, to_dict
 from nidtools.errors import ArtifactError, ConfigError
@@ -237,7 +239,7 @@ def save_checkpoint(
     config: Config,
     fingerprint: str,
     T_out_world: np.ndarray,
-    frames_path: str,
+    frames_path: Path,
     camera: PinholeCamera,
 ) -> None:
     payload = {
@@ -247,7 +249,8 @@ def save_checkpoint(
         "nidtools_version": __version__,
         "config_yaml": config_to_yaml(config),
         "frames_fingerprint": fingerprint,
-        "frames_path": frames_path,
+        "frames_path": reference(frames_path, Path(path).parent),
+        "frames_path_absolute": str(Path(frames_path).absolute()),
         "T_out_world": torch.from_numpy(np.asarray(T_out_world, dtype=np.float64).copy()),
         "state": encode_state(state),
     }
@@ -293,6 +296,14 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
         path, payload.get("format"), payload.get("format_version"), CKPT_FORMAT, CKPT_VERSION
     )
     return payload
+
+
+def checkpoint_frames(payload: dict[str, Any], path: Path) -> Path | None:
+    """The ``frames.h5`` the checkpoint at ``path`` was made from, where it is now:
+    relative to the checkpoint's folder, else where it was (None if it is neither)."""
+    return resolve_reference(
+        Path(path).parent, payload.get("frames_path"), payload.get("frames_path_absolute")
+    )
 
 
 def slam_config_differences(stored_yaml: str, config: Config) -> list[str]:

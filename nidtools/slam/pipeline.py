@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from nidtools.artifacts.base import atomic_output
+from nidtools.artifacts.base import atomic_output, reference
 from nidtools.artifacts.frames import FramesReader, FramesWriter, PreprocessedFrame
 from nidtools.artifacts.lock import output_lock
 from nidtools.artifacts.masks import MASKS_FILENAME, MasksWriter
@@ -55,6 +55,7 @@ from nidtools.progress import Progress
 from nidtools.slam.checkpoint import (
     MAP_STATE_KEYS,
     RESUMABLE_VERSION,
+    checkpoint_frames,
     decode_state,
     frames_fingerprint,
     load_checkpoint,
@@ -70,6 +71,8 @@ log = logging.getLogger(__name__)
 
 TRAJ_FILENAME = "traj.txt"
 CKPT_FILENAME = "ckpt.pt"
+GT_FILENAME = "groundtruth.txt"
+_GT_HEADER = "# nid slam: ground truth of "
 
 
 @dataclass
@@ -100,6 +103,8 @@ class SlamSummary:
     recovered: int = 0
     """... and of those, the ones another hypothesis tracked (the rest kept the motion
     model's guess and stayed out of the keyframes and the map)."""
+    written: list[Path] = field(default_factory=list)
+    """Every file this call wrote or rewrote, in the order the closing line lists them."""
 
     def log_record(self) -> dict:
         """The figures of this call, as ``log.jsonl``'s closing ``run`` record."""
@@ -157,10 +162,8 @@ class SlamSummary:
         if self.skipped:
             why = ", ".join(f"{k}: {v}" for k, v in self.skipped_reasons.items())
             out.append(f"skipped {self.skipped} frames ({why}); see {LOG_FILENAME}")
-        out.append(
-            f"wrote {self.out_dir / TRAJ_FILENAME}, {self.out_dir / CKPT_FILENAME}, "
-            f"{self.out_dir / LOG_FILENAME}"
-        )
+        written = self.written or [self.out_dir / n for n in (TRAJ_FILENAME, CKPT_FILENAME)]
+        out.append("wrote " + ", ".join(str(p) for p in written))
         return out
 
 
@@ -207,7 +210,7 @@ def _inpainted_writer(out: Path, camera, config: Config, frames_path: Path):
         "config_yaml": config_to_yaml(config),
         "content": "inpainted",
         "poses": "estimated",
-        "source": str(frames_path),
+        "source": reference(frames_path, out),
     }
     return FramesWriter(out / INPAINTED_FILENAME, camera, attrs, compression=1)
 
@@ -218,6 +221,7 @@ class _Recorder:
     def __init__(self, path: Path, cam, config: Config, system: SlamSystem):
         from nidtools.viz import SlamRecording
 
+        self.path = Path(path)
         self.rec = SlamRecording(path, cam, config.viz)
         self.cam, self.cfg, self.system = cam, config.viz, system
         self.n_keyframes = 0
@@ -341,6 +345,91 @@ def frames_presets(frames_path: Path) -> tuple[str, ...]:
     return tuple(p for p in used if p in shipped)
 
 
+@dataclass(frozen=True)
+class RunPlan:
+    """What a ``nid slam`` call works on, from what it was given (:func:`plan_run`)."""
+
+    frames_path: Path
+    out_dir: Path
+    presets: tuple[str, ...]
+    """Config presets or files to apply (none given: those preprocess used)."""
+    base_config: Config | None
+    """The config a resumed checkpoint stores, under the given presets and overrides
+    (None: start from the defaults)."""
+
+
+def plan_run(
+    frames_path: Path | None,
+    out_dir: Path | None,
+    resume: Path | None,
+    configs: tuple[str, ...] = (),
+) -> RunPlan:
+    """Fill in what a ``nid slam`` call left out: without ``--resume``, the output folder
+    is the folder of FRAMES and the config the presets preprocess used for it; with
+    ``--resume CKPT``, FRAMES is the file the checkpoint was made from (found relative to
+    the checkpoint first, so a moved run folder still resumes), the folder is the
+    checkpoint's, and the config is the one it stores (unless ``configs`` are given).
+
+    Raises:
+        ArtifactError: neither FRAMES nor a checkpoint, or a checkpoint whose frames
+            file is neither beside it nor where it was.
+    """
+    if resume is None:
+        if frames_path is None:
+            raise ArtifactError(
+                "give FRAMES (a frames.h5 from nid preprocess), or --resume CKPT to continue a run"
+            )
+        frames_path = Path(frames_path)
+        presets = tuple(configs) or frames_presets(frames_path)
+        return RunPlan(frames_path, Path(out_dir or frames_path.parent), presets, None)
+    from nidtools.config import config_from_yaml
+
+    resume = Path(resume)
+    payload = load_checkpoint(resume)
+    if frames_path is None:
+        frames_path = checkpoint_frames(payload, resume)
+        if frames_path is None:
+            raise ArtifactError(
+                f"checkpoint {resume} was made from {payload.get('frames_path', '?')}, which is "
+                f"neither beside it nor at {payload.get('frames_path_absolute', 'its old place')}: "
+                f"give the frames file, `nid slam FRAMES --resume {resume}`"
+            )
+    base = None if configs else config_from_yaml(payload["config_yaml"])
+    return RunPlan(Path(frames_path), Path(out_dir or resume.parent), tuple(configs), base)
+
+
+def resume_command(ckpt_path: Path, end: int | None = None) -> str:
+    """The command that continues a run from ``ckpt_path`` (its frames file and folder
+    come from the checkpoint), keeping the ``--end`` the run was given."""
+    return f"nid slam --resume {ckpt_path}" + (f" --end {end}" if end is not None else "")
+
+
+def _write_ground_truth(out: Path, reader: FramesReader, frames_path: Path) -> Path | None:
+    """``groundtruth.txt`` beside ``traj.txt`` when the frames carry a ground truth (the
+    dataset file's own rows where ``frames.h5`` stores them), so that ``nid evaluate
+    traj.txt --gt groundtruth.txt`` works in the run folder. A file of that name that
+    nid did not write (a dataset's own, when OUT is the dataset folder) is left alone."""
+    from nidtools.trajectory import write_tum_trajectory
+
+    gt = reader.ground_truth()
+    path = out / GT_FILENAME
+    if gt is None or (path.exists() and not _written_by_slam(path)):
+        return None
+    source = reference(frames_path, out)
+    write_tum_trajectory(
+        path, gt, f"{_GT_HEADER.removeprefix('# ')}{source}, camera-to-world, in its own frame"
+    )
+    return path
+
+
+def _written_by_slam(path: Path) -> bool:
+    try:
+        with open(path) as fh:
+            return fh.readline().startswith(_GT_HEADER)
+    except (OSError, UnicodeDecodeError):
+        return False
+
+
 def _slam_camera(reader: FramesReader) -> PinholeCamera:
     """The frames' camera as slam models it: a pinhole (distortion ignored, with a warning)."""
     cam = reader.camera
@@ -388,8 +477,8 @@ def _keep_what_was_tracked(
     config: Config,
     frame_out: _OutputFrame,
     reader: FramesReader,
-    frames_path: Path,
     out: Path,
+    end: int | None,
     signum: int | None,
 ) -> NidError:
     """After the mapping process failed: the trajectory and a checkpoint of every frame
@@ -411,7 +500,7 @@ def _keep_what_was_tracked(
     message = (
         f"{exc}; the {tracked} frames tracked so far are in {out / TRAJ_FILENAME} and "
         f"{out / CKPT_FILENAME} ({map_note}): continue with "
-        f"`nid slam {frames_path} -o {out} --resume {out / CKPT_FILENAME}`"
+        f"`{resume_command(out / CKPT_FILENAME, end)}`"
     )
     if signum is not None:  # asked to stop, and the mapping process did not answer
         return Interrupted(f"stopped by {signal.Signals(signum).name}: {message}", 128 + signum)
@@ -419,7 +508,8 @@ def _keep_what_was_tracked(
 
 
 RUN_FILES = (TRAJ_FILENAME, LOG_FILENAME, CKPT_FILENAME, MASKS_FILENAME, INPAINTED_FILENAME)
-"""What a slam run writes into its folder."""
+"""What a slam run writes into its folder (and ``groundtruth.txt``, see
+:func:`_write_ground_truth`)."""
 
 
 def _clear_earlier_run(out: Path, overwrite: bool) -> None:
@@ -431,8 +521,10 @@ def _clear_earlier_run(out: Path, overwrite: bool) -> None:
     if not overwrite:
         raise ArtifactError(
             f"{out} holds an earlier run ({', '.join(earlier)}): pass --overwrite to replace "
-            f"it, --resume {out / CKPT_FILENAME} to continue it, or another -o"
+            f"it, `{resume_command(out / CKPT_FILENAME)}` to continue it, or another -o"
         )
+    if _written_by_slam(out / GT_FILENAME):
+        earlier.append(GT_FILENAME)
     for name in earlier:
         try:
             (out / name).unlink()
@@ -453,7 +545,7 @@ def _check_end(end: int | None, start: int, resume: Path | None) -> None:
 def _open_trajectory(out: Path, frames_path: Path, anchor_frame: int | None):
     """``traj.txt`` with its header, open for appending (closed on exit)."""
     header = (
-        f"# nid slam: camera-to-world poses of {frames_path}\n"
+        f"# nid slam: camera-to-world poses of {reference(frames_path, out)}\n"
         f"# in the ground truth's frame"
         f"{f' (anchored at frame {anchor_frame})' if anchor_frame else ''}\n"
         "# timestamp tx ty tz qx qy qz qw\n"
@@ -648,7 +740,7 @@ class _FrameOutputs:
                 out / MASKS_FILENAME,
                 cam.width,
                 cam.height,
-                {"config_yaml": config_to_yaml(config), "source": str(frames_path)},
+                {"config_yaml": config_to_yaml(config), "source": reference(frames_path, out)},
             )
             cleanup.callback(self.masks.discard)  # a no-op after commit
         self.recording = _Recorder(record, cam, config, system) if record is not None else None
@@ -669,15 +761,21 @@ class _FrameOutputs:
         if self.recording is not None:
             self.recording.frame(frame, res)
 
-    def commit(self, complete: bool) -> None:
-        """Put the outputs in place; ``inpainted.h5`` only when every frame was done
-        (``complete``); masks and recordings cover the frames this call did."""
+    def commit(self, complete: bool) -> list[Path]:
+        """Put the outputs in place and return their paths; ``inpainted.h5`` only when
+        every frame was done (``complete``); masks and recordings cover the frames this
+        call did."""
+        written = []
         if self.inpainted is not None and complete:
             self.inpainted.commit()
+            written.append(self.inpainted.path)
         if self.masks is not None:
             self.masks.commit()
+            written.append(self.masks.path)
         if self.recording is not None:
             self.recording.finish()
+            written.append(self.recording.path)
+        return written
 
 
 def run_slam(
@@ -716,6 +814,7 @@ def run_slam(
     """
     t_start = time.perf_counter()
     out = Path(out_dir)
+    end_given = end
     threads = _configure_torch(config, deterministic)
     keep_freed_memory()
     with FramesReader(frames_path) as reader, contextlib.ExitStack() as cleanup:
@@ -752,6 +851,7 @@ def run_slam(
         has_gt = reader.has_gt
         anchor_frame = int(np.argmax(has_gt)) if has_gt.any() else None
         traj = cleanup.enter_context(_open_trajectory(out, frames_path, anchor_frame))
+        gt_written = _write_ground_truth(out, reader, frames_path)
         frame_out = _OutputFrame(traj, anchor_frame, start, T_out_world)
         for i, T in system.poses.items():  # a resumed run rewrites what the checkpoint knew
             traj.write(float(reader.timestamps_s[i]), T_out_world @ T)
@@ -770,7 +870,7 @@ def run_slam(
         def checkpoint(map_state: dict | None = None) -> None:
             state = system.state(map_state)
             save_checkpoint(
-                ckpt_path, state, config, fingerprint, frame_out.T_out_world, str(frames_path), cam
+                ckpt_path, state, config, fingerprint, frame_out.T_out_world, frames_path, cam
             )
             if map_state is None:
                 saved_map[0] = ckpt_path
@@ -817,22 +917,29 @@ def run_slam(
                 config,
                 frame_out,
                 reader,
-                frames_path,
                 out,
+                end_given,
                 stop.signum,
             ) from None
         frame_out.final(reader.timestamps_s, system.poses)
-        outputs.commit(complete=stopped_after is None)
+        extra = outputs.commit(complete=stopped_after is None)
         checkpoint()
         if stopped_after is not None:
             assert stop.signum is not None
             raise Interrupted(
                 f"stopped by {signal.Signals(stop.signum).name} after frame {stopped_after} "
                 f"of {n}; the checkpoint is written: continue with "
-                f"`nid slam {frames_path} -o {out} --resume {ckpt_path}`",
+                f"`{resume_command(ckpt_path, end_given)}`",
                 128 + stop.signum,
             )
         system.close()  # the mapping process reports its peak memory as it exits
         summary = stats.summary(out, n, system, t_start, start if resume is not None else None)
+        summary.written = [
+            out / TRAJ_FILENAME,
+            ckpt_path,
+            out / LOG_FILENAME,
+            *([gt_written] if gt_written else []),
+            *extra,
+        ]
         frame_log.write_run(summary)
     return summary

@@ -71,7 +71,7 @@ def build_recording(
     keyframes: list[_Keyframe] = []
     ckpt_frames = None
     if (run / "ckpt.pt").is_file():
-        from nidtools.slam.checkpoint import load_checkpoint
+        from nidtools.slam.checkpoint import checkpoint_frames, load_checkpoint
 
         ckpt = load_checkpoint(run / "ckpt.pt")
         state = ckpt["state"]
@@ -86,7 +86,7 @@ def build_recording(
             for k in state["keyframes"]
         ]
         T_out_world = ckpt["T_out_world"].numpy()
-        ckpt_frames = ckpt.get("frames_path")
+        ckpt_frames = checkpoint_frames(ckpt, run / "ckpt.pt")
         sources.append("ckpt.pt")
     frames_path = _frames_path(run, frames_path, ckpt_frames)
     sources.append(str(frames_path))
@@ -138,8 +138,8 @@ def build_recording(
     return ViewSummary(Path(out_path), len(poses), len(keyframes), sources)
 
 
-def _frames_path(run: Path, given: Path | None, from_ckpt: str | None) -> Path:
-    for candidate in (given, run / "frames.h5", from_ckpt and Path(from_ckpt)):
+def _frames_path(run: Path, given: Path | None, from_ckpt: Path | None) -> Path:
+    for candidate in (given, run / "frames.h5", from_ckpt):
         if candidate and Path(candidate).is_file():
             return Path(candidate)
     if given is not None:

@@ -85,4 +85,4 @@ def test_bad_input_is_one_line(capsys, synth_frames, tmp_path):
 def test_threads_must_not_be_negative(capsys, synth_frames, tmp_path):
     for command in (["slam", synth_frames], ["extract-mesh", tmp_path / "c.pt"]):
         code, _, err = run_nid(capsys, *command, "-o", tmp_path / "o.ply", "--threads", "-1")
-        assert code == 2 and "--threads" in err
+        assert_one_line_error(code, err, "--threads")
