@@ -23,7 +23,8 @@ from .common import setup_logging
 )
 def info(path: Path | None, show_config: bool, models: bool) -> None:
     """Summarise an artifact or result: frames.h5, masks.h5, ckpt.pt, traj.txt, a mesh,
-    metrics.json (nid evaluate) or log.jsonl (nid slam)."""
+    metrics.json (nid evaluate) or log.jsonl (nid slam); or a run folder: what is in
+    it, and the next command it is ready for."""
     # Imported here, not at the top, so that `nid --help` stays fast.
     from nidtools.info import describe, stored_config
     from nidtools.preprocess.models import describe_models

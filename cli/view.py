@@ -1,4 +1,4 @@
-"""``nid view RUN_DIR [-o RUN_DIR/slam.rrd]``."""
+"""``nid view RUN_DIR [-o RUN_DIR/view.rrd]``."""
 
 from __future__ import annotations
 
@@ -18,7 +18,8 @@ from .common import common_options, report, with_logging
     "--out",
     "out_path",
     type=click.Path(path_type=Path),
-    help="Recording to write.  [default: RUN_DIR/slam.rrd]",
+    help="Recording to write.  [default: RUN_DIR/view.rrd, beside any slam.rrd that "
+    "`nid slam --record` wrote, which it never replaces]",
 )
 @click.option(
     "--frames-file",
@@ -30,7 +31,7 @@ from .common import common_options, report, with_logging
 def view(run_dir: Path, out_path, frames_file, configs, overrides, quiet) -> None:
     """Build the rerun recording of a finished run (for runs made without
     `nid slam --record`) from its frames.h5, ckpt.pt (or traj.txt), masks.h5,
-    inpainted.h5 and mesh.ply; `rerun RUN_DIR/slam.rrd` opens it. Needs
+    inpainted.h5 and mesh.ply; `rerun RUN_DIR/view.rrd` opens it. Needs
     pip install 'nidtools[viz]'."""
     # Imported here, not at the top, so that `nid --help` stays fast.
     from nidtools.artifacts.base import check_writable
@@ -38,7 +39,7 @@ def view(run_dir: Path, out_path, frames_file, configs, overrides, quiet) -> Non
     from nidtools.viz.view import build_recording
 
     require_rerun()
-    out_path = out_path or Path(run_dir) / "slam.rrd"
+    out_path = out_path or Path(run_dir) / "view.rrd"
     check_writable(out_path)
     config = resolve_config(configs, {}, overrides)
     summary = build_recording(run_dir, out_path, config.viz, frames_file, progress=not quiet)

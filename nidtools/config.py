@@ -910,8 +910,7 @@ def _read_layer(spec: str) -> dict:
         text = preset.read_text()
     else:
         raise ConfigError(
-            f"{spec!r} is neither a config file nor a preset "
-            f"(presets: {', '.join(preset_names())})"
+            f"{spec!r} is neither a config file nor a preset (presets: {', '.join(preset_names())})"
         )
     try:
         data = _load_yaml(text)

@@ -264,13 +264,83 @@ def _read_json(path: Path) -> dict:
     return doc
 
 
+#: What a run folder holds, in the order the stages write it (``nid info RUN``).
+RUN_FILES = (
+    "frames.h5",
+    "ckpt.pt",
+    "traj.txt",
+    "groundtruth.txt",
+    "log.jsonl",
+    "masks.h5",
+    "inpainted.h5",
+    "mesh.ply",
+    "metrics.json",
+)
+_LINES_PER_FILE = 3
+
+
+def describe_run(folder: Path) -> list[str]:
+    """Summary of a run folder: each artifact in it (its first lines, named by file),
+    recordings and other files, and the next command the folder is ready for."""
+    from nidtools.errors import NidError
+
+    folder = Path(folder)
+    present = [name for name in RUN_FILES if (folder / name).is_file()]
+    recordings = sorted(p.name for p in folder.glob("*.rrd") if p.is_file())
+    others = sorted(
+        p.name
+        for p in folder.iterdir()
+        if not p.name.startswith(".") and p.name not in present and p.name not in recordings
+    )
+    if not present and not recordings:
+        raise ArtifactError(
+            f"{folder} is a folder without nidtools artifacts (a run folder holds "
+            f"{', '.join(RUN_FILES[:3])}, ...); give a file or a run folder"
+        )
+    lines = [f"{folder}: run folder with {', '.join(present + recordings)}"]
+    for name in present:
+        try:
+            described = describe(folder / name)
+        except NidError as exc:
+            described = [f"{name}: cannot be read: {exc}"]
+        first, *rest = described
+        first = first.replace(str(folder / name), name, 1)
+        lines.append(f"  {first}")
+        lines += [f"    {ln.strip()}" for ln in rest[: _LINES_PER_FILE - 1]]
+    for name in recordings:
+        size = _fmt_bytes((folder / name).stat().st_size)
+        lines.append(f"  {name}: rerun recording ({size}); `rerun {folder / name}` opens it")
+    if others:
+        lines.append(f"  other files: {', '.join(others)}")
+    hint = _next_step(folder, set(present))
+    if hint:
+        lines.append(f"next: {hint}")
+    return lines
+
+
+def _next_step(folder: Path, present: set[str]) -> str | None:
+    """The command the run folder is ready for, in the stages' order."""
+    if "ckpt.pt" not in present:
+        return f"nid slam {folder / 'frames.h5'}" if "frames.h5" in present else None
+    if "mesh.ply" not in present:
+        return f"nid extract-mesh {folder / 'ckpt.pt'}"
+    if "metrics.json" not in present and {"traj.txt", "groundtruth.txt"} <= present:
+        return (
+            f"nid evaluate {folder / 'traj.txt'} --gt {folder / 'groundtruth.txt'} "
+            f"-o {folder / 'metrics.json'}"
+        )
+    return None
+
+
 def describe(path: Path) -> list[str]:
-    """Summary lines of a nidtools artifact or result file.
+    """Summary lines of a nidtools artifact or result file, or of a run folder.
 
     Raises:
         ArtifactError: missing file, or one that is not a known artifact.
     """
     path = Path(path)
+    if path.is_dir():
+        return describe_run(path)
     if not path.is_file():
         raise ArtifactError(f"{path} does not exist")
     if h5py.is_hdf5(path):

@@ -8,7 +8,10 @@ write the table (CSV at full precision, Markdown rounded for reading) and one fi
 
 Each number is the one ``nid evaluate`` reports, copied, never recomputed: ATE RMSE
 (translation cm, rotation deg) and RPE RMSE of the first trajectory in the report,
-and the reconstruction metrics when the report has them.
+and the reconstruction metrics when the report has them. A rotation ATE that evaluate
+flagged as unreliable (the fit leaves the rotation free: nearly collinear positions)
+keeps its value, is marked ``*`` in the Markdown table with a note below it, and
+``ate_rot_unreliable`` says so in the CSV.
 """
 
 from __future__ import annotations
@@ -44,9 +47,17 @@ class RunRow:
     completion_ratio_pct: float | None
     s_per_frame: float | None
     """Wall time of ``nid slam`` per frame, from ``t_wall_s`` in ``log.jsonl``."""
+    ate_rot_unreliable: bool | None = None
+    """Evaluate found the rotation ATE unreliable (``alignment.degenerate``); None:
+    the report does not say."""
 
 
 COLUMNS = [f.name for f in fields(RunRow)]
+_MD_COLUMNS = [c for c in COLUMNS if c != "ate_rot_unreliable"]  # a mark in "ATE deg"
+UNRELIABLE_NOTE = (
+    "\\* rotation ATE unreliable: the positions are nearly collinear, so the alignment "
+    "leaves the rotation free (`nid evaluate` says so); read RPE deg"
+)
 _MD_HEADERS = {
     "sequence": "sequence",
     "variant": "variant",
@@ -126,6 +137,7 @@ def read_run(run_dir: Path, sequence: str, variant: str) -> RunRow:
     rec = doc.get("reconstruction") or {}
     timing = seconds_per_frame(Path(run_dir) / LOG_FILENAME)
     matched = _get(traj, "poses", "matched")
+    degenerate = (traj.get("alignment") or {}).get("degenerate")
     return RunRow(
         sequence=sequence,
         variant=variant,
@@ -138,6 +150,7 @@ def read_run(run_dir: Path, sequence: str, variant: str) -> RunRow:
         completion_cm=_get(rec, "completion_cm"),
         completion_ratio_pct=_get(rec, "completion_ratio_pct"),
         s_per_frame=timing[1] if timing else None,
+        ate_rot_unreliable=None if degenerate is None else bool(degenerate),
     )
 
 
@@ -182,11 +195,21 @@ def _fmt(value, column: str) -> str:
     return f"{value:.{digits}f}"
 
 
+def _cell(row: RunRow, column: str) -> str:
+    text = _fmt(getattr(row, column), column)
+    if column == "ate_rot_deg" and row.ate_rot_unreliable and text != "-":
+        text += "\\*"
+    return text
+
+
 def markdown_text(rows: list[RunRow]) -> str:
-    head = "| " + " | ".join(_MD_HEADERS[c] for c in COLUMNS) + " |"
-    rule = "|" + "|".join("---" if c in ("sequence", "variant") else "---:" for c in COLUMNS) + "|"
-    body = ["| " + " | ".join(_fmt(getattr(r, c), c) for c in COLUMNS) + " |" for r in rows]
-    return "\n".join([head, rule, *body]) + "\n"
+    """The table in Markdown, rounded; unreliable rotation ATEs marked, with a note."""
+    cols = _MD_COLUMNS
+    head = "| " + " | ".join(_MD_HEADERS[c] for c in cols) + " |"
+    rule = "|" + "|".join("---" if c in ("sequence", "variant") else "---:" for c in cols) + "|"
+    body = ["| " + " | ".join(_cell(r, c) for c in cols) + " |" for r in rows]
+    note = ["", UNRELIABLE_NOTE] if any(r.ate_rot_unreliable for r in rows) else []
+    return "\n".join([head, rule, *body, *note]) + "\n"
 
 
 def write_csv(rows: list[RunRow], path: Path) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from nidtools.errors import ArtifactError
@@ -92,3 +93,54 @@ def test_a_missing_or_foreign_report_is_refused(tmp_path):
     (tmp_path / "x" / "metrics.json").write_text('{"format": "nid-evaluate", "version": 99}')
     with pytest.raises(ArtifactError, match="newer"):
         collect([tmp_path / "x"])
+
+
+def _line_run(tmp_path, name: str, collinear: bool):
+    """A real ``nid evaluate`` report of a run whose camera moved along a line (the
+    rotation fit is then free about it) or around a curve (it is pinned)."""
+    from scipy.spatial.transform import Rotation
+
+    from nidtools.config import Config
+    from nidtools.evaluate import run_evaluate
+    from nidtools.trajectory import Trajectory, write_tum_trajectory
+
+    n = 40
+    t = np.arange(n) * 0.1
+    poses = np.tile(np.eye(4), (n, 1, 1))
+    poses[:, 0, 3] = 0.05 * np.arange(n)
+    poses[:, 1, 3] = 0.002 * np.sin(np.arange(n))  # off the line by millimetres
+    if not collinear:
+        poses[:, 1, 3] = 0.3 * np.sin(np.arange(n) / 6.0)
+        poses[:, 2, 3] = 0.2 * np.cos(np.arange(n) / 5.0)
+    rng = np.random.default_rng(0)
+    est = poses.copy()
+    est[:, :3, 3] += rng.normal(0, 0.002, (n, 3))
+    est[:, :3, :3] = Rotation.from_rotvec(rng.normal(0, 0.004, (n, 3))).as_matrix()
+    run = tmp_path / name
+    run.mkdir()
+    write_tum_trajectory(run / "gt.txt", Trajectory(t, poses))
+    write_tum_trajectory(run / "traj.txt", Trajectory(t, est))
+    run_evaluate(Config(), [run / "traj.txt"], run / "gt.txt").write_json(run / "metrics.json")
+    return run
+
+
+def test_an_unreliable_rotation_ate_is_marked_in_every_table(tmp_path):
+    """evaluate's own flag (a fit that leaves the rotation free) reaches the summary:
+    a mark and a note in Markdown, a column in CSV; the value is kept, not hidden."""
+    runs = [_line_run(tmp_path, "line", True), _line_run(tmp_path, "curve", False)]
+    rows = {r.sequence: r for r in collect(runs)}
+    assert rows["line"].ate_rot_unreliable is True
+    assert rows["curve"].ate_rot_unreliable is False
+    md = markdown_text(list(rows.values()))
+    (line_row,) = [ln for ln in md.splitlines() if ln.startswith("| line ")]
+    (curve_row,) = [ln for ln in md.splitlines() if ln.startswith("| curve ")]
+    assert f"| {rows['line'].ate_rot_deg:.2f}\\* |" in line_row
+    assert "\\*" not in curve_row
+    assert md.rstrip().splitlines()[-1].startswith("\\* rotation ATE unreliable")
+    write_csv(list(rows.values()), tmp_path / "t.csv")
+    assert {r["sequence"]: r["ate_rot_unreliable"] for r in read_csv(tmp_path / "t.csv")} == {
+        "line": "True",
+        "curve": "False",
+    }
+    # A table with no unreliable figure carries no note.
+    assert "unreliable" not in markdown_text([rows["curve"]])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import builtins
 from collections import defaultdict
+from pathlib import Path
 
 import pytest
 
@@ -29,12 +30,17 @@ def _entities(path) -> dict[str, set[int]]:
 
 def test_slam_records_every_frame_and_view_rebuilds_it(capsys, synth_frames, tmp_path):
     out = tmp_path / "run"
-    code, _, err = run_nid(
-        capsys, "slam", synth_frames, "-o", out, "--end", "8", "--save-masks", "-q",
-        "--record", out / "live.rrd", "--set", "viz.map_every=4", *FAST,
+    code, stdout, err = run_nid(
+        capsys, "slam", synth_frames, "-o", out, "--end", "8", "--save-masks",
+        "--record", out / "slam.rrd", "--set", "viz.map_every=4", *FAST,
     )  # fmt: skip
     assert code == 0, err
-    live = _entities(out / "live.rrd")
+    wrote = stdout.strip().splitlines()[-1]  # the closing line names every file written
+    assert wrote.startswith("wrote ") and {"slam.rrd", "masks.h5", "traj.txt"} <= {
+        Path(p).name for p in wrote.removeprefix("wrote ").split(", ")
+    }
+    live_bytes = (out / "slam.rrd").read_bytes()
+    live = _entities(out / "slam.rrd")
     frames = set(range(8))
     for name in ("rgb", "depth", "mask"):
         assert live[f"/world/slam/camera/image/{name}"] - {-1} == frames, name
@@ -50,7 +56,8 @@ def test_slam_records_every_frame_and_view_rebuilds_it(capsys, synth_frames, tmp
     code, stdout, err = run_nid(capsys, "view", out, "--set", "viz.map_every=4")
     assert code == 0, err
     assert "8 frames" in stdout and "masks.h5" in stdout and "mesh.ply" in stdout
-    after = _entities(out / "slam.rrd")
+    assert (out / "slam.rrd").read_bytes() == live_bytes  # the live recording is kept
+    after = _entities(out / "view.rrd")
     for name in ("rgb", "depth", "mask"):
         assert after[f"/world/slam/camera/image/{name}"] - {-1} == frames, name
     assert after["/world/mesh"] == {-1}
@@ -91,4 +98,4 @@ def test_view_with_an_unreadable_mesh_is_one_line_and_leaves_no_file(
     (run / "mesh.ply").write_bytes(b"ply\nformat nonsense\n")
     code, _, err = run_nid(capsys, "view", run, "--frames-file", synth_frames, "-q")
     assert_one_line_error(code, err, "cannot read mesh")
-    assert not (run / "slam.rrd").exists() and not list(run.glob(".*.tmp"))
+    assert not (run / "view.rrd").exists() and not list(run.glob(".*.tmp"))
