@@ -12,14 +12,15 @@ from typing import Any, Literal
 
 import click
 
-from nidtools.config import field_info, preset_values
+from nidtools.config import field_info, preset_names, preset_values
 
 configs_option = click.option(
     "--config",
     "configs",
     multiple=True,
     metavar="FILE|PRESET",
-    help="YAML config file or preset name (tum, bonn, replica); repeatable, later ones win.",
+    help=f"YAML config file or preset name ({', '.join(preset_names())}); repeatable, later "
+    "ones win.",
 )
 quiet_option = click.option("--quiet", "-q", is_flag=True, help="No progress bar or summary.")
 

@@ -30,7 +30,14 @@ from .common import (
     type=click.Path(path_type=Path),
     help="YOLO-seg ONNX export (Ultralytics) for --segmenter yolo.",
 )
-@config_option("--segmenter", key="preprocess.segmenter", help="What marks dynamic objects.")
+@config_option(
+    "--segmenter",
+    key="preprocess.segmenter",
+    help="What marks dynamic objects. yolo needs a model (--model, $NID_MODEL, the "
+    "config, or the per-user folder: `nid info --models`); when none is found and "
+    "yolo was not asked for by name, preprocessing goes on without segmentation, with "
+    "one warning, and slam's motion masks alone find the movers.",
+)
 @click.option(
     "--masks-dir",
     type=click.Path(path_type=Path),

@@ -7,10 +7,12 @@
 #   make -f examples/Makefile DATA=data/tum run/rgbd_dataset_freiburg1_xyz/metrics.json
 #
 # Variables: DATA (a folder of sequence folders, any layout `nid preprocess` reads),
-# PATTERN (which of them), MODEL (YOLO-seg ONNX model; without it, no segmentation),
-# RUN (output folder), THREADS (each job's `nid --threads`: with -jN keep
-# N x THREADS <= your cores), NID (the nid command), SET (extra `--set KEY=VALUE ...`
-# for every stage). Ground truth: DATASET/groundtruth.txt, and DATASET/mesh_seen.ply for
+# PATTERN (which of them), MODEL (YOLO-seg ONNX model; without it, `nid preprocess`
+# looks for one as it always does: $NID_MODEL, the config, the per-user folder of
+# `nid info --models`, else it goes on without segmentation and says so), END (one
+# past the last frame of each sequence; default: all), RUN (output folder), THREADS
+# (each job's `nid --threads`: with -jN keep N x THREADS <= your cores), NID (the nid
+# command), SET (extra `--set KEY=VALUE ...` for every stage). Ground truth: DATASET/groundtruth.txt, and DATASET/mesh_seen.ply for
 # the mesh metrics where it exists (`nid synth` sequences).
 #
 # Outputs: RUN/SEQ/{frames.h5,traj.txt,ckpt.pt,log.jsonl,mesh.ply,metrics.json},
@@ -20,6 +22,7 @@
 DATA    ?= data/tum
 PATTERN ?= *
 MODEL   ?=
+END     ?=
 RUN     ?= run
 THREADS ?= 1
 NID     ?= nid
@@ -30,7 +33,13 @@ ifeq ($(strip $(SEQS)),)
 $(error no sequence folder matches $(DATA)/$(PATTERN); set DATA=FOLDER (a folder of sequence folders) and PATTERN)
 endif
 
-PREPROCESS_ARGS := $(if $(MODEL),--model $(MODEL),--segmenter none)
+ifneq ($(strip $(MODEL)),)
+ifeq ($(wildcard $(MODEL)),)
+$(error model $(MODEL) not found; set MODEL=FILE (a YOLO-seg ONNX export), or leave MODEL out and nid preprocess looks where `nid info --models` says)
+endif
+endif
+
+PREPROCESS_ARGS := $(if $(MODEL),--model $(MODEL)) $(if $(END),--end $(END))
 SETS := $(foreach s,$(SET),--set $(s))
 GT_MESH = $(wildcard $(DATA)/$*/mesh_seen.ply)
 

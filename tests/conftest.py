@@ -22,48 +22,70 @@ REPLICA_OFFICE0 = DATA / "replica" / "office0"
 FR3_GROUNDTRUTH = DATA / "tum" / "fr3_dynamic_groundtruth"
 
 
-def _need(path: Path) -> Path:
+TUM_DOWNLOAD = "https://cvg.cit.tum.de/data/datasets/rgbd-dataset/download"
+
+
+def _need(path: Path, how: str) -> Path:
+    """``path``, or a skip that says where the data comes from and where it goes."""
     if not path.exists():
-        pytest.skip(f"real data not present: {path} (see ../shared/data/README.md)")
+        where = f"../shared/{path.relative_to(SHARED).as_posix()}"
+        pytest.skip(f"real data not present: {how}, at {where} beside the clone")
     return path
+
+
+def _tum(name: str, part: str) -> str:
+    return f"{part} of TUM RGB-D {name} ({TUM_DOWNLOAD}, file layout kept)"
 
 
 @pytest.fixture
 def fr1_rpy() -> Path:
-    return _need(FR1_RPY)
+    return _need(FR1_RPY, _tum("rgbd_dataset_freiburg1_rpy", "the first 200 colour frames"))
 
 
 @pytest.fixture
 def fr1_xyz() -> Path:
-    return _need(FR1_XYZ)
+    return _need(FR1_XYZ, _tum("rgbd_dataset_freiburg1_xyz", "the first 10 frames"))
 
 
 @pytest.fixture
 def fr3_walking_xyz() -> Path:
-    return _need(FR3_WALKING_XYZ)
+    return _need(
+        FR3_WALKING_XYZ, _tum("rgbd_dataset_freiburg3_walking_xyz", "3 frames (see the README)")
+    )
 
 
 @pytest.fixture
 def fr3_halfsphere() -> Path:
-    return _need(FR3_HALFSPHERE)
+    return _need(
+        FR3_HALFSPHERE,
+        _tum("rgbd_dataset_freiburg3_walking_halfsphere", "the first 10 colour frames, no depth"),
+    )
 
 
 @pytest.fixture
 def replica_office0() -> Path:
-    return _need(REPLICA_OFFICE0)
+    return _need(
+        REPLICA_OFFICE0,
+        "Replica office0 in NICE-SLAM's layout (its scripts/download_replica.sh fetches it)",
+    )
 
 
 @pytest.fixture
 def fr3_groundtruth() -> Path:
     """Full ground-truth files of fr3 walking_xyz/static/rpy/halfsphere, sitting_static."""
-    return _need(FR3_GROUNDTRUTH)
+    return _need(
+        FR3_GROUNDTRUTH,
+        _tum("fr3 sitting/walking sequences", "the groundtruth.txt and associations"),
+    )
 
 
 @pytest.fixture(scope="session")
 def yolo_model() -> Path:
-    if not MODEL.exists():
-        pytest.skip(f"YOLO model not present: {MODEL}")
-    return MODEL
+    return _need(
+        MODEL,
+        "a YOLOv8n-seg ONNX export (`yolo export model=yolov8n-seg.pt format=onnx int8=True`, "
+        "Ultralytics, AGPL weights: never in the repository)",
+    )
 
 
 @pytest.fixture(scope="session")

@@ -20,7 +20,6 @@ from tests.helpers.cli import assert_one_line_error, run_nid
 from tests.helpers.slam_frames import FAST
 
 REPO = Path(__file__).resolve().parents[2]
-GT_XYZ = REPO.parent / "shared" / "data" / "tum" / "rgbd_dataset_freiburg1_xyz_first10"
 
 
 def _sets(extra=()):

@@ -32,6 +32,14 @@ def test_no_matching_sequence_fails_loudly(tmp_path):
     assert "no sequence folder matches empty/*" in res.stderr
 
 
+def test_a_wrong_model_is_named_before_any_work(tmp_path):
+    (tmp_path / "data" / "a").mkdir(parents=True)
+    res = make(tmp_path, "DATA=data", "MODEL=nowhere/yolo.onnx", check=False)
+    assert res.returncode != 0
+    assert "model nowhere/yolo.onnx not found" in res.stderr
+    assert not (tmp_path / "run").exists()
+
+
 QUICK = "SET=mesh.voxel_m=0.05 evaluate.samples=20000"
 """A quick coarse mesh and mesh metrics, for every stage."""
 
@@ -44,11 +52,12 @@ def test_the_chain_runs_per_sequence_in_parallel_and_reruns_nothing(tmp_path):
              "128", "--height", "96", "--actors", "0", "--seed", str(seed), "-q"],
             check=True,
         )  # fmt: skip
-    make(tmp_path, "DATA=data", QUICK, "-j2")
+    make(tmp_path, "DATA=data", QUICK, "END=3", "-j2")
     rows = read_csv(tmp_path / "run" / "summary.csv")
     assert [r["sequence"] for r in rows] == ["a", "b"]
+    assert [r["frames"] for r in rows] == ["3", "3"]  # END: one past the last frame
     assert all(float(r["ate_cm"]) >= 0 and float(r["accuracy_cm"]) > 0 for r in rows)
     for name in ("frames.h5", "traj.txt", "ckpt.pt", "log.jsonl", "mesh.ply", "metrics.json"):
         assert (tmp_path / "run" / "a" / name).exists(), name
-    res = make(tmp_path, "DATA=data", QUICK, "-q", check=False)
+    res = make(tmp_path, "DATA=data", QUICK, "END=3", "-q", check=False)
     assert res.returncode == 0  # -q: 0 means everything is up to date
