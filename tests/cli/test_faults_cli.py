@@ -5,6 +5,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import shlex
 import signal
 import subprocess
 import sys
@@ -83,7 +84,7 @@ def test_slam_and_evaluate_on_a_full_disk_are_one_line(capsys, synth_frames, tmp
 @pytest.mark.slow
 def test_sigterm_stops_slam_at_a_frame_checkpoints_and_resume_finishes(synth_frames, tmp_path):
     out = tmp_path / "run"
-    proc = _nid_process("slam", synth_frames, "-o", out, "--threads", "1", *_sets())
+    proc = _nid_process("slam", synth_frames, "-o", out, "--threads", "1", "--end", "14", *_sets())
     log = out / "log.jsonl"
     deadline = time.time() + 120
     while time.time() < deadline:
@@ -94,20 +95,22 @@ def test_sigterm_stops_slam_at_a_frame_checkpoints_and_resume_finishes(synth_fra
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 143, err
     assert "Traceback" not in err
-    assert "stopped by SIGTERM after frame" in err and f"--resume {out / 'ckpt.pt'}" in err
+    assert "stopped by SIGTERM after frame" in err
+    # The hint is the short form, with the run's --end kept; it is run as printed.
+    hint = err.split("continue with `", 1)[1].split("`", 1)[0]
+    assert hint == f"nid slam --resume {out / 'ckpt.pt'} --end 14"
     assert (out / "ckpt.pt").exists() and _temp_files(out) == []
     stopped = len(read_tum_trajectory(out / "traj.txt"))
-    assert 3 <= stopped < 16
+    assert 3 <= stopped < 14
     res = subprocess.run(
-        [sys.executable, "-m", "nidtools.cli.main", "slam", synth_frames, "-o", out, "--resume",
-         out / "ckpt.pt", "-q"],
+        [sys.executable, "-m", "nidtools.cli.main", *shlex.split(hint)[1:], "-q"],
         cwd=REPO, capture_output=True, text=True,
     )  # fmt: skip
     assert res.returncode == 0, res.stderr
-    assert len(read_tum_trajectory(out / "traj.txt")) == 16
+    assert len(read_tum_trajectory(out / "traj.txt")) == 14
     # One record per frame: those redone after the resume replace the earlier ones.
     frames = [r["frame"] for r in map(json.loads, log.read_text().splitlines()) if "frame" in r]
-    assert frames == list(range(16))
+    assert frames == list(range(14))
 
 
 def test_sigterm_elsewhere_removes_the_temp_file_and_exits_143(tmp_path):
