@@ -85,7 +85,7 @@ def test_the_first_commands_run_as_typed_and_give_an_ate(capsys, fresh_folder, m
         assert _ate_cm(out) == pytest.approx(ate, abs=5e-4)
 
 
-def test_a_moved_run_folder_resumes_and_views_from_anywhere(capsys, fresh_folder):
+def test_a_moved_run_folder_resumes_and_is_described_from_anywhere(capsys, fresh_folder):
     assert _typed(capsys, "nid preprocess tum/fr3_walking_xyz -q")[0] == 0
     assert _typed(capsys, "nid slam run/fr3_walking_xyz/frames.h5 --end 3 -q")[0] == 0
     shutil.move(fresh_folder / "run", fresh_folder / "elsewhere")

@@ -99,3 +99,27 @@ def test_view_with_an_unreadable_mesh_is_one_line_and_leaves_no_file(
     code, _, err = run_nid(capsys, "view", run, "--frames-file", synth_frames, "-q")
     assert_one_line_error(code, err, "cannot read mesh")
     assert not (run / "view.rrd").exists() and not list(run.glob(".*.tmp"))
+
+
+def test_view_finds_the_frames_of_a_moved_run_through_its_checkpoint(
+    capsys, synth_frames, tmp_path, monkeypatch
+):
+    """The checkpoint names its frames file relative to itself: a project folder moved
+    elsewhere, opened from a third folder, still finds them."""
+    import shutil
+
+    project = tmp_path / "project"
+    (project / "data").mkdir(parents=True)
+    shutil.copy(synth_frames, project / "data" / "frames.h5")
+    code, _, err = run_nid(
+        capsys, "slam", project / "data" / "frames.h5", "-o", project / "out", "--end", "3",
+        "-q", *FAST,
+    )  # fmt: skip
+    assert code == 0, err
+    shutil.move(project, tmp_path / "moved")
+    (tmp_path / "elsewhere").mkdir()
+    monkeypatch.chdir(tmp_path / "elsewhere")
+    code, stdout, err = run_nid(capsys, "view", "../moved/out")
+    assert code == 0, err
+    assert "../moved/out/../data/frames.h5" in stdout or "moved/data/frames.h5" in stdout
+    assert (tmp_path / "moved" / "out" / "view.rrd").is_file()

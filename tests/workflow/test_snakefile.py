@@ -91,7 +91,11 @@ def test_the_table_has_a_row_per_sequence_and_variant_equal_to_nid_evaluate(work
     ]  # fmt: skip
     for name in ("summary.md", "summary.png"):
         assert (results / name).stat().st_size > 0
-    assert len((results / "summary.md").read_text().splitlines()) == 2 + len(rows)
+    md = (results / "summary.md").read_text().splitlines()
+    assert len([ln for ln in md if ln.startswith("|")]) == 2 + len(rows)
+    # An unreliable rotation ATE (these short paths are nearly straight) is marked.
+    unreliable = [r for r in rows if r["ate_rot_unreliable"] == "True"]
+    assert ("rotation ATE unreliable" in md[-1]) == bool(unreliable)
 
     # nid evaluate by hand on one run gives the numbers of its row.
     run = results / "hand" / "nograph"
