@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import os
 from pathlib import Path
 
 import pytest
@@ -25,11 +26,19 @@ FR3_GROUNDTRUTH = DATA / "tum" / "fr3_dynamic_groundtruth"
 TUM_DOWNLOAD = "https://cvg.cit.tum.de/data/datasets/rgbd-dataset/download"
 
 
+REQUIRE_SHARED = os.environ.get("NID_REQUIRE_SHARED") == "1"
+"""Set by ``.ci/run``: CI has ``../shared``, so a missing file there is a failure."""
+
+
 def _need(path: Path, how: str) -> Path:
-    """``path``, or a skip that says where the data comes from and where it goes."""
+    """``path``, or a skip (a failure in CI) that says where the data comes from and
+    where it goes."""
     if not path.exists():
         where = f"../shared/{path.relative_to(SHARED).as_posix()}"
-        pytest.skip(f"real data not present: {how}, at {where} beside the clone")
+        message = f"real data not present: {how}, at {where} beside the clone"
+        if REQUIRE_SHARED:
+            pytest.fail(f"{message} (NID_REQUIRE_SHARED=1: CI must have it)", pytrace=False)
+        pytest.skip(message)
     return path
 
 
