@@ -114,21 +114,29 @@ def test_sigterm_stops_slam_at_a_frame_checkpoints_and_resume_finishes(synth_fra
 
 
 def test_sigterm_elsewhere_removes_the_temp_file_and_exits_143(tmp_path):
+    """SIGTERM arrives inside a real atomic write, once its temporary file exists and
+    holds the data: the file is removed, nothing takes the final name, exit 143."""
     code = (
-        "import os, signal, sys, time\n"
-        "from pathlib import Path\n"
+        "import contextlib, os, signal, sys, time\n"
         "from nidtools.cli.main import main\n"
         "import nidtools.synth.sequence as seq\n"
         "real = seq.atomic_output\n"
-        "def slow(path):\n"
-        "    os.kill(os.getpid(), signal.SIGTERM); time.sleep(5); return real(path)\n"
-        "seq.atomic_output = slow\n"
+        "@contextlib.contextmanager\n"
+        "def interrupted(path):\n"
+        "    with real(path) as tmp:\n"
+        "        yield tmp\n"
+        "        assert tmp.stat().st_size > 0, tmp\n"
+        "        print('TEMP', tmp, path, flush=True)\n"
+        "        os.kill(os.getpid(), signal.SIGTERM); time.sleep(5)\n"
+        "seq.atomic_output = interrupted\n"
         f"main(['synth', '{tmp_path / 's'}', '--frames', '2', '--width', '64', '--height', '48',"
         " '-q'])\n"
     )
     res = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True)
     assert res.returncode == 143, res.stderr
     assert "interrupted" in res.stderr and "Traceback" not in res.stderr
+    _, tmp, final = res.stdout.split()  # the signal came while this temporary file existed
+    assert not Path(tmp).exists() and not Path(final).exists()
     assert _temp_files(tmp_path / "s") == []
 
 

@@ -173,31 +173,46 @@ def test_the_map_and_trajectory_do_not_depend_on_where_mapping_runs(
 
 
 def test_the_pose_graph_moves_keyframes_and_the_trajectory_follows(synth_frames, tmp_path):
+    """The same run with and without the pose graph: with it, keyframes sit millimetres
+    away from where tracking's chain put them, the trajectory file follows them, and the
+    trajectory is closer to the ground truth (0.49 against 0.53 cm measured)."""
     # At 160x120 (80x60 at the finest level used) and with sensor noise, about 28% of
     # a keyframe's pixels match another's within the gate: below the default 30%.
-    cfg = resolve_config(
-        overrides=[
-            *FAST,
-            "slam.keyframes.strategy=every",
-            "slam.keyframes.every_n=3",
-            "slam.graph.min_inlier_share=0.2",
-        ]
-    )
-    run_slam(synth_frames, tmp_path / "o", cfg, progress=False)
-    state = load_checkpoint(tmp_path / "o" / "ckpt.pt")["state"]
+    runs = {}
+    for enabled in (True, False):
+        cfg = resolve_config(
+            overrides=[
+                *FAST,
+                "slam.keyframes.strategy=every",
+                "slam.keyframes.every_n=3",
+                "slam.graph.min_inlier_share=0.2",
+                f"slam.graph.enabled={str(enabled).lower()}",
+            ]
+        )
+        out = tmp_path / str(enabled)
+        run_slam(synth_frames, out, cfg, progress=False)
+        state = load_checkpoint(out / "ckpt.pt")["state"]
+        est = read_tum_trajectory(out / "traj.txt")
+        ate = evaluate_trajectory(est, _gt(synth_frames), resolve_config().evaluate)
+        runs[enabled] = (state, est, ate.ate_trans_m.rmse)
+    state, est, ate_graph = runs[True]
+    chain, _, ate_chain = runs[False]
     n_kf = len(state["keyframes"])
-    assert n_kf >= 5
+    assert n_kf >= 5 and len(chain["keyframes"]) == n_kf
     assert len(state["edges"]) > n_kf - 1  # more than the tracking chain
-    # Keyframes no longer sit where tracking put them: frames follow them.
-    for i, (k, T_kf_frame) in state["frame_refs"].items():
-        expected = state["keyframes"][k]["T_world_cam"].numpy() @ T_kf_frame.numpy()
-        np.testing.assert_allclose(state["poses"][i].numpy(), expected, atol=1e-12)
-    est = read_tum_trajectory(tmp_path / "o" / "traj.txt")
+    assert len(chain["edges"]) == 0
+    moved = [
+        np.linalg.norm(a["T_world_cam"][:3, 3].numpy() - b["T_world_cam"][:3, 3].numpy())
+        for a, b in zip(state["keyframes"], chain["keyframes"], strict=True)
+    ]
+    assert moved[0] == 0  # the first keyframe anchors the graph
+    assert min(moved[1:]) > 1e-3  # every later one moved by more than a millimetre
+    # The file holds the moved poses (it was rewritten once the graph moved them) ...
     np.testing.assert_allclose(
         est.T_world_cam, np.stack([T.numpy() for T in state["poses"].values()]), atol=1e-6
     )
-    res = evaluate_trajectory(est, _gt(synth_frames), resolve_config().evaluate)
-    assert res.ate_trans_m.rmse < 0.01
+    # ... and the graph helped.
+    assert ate_graph < ate_chain < 0.01
 
 
 def test_a_checkpoint_of_an_older_format_is_refused_for_resume(synth_frames, fast_config, tmp_path):
