@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from scipy import ndimage
 
 from nidtools.camera import PinholeCamera
 from nidtools.config import SynthConfig
@@ -44,25 +45,44 @@ def test_fills_a_masked_region_from_keyframes(views):
     assert (res.depth_m[mask & ~res.filled] == 0).all()
 
 
-def test_nearer_surfaces_from_later_keyframes_win():
+def _box_case(box_in_nearest: bool):
+    """A wall at 3 m seen by two keyframes; a 10x10 px box at 1.5 m seen by one of them
+    (the nearest, processed first, or the farther, processed last). Returns the result
+    and the current view's pixels where the box projects (exact: a sideways offset)."""
     cam = PinholeCamera(40, 30, 30.0, 30.0, 19.5, 14.5)
-    H, W = 30, 30
-    T_cur = np.eye(4)
     wall = np.full((cam.height, cam.width), 3.0, np.float32)
-    k1 = np.eye(4)
-    k1[0, 3] = 0.05  # the nearest keyframe saw only the wall
-    k2 = np.eye(4)
-    k2[0, 3] = 0.4  # a farther one also saw a box at 1.5 m in front of it
-    d2 = wall.copy()
-    d2[10:20, 15:25] = 1.5
+    box = wall.copy()
+    box[10:20, 15:25] = 1.5
+    offsets = (0.05, 0.4)  # metres to the right of the current camera
+    depths = (box, wall) if box_in_nearest else (wall, box)
     gray = np.zeros((cam.height, cam.width, 3), np.uint8)
-    kfs = [Keyframe(0, 0.0, gray, wall, k1), Keyframe(1, 1.0, gray + 200, d2, k2)]
+    kfs = []
+    for i, (dx, d) in enumerate(zip(offsets, depths, strict=True)):
+        T = np.eye(4)
+        T[0, 3] = dx
+        kfs.append(Keyframe(i, float(i), gray + 100 * i, d, T))
     mask = np.ones((cam.height, cam.width), bool)
-    res = inpaint(gray, wall, mask, T_cur, cam, kfs)
+    res = inpaint(gray, wall, mask, np.eye(4), cam, kfs)
+    shift = round(cam.fx * offsets[0 if box_in_nearest else 1] / 1.5)  # u_cur = u_kf + fx dx / z
+    expected = np.zeros_like(mask)
+    expected[10:20, 15 + shift : 25 + shift] = True
+    return res, expected
+
+
+@pytest.mark.parametrize("box_in_nearest", [False, True], ids=["later", "earlier"])
+def test_the_nearer_surface_wins_whichever_keyframe_saw_it(box_in_nearest):
+    """A z-buffer across keyframes: the box's surface wins where it projects whether it
+    came from the keyframe processed last (a later nearer surface replaces the wall) or
+    first (a later farther one does not replace it); a last-writer-wins or a
+    first-writer-wins merge fails one of the two cases."""
+    res, expected = _box_case(box_in_nearest)
     assert res.filled_share > 0.8
-    # Where the box projects, its 1.5 m surface wins over the wall seen through it.
-    assert np.isclose(res.depth_m[res.filled], 1.5, atol=0.01).sum() > 40
-    assert (res.depth_m[res.filled] > 0).all() and H == W
+    at_box = np.isclose(res.depth_m, 1.5, atol=0.01)
+    assert at_box[expected].mean() >= 0.95  # nearly every pixel the box covers
+    # ... and only those, give or take the one-pixel splat at its border.
+    near_expected = ndimage.binary_dilation(expected, iterations=1)
+    assert not (at_box & ~near_expected).any()
+    assert np.isclose(res.depth_m[res.filled & ~near_expected], 3.0, atol=0.01).all()
 
 
 def test_block_preselection_keeps_every_pixel_that_lands_in_the_box(views):
