@@ -1,9 +1,13 @@
 """``nid synth`` and ``nid demo`` from the command line."""
 
+import re
+
 import pytest
 import yaml
 
 from nidtools.artifacts import FramesReader
+from nidtools.config import resolve_config
+from nidtools.evaluate import run_evaluate
 from tests.helpers.cli import assert_one_line_error, run_nid
 
 
@@ -78,9 +82,29 @@ def test_demo_runs_end_to_end(capsys, tmp_path):
     for stage in ("synth", "preprocess", "slam", "extract-mesh", "evaluate"):
         assert stage in stdout
     assert "ground-truth masks" in stdout  # says which segmenter it used, and why
-    assert "ATE RMSE" in stdout and "completion ratio" in stdout
     for name in ("traj.txt", "ckpt.pt", "mesh.ply", "metrics.json"):
         assert (out / name).is_file()
+    # The figures it prints are those of the run, recomputed here from its files ...
+    found = re.search(
+        r"ATE RMSE ([\d.]+) cm; mesh accuracy ([\d.]+) cm, completion ([\d.]+) cm, "
+        r"completion ratio ([\d.]+)%",
+        stdout,
+    )
+    assert found, stdout
+    ate_cm, acc_cm, comp_cm, ratio = map(float, found.groups())
+    seq = next(p for p in out.iterdir() if (p / "mesh_seen.ply").is_file())
+    again = run_evaluate(
+        resolve_config(), [out / "traj.txt"], seq / "groundtruth.txt",
+        mesh=out / "mesh.ply", gt_mesh=seq / "mesh_seen.ply",
+    )  # fmt: skip
+    assert ate_cm == pytest.approx(100 * again.trajectories[0].ate_trans_m.rmse, abs=0.006)
+    assert acc_cm == pytest.approx(again.reconstruction.accuracy_cm, abs=0.006)
+    assert comp_cm == pytest.approx(again.reconstruction.completion_cm, abs=0.006)
+    assert ratio == pytest.approx(again.reconstruction.completion_ratio_pct, abs=0.06)
+    # ... and near what they were when this was written (8 frames at 160x120: 0.64 cm ATE;
+    # mesh 6.4 cm accuracy, 11.9 cm completion, 34.5% within 5 cm, from so few views).
+    assert 0 < ate_cm < 1.0
+    assert acc_cm < 8.0 and comp_cm < 15.0 and ratio > 28.0
     with FramesReader(out / "frames.h5") as r:
         assert len(r) == 8
         assert r.attrs["segmenter"] == "masks"

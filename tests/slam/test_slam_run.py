@@ -10,6 +10,7 @@ import torch
 from nidtools.config import resolve_config
 from nidtools.errors import ArtifactError
 from nidtools.evaluate import evaluate_trajectory
+from nidtools.evaluate.reconstruction import evaluate_reconstruction
 from nidtools.mesh import extract_mesh
 from nidtools.slam import run_slam
 from nidtools.slam.checkpoint import load_checkpoint
@@ -20,8 +21,13 @@ from tests.helpers.slam_frames import FAST, make_frames
 pytestmark = pytest.mark.slow
 
 
+def _seq(frames_path):
+    """The synthetic sequence folder a frames file of :func:`make_frames` came from."""
+    return frames_path.parent.parent / "seq"
+
+
 def _gt(frames_path):
-    return read_tum_trajectory(frames_path.parent.parent / "seq" / "groundtruth.txt")
+    return read_tum_trajectory(_seq(frames_path) / "groundtruth.txt")
 
 
 def test_tracks_maps_and_writes_its_outputs(synth_frames, fast_config, tmp_path):
@@ -31,7 +37,7 @@ def test_tracks_maps_and_writes_its_outputs(synth_frames, fast_config, tmp_path)
     est = read_tum_trajectory(out / "traj.txt")
     assert len(est) == 16
     res = evaluate_trajectory(est, _gt(synth_frames), resolve_config().evaluate)
-    assert res.ate_trans_m.rmse < 0.01  # metres, on 16 frames at 160x120
+    assert res.ate_trans_m.rmse < 0.005  # metres: 0.31 cm measured (16 frames at 160x120)
     # The output frame is the ground truth's: the first pose is the ground truth's.
     np.testing.assert_allclose(est.T_world_cam[0], _gt(synth_frames).T_world_cam[0], atol=1e-6)
     *records, closing = [json.loads(line) for line in (out / "log.jsonl").read_text().splitlines()]
@@ -45,6 +51,12 @@ def test_tracks_maps_and_writes_its_outputs(synth_frames, fast_config, tmp_path)
     assert payload["state"]["next_frame"] == 16
     mesh = extract_mesh(out / "ckpt.pt", out / "mesh.ply", fast_config.mesh)
     assert mesh.faces > 1000 and mesh.faces < mesh.faces_before_culling
+    # The mesh against the part of the room the camera saw (mesh_seen.ply), NICE-SLAM's
+    # metrics: 3.6 cm accuracy, 5.4 cm completion, 71% within 5 cm measured (4 cm voxels).
+    rec = evaluate_reconstruction(
+        out / "mesh.ply", _seq(synth_frames) / "mesh_seen.ply", resolve_config().evaluate
+    )
+    assert rec.accuracy_cm < 4.5 and rec.completion_cm < 6.5 and rec.completion_ratio_pct > 65
 
 
 @pytest.mark.parametrize("frontend", sorted(FRONTENDS))
