@@ -53,11 +53,21 @@ def test_each_switch_moves_what_the_readme_says(tmp_path):
     assert all(
         float(r["accuracy_cm"]) > 0 and float(r["completion_ratio_pct"]) > 0 for r in rows.values()
     )
-    full, strat = rows["full"], rows["stratified_sampling"]
-    # Rendering switches change the map, not the poses: same ATE, other mesh.
-    assert strat["ate_cm"] == full["ate_cm"]
-    assert strat["accuracy_cm"] != full["accuracy_cm"]
-    # The paper's tracking (neural steps from a constant-velocity guess) gives other poses.
-    assert rows["neural_tracking"]["ate_cm"] != full["ate_cm"]
-    assert rows["no_masking"]["ate_cm"] != full["ate_cm"]
+    ate = {name: float(r["ate_cm"]) for name, r in rows.items()}
+    acc = {name: float(r["accuracy_cm"]) for name, r in rows.items()}
+    # Rendering switches change the map, not the poses: the same ATE to the last digit
+    # (tracking aligns depth and colour, never renderings), a worse mesh (13.8 against
+    # 6.2 cm accuracy measured).
+    assert rows["stratified_sampling"]["ate_cm"] == rows["full"]["ate_cm"]
+    assert acc["stratified_sampling"] > 1.5 * acc["full"]
+    # Every switch the README says moves the poses moves them (measured, full 0.90 cm:
+    # no depth revision 0.73, equidistant keyframes 1.02, no masking 13.8, the paper's
+    # neural tracking 18.8) ...
+    for name in ("no_depth_revision", "equidistant_keyframes", "no_masking", "neural_tracking"):
+        assert abs(ate[name] - ate["full"]) > 0.05 * ate["full"], name
+    # ... and the two the method stands on are not small: without masks the people pull
+    # the track away, and neural tracking from a constant-velocity guess loses it.
+    assert ate["no_masking"] > 5 * ate["full"]
+    assert ate["neural_tracking"] > 5 * ate["full"]
+    assert ate["full"] < 2.0
     assert (tmp_path / "abl" / "ablation.md").read_text().count("\n") >= len(VARIANTS) + 2
