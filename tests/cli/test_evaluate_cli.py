@@ -12,6 +12,7 @@ from nidtools.geometry import pose_from_quat_xyzw
 from nidtools.trajectory import Trajectory
 from tests.helpers import synthetic_trajectories as synthetic
 from tests.helpers.cli import assert_one_line_error, run_nid
+from tests.helpers.evo_reference import evo_metrics
 from tests.helpers.meshes import looking_down, plane
 
 
@@ -65,7 +66,12 @@ def test_table_json_and_plot_for_two_estimates(capsys, files):
     assert a["poses"]["matched"] == 200 and a["poses"]["unmatched_estimate"] == 0
     assert a["ate"]["trans_m"]["rmse"] < 1e-6 and a["rpe"]["trans_m"]["max"] < 1e-6
     assert b["poses"]["estimate_poses"] == 100 and b["poses"]["unmatched_gt"] == 100
-    assert 0.005 < b["ate"]["trans_m"]["rmse"] < 0.2
+    # The numbers are evo's (its Python API on the same files, to 1e-6), not a range.
+    evo_b = evo_metrics(files["gt"], files["b"])
+    for group, key in (("ate", "trans_m"), ("ate", "rot_deg"), ("rpe", "trans_m")):
+        for stat in ("rmse", "mean", "max"):
+            assert b[group][key][stat] == pytest.approx(evo_b[f"{group}_{key}"][stat], abs=1e-6)
+    assert b["ate"]["trans_m"]["rmse"] > 0.005  # the 2 cm noise is there to find
     assert set(b["ate"]["rot_deg"]) == {"rmse", "mean", "median", "std", "min", "max"}
     assert doc["config"]["evaluate"]["max_diff_s"] == 0.02
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

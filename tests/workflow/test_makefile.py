@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 import subprocess
 from pathlib import Path
@@ -56,7 +57,13 @@ def test_the_chain_runs_per_sequence_in_parallel_and_reruns_nothing(tmp_path):
     rows = read_csv(tmp_path / "run" / "summary.csv")
     assert [r["sequence"] for r in rows] == ["a", "b"]
     assert [r["frames"] for r in rows] == ["3", "3"]  # END: one past the last frame
-    assert all(float(r["ate_cm"]) >= 0 and float(r["accuracy_cm"]) > 0 for r in rows)
+    for r in rows:  # the table copies each run's own report
+        doc = json.loads((tmp_path / "run" / r["sequence"] / "metrics.json").read_text())
+        assert float(r["ate_cm"]) == pytest.approx(
+            100 * doc["trajectories"][0]["ate"]["trans_m"]["rmse"]
+        )
+        # 0.27 and 0.11 cm, 6.3 cm mesh accuracy measured (3 frames, 128x96, 5 cm voxels)
+        assert 0 < float(r["ate_cm"]) < 1.0 and 0 < float(r["accuracy_cm"]) < 9.0
     for name in ("frames.h5", "traj.txt", "ckpt.pt", "log.jsonl", "mesh.ply", "metrics.json"):
         assert (tmp_path / "run" / "a" / name).exists(), name
     res = make(tmp_path, "DATA=data", QUICK, "END=3", "-q", check=False)
