@@ -9,9 +9,11 @@ depend on the motion model, and their inliers anchor the dense solution (they en
 its Gauss-Newton steps as reprojection residuals, :func:`anchor_points`).
 
 Keypoints under the dynamic mask, dilated by ``mask_dilate_px`` (a mask's rim is where
-a segmenter is least sure), are dropped before matching, so a mover can never vote
-for a pose. Shapes: keypoints (N, 2) pixel coordinates (u = column, v = row) of the
-full image; points (N, 3) camera frame, metres, OpenCV axes.
+a segmenter is least sure), are dropped before matching, and the masked pixels are
+filled from the static ones around them before detection (:func:`_fill_masked`), so a
+mover can never vote for a pose, nor shift a keypoint or its descriptor. Shapes:
+keypoints (N, 2) pixel coordinates (u = column, v = row) of the full image; points
+(N, 3) camera frame, metres, OpenCV axes.
 """
 
 from __future__ import annotations
@@ -104,6 +106,7 @@ class FeatureExtractor:
         gray = cv2.cvtColor(color_rgb, cv2.COLOR_RGB2GRAY)
         allowed = None
         if dynamic is not None and dynamic.any():
+            gray = _fill_masked(gray, dynamic)
             grown = cv2.dilate(dynamic.astype(np.uint8), self._kernel)
             allowed = np.where(grown > 0, 0, 255).astype(np.uint8)
         kps, desc = self._orb.detectAndCompute(gray, allowed)
@@ -118,6 +121,31 @@ class FeatureExtractor:
         pts = self.camera.backproject(uv[:, 0], uv[:, 1], z).astype(np.float32)
         pts[~has_depth] = 0
         return FeatureView(uv, desc, pts, has_depth)
+
+
+_FILL_BOX_PX = 31
+"""Box of the normalised convolution that fills masked pixels (ORB's patch size)."""
+
+
+def _fill_masked(gray: np.ndarray, dynamic: np.ndarray) -> np.ndarray:
+    """``gray`` with its dynamic pixels replaced by a smooth continuation of the static
+    pixels around them (normalised box convolution; the static mean where none is near).
+
+    ORB's FAST test, its image pyramid and its descriptors read pixels up to a patch
+    (31 px) away, so a keypoint off the dilated mask still saw the mover's pixels: a
+    mover moved the pose of the ``hybrid`` front-end by 0.3 mm in
+    ``tests/slam/test_masked_tracking.py``. Filled, nothing under the mask reaches a
+    keypoint, and the fill is smooth so that it makes no corners of its own."""
+    static = (~dynamic).astype(np.float32)
+    values = gray.astype(np.float32) * static
+    box = (_FILL_BOX_PX, _FILL_BOX_PX)
+    num = cv2.boxFilter(values, -1, box, normalize=False, borderType=cv2.BORDER_CONSTANT)
+    den = cv2.boxFilter(static, -1, box, normalize=False, borderType=cv2.BORDER_CONSTANT)
+    mean = float(values.sum() / max(static.sum(), 1.0))
+    fill = np.where(den > 0.5, num / np.maximum(den, 1e-6), mean)
+    out = gray.copy()
+    out[dynamic] = np.clip(np.rint(fill[dynamic]), 0, 255).astype(np.uint8)
+    return out
 
 
 def match(ref: FeatureView, cur: FeatureView, ratio: float) -> tuple[np.ndarray, np.ndarray]:
