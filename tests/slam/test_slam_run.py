@@ -1,6 +1,10 @@
 """``nid slam`` end to end on a small synthetic sequence: accuracy, outputs, resume, bad input."""
 
 import json
+import signal
+import subprocess
+import sys
+import time
 
 import h5py
 import numpy as np
@@ -61,25 +65,40 @@ def test_tracks_maps_and_writes_its_outputs(synth_frames, fast_config, tmp_path)
 
 @pytest.mark.parametrize("frontend", sorted(FRONTENDS))
 def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(frontend, synth_frames, tmp_path):
-    cfg = resolve_config(overrides=[*FAST, f"slam.tracking.frontend={frontend}"])
+    """A run killed (SIGKILL: no handler runs) once a periodic checkpoint exists, then
+    resumed from it, ends with the trajectory and the map of a run never interrupted, bit
+    for bit: each front-end's caches are rebuilt from the keyframes, the random states
+    and the optimiser's come from the checkpoint."""
+    sets = [*FAST, f"slam.tracking.frontend={frontend}", "slam.checkpoint_every=4"]
+    cfg = resolve_config(overrides=sets)
     run_slam(synth_frames, tmp_path / "a", cfg, deterministic=True, progress=False)
     est = read_tum_trajectory(tmp_path / "a" / "traj.txt")
-    assert evaluate_trajectory(est, _gt(synth_frames), cfg.evaluate).ate_trans_m.rmse < 0.01
-    run_slam(synth_frames, tmp_path / "b", cfg, deterministic=True, progress=False, end=7)
-    assert len(read_tum_trajectory(tmp_path / "b" / "traj.txt")) == 7
+    assert evaluate_trajectory(est, _gt(synth_frames), cfg.evaluate).ate_trans_m.rmse < 0.005
+
+    out = tmp_path / "b"
+    args = [sys.executable, "-m", "nidtools.cli.main", "slam", str(synth_frames), "-o", str(out)]
+    proc = subprocess.Popen(
+        [*args, "--deterministic", "-q", *(x for o in sets for x in ("--set", o))],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    deadline = time.time() + 300
+    while not (out / "ckpt.pt").exists() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.05)
+    proc.kill()  # right after the first periodic checkpoint: frames 4 to 15 are not done
+    proc.wait(timeout=60)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr.read() if proc.stderr else ""
+    stopped_at = load_checkpoint(out / "ckpt.pt")["state"]["next_frame"]
+    assert 4 <= stopped_at < 16
     summary = run_slam(
-        synth_frames,
-        tmp_path / "b",
-        cfg,
-        resume=tmp_path / "b" / "ckpt.pt",
-        deterministic=True,
-        progress=False,
+        synth_frames, out, cfg, resume=out / "ckpt.pt", deterministic=True, progress=False
     )
-    assert summary.resumed_from == 7
-    a = (tmp_path / "a" / "traj.txt").read_text().splitlines()
-    b = (tmp_path / "b" / "traj.txt").read_text().splitlines()
-    # Bit for bit, as printed: each front-end's caches are rebuilt from the keyframes.
-    assert a == b
+    assert summary.resumed_from == stopped_at
+    assert (tmp_path / "a" / "traj.txt").read_text() == (out / "traj.txt").read_text()
+    a, b = (load_checkpoint(d / "ckpt.pt")["state"] for d in (tmp_path / "a", out))
+    assert a["poses"].keys() == b["poses"].keys()
+    assert all(torch.equal(a["poses"][i], b["poses"][i]) for i in a["poses"])
+    assert a["map"].keys() == b["map"].keys()
+    assert all(torch.equal(a["map"][k], b["map"][k]) for k in a["map"])
 
 
 def test_refuses_a_checkpoint_of_another_sequence_or_config(synth_frames, fast_config, tmp_path):
