@@ -244,9 +244,9 @@ def read_trajectory(
     if fmt == "replica":
         bottom = np.abs(rows[:, 12:] - [0.0, 0.0, 0.0, 1.0]).max(axis=1)
         if np.any(bottom > 1e-6):
-            bad = int(np.argmax(bottom > 1e-6))
+            row = int(np.argmax(bottom > 1e-6))
             raise DatasetError(
-                f"{what} {path}: pose {bad + 1} has bottom row {rows[bad, 12:].tolist()}, "
+                f"{what} {path}: pose {row + 1} has bottom row {rows[row, 12:].tolist()}, "
                 f"not [0, 0, 0, 1]; 4x4 matrices must be row-major"
             )
     T = np.tile(np.eye(4), (len(rows), 1, 1))
@@ -254,10 +254,10 @@ def read_trajectory(
     R = T[:, :3, :3]
     det = np.linalg.det(R)
     if np.any(det <= 0):
-        bad = int(np.argmax(det <= 0))
+        first = int(np.argmax(det <= 0))
         raise DatasetError(
-            f"{what} {path}: pose {bad + 1} has a rotation block with determinant "
-            f"{det[bad]:.4g}, not a rotation"
+            f"{what} {path}: pose {first + 1} has a rotation block with determinant "
+            f"{det[first]:.4g}, not a rotation"
         )
     off = np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max(axis=(1, 2))
     bad = off > 1e-3

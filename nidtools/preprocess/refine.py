@@ -61,7 +61,8 @@ def refine_mask(
     H, W = mask.shape
     depth = np.asarray(depth_m, dtype=np.float32)
     valid = depth > 0
-    n_parts, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
+    n_parts, found = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
+    labels = np.asarray(found, dtype=np.int32)
     share = np.bincount(labels[valid], minlength=n_parts) / np.maximum(
         np.bincount(labels.ravel(), minlength=n_parts), 1
     )

@@ -258,8 +258,10 @@ def save_checkpoint(
     # an OSError (ENOSPC) that atomic_output reports, not torch's opaque RuntimeError.
     buffer = io.BytesIO()
     torch.save(payload, buffer)
-    with atomic_output(Path(path)) as tmp:
-        tmp.write_bytes(buffer.getbuffer())
+    # The view is released however the write ends: left exported in a failed write, it
+    # crashed CPython 3.12.1's collector (gh-111049) and warns on 3.13.
+    with atomic_output(Path(path)) as tmp, buffer.getbuffer() as view:
+        tmp.write_bytes(view)
 
 
 def _check_archive(path: Path) -> None:

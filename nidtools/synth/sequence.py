@@ -215,13 +215,13 @@ def _run_synth(out_dir: Path, config: Config, progress: bool = True) -> SynthSum
     ):
         with atomic_output(out / list_name) as tmp:
             tmp.write_text(f"# {kind}\n# timestamp filename\n" + "".join(ln + "\n" for ln in lines))
-    shares_arr = np.asarray(shares)
+    shares_arr = np.asarray(shares, dtype=np.float64)
     return SynthSummary(
         out_dir=out,
         frames=cfg.frames,
         seconds=time.perf_counter() - t0,
         dynamic_share_mean=float(shares_arr.mean()),
-        dynamic_share_max=float(shares_arr.max()),
+        dynamic_share_max=float(np.max(shares_arr)),
         frames_over_20pct=int((shares_arr > 0.2).sum()),
         mesh_seen_share=seen.share_seen(),
     )

@@ -108,7 +108,11 @@ def test_degenerate_fits_are_refused(points, match):
 
 
 def test_collinear_positions_align_with_a_warning(caplog):
+    # A micrometre off the line: the covariance's second singular value is then clearly
+    # above machine epsilon whatever LAPACK rounds to (exactly collinear points are evo's
+    # refusal, and numpy 2.5 gives an exact 0 there where 2.4 gave 1e-14).
     x = np.outer(np.arange(10.0), [1, 2, 3])
+    x[::2, 0] += 1e-6
     with caplog.at_level(logging.WARNING, logger="nidtools"):
         R, t, _ = umeyama(x, x + 1)
     np.testing.assert_allclose(x @ R.T + t, x + 1, atol=1e-9)  # positions still fit
