@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import argparse
 import subprocess
 import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -27,3 +29,38 @@ def nid(*args) -> str:
     if res.returncode != 0:
         sys.exit(f"nid {' '.join(map(str, args))} failed:\n{res.stderr}")
     return res.stdout
+
+
+def add_check_option(parser: argparse.ArgumentParser) -> None:
+    """``--check`` (the default) / ``--no-check``: whether a missed bar fails the bench."""
+    parser.add_argument(
+        "--check",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="exit 1 when a bar printed below is missed (default); --no-check only prints",
+    )
+
+
+@dataclass
+class Bars:
+    """The bars a benchmark states, each checked where its figure is measured.
+
+    :meth:`check` prints one verdict line per bar; :meth:`finish` prints the tally and,
+    with ``enforce`` (``--check``), exits 1 if any was missed, so that a script or CI
+    running the bench sees a regression, not only a reader of its output."""
+
+    results: list[tuple[str, bool]] = field(default_factory=list)
+
+    def check(self, name: str, value: float, bound: float, at_most: bool = True) -> bool:
+        """Bar ``value <= bound`` (``at_most``) or ``value >= bound``; prints the verdict."""
+        ok = value <= bound if at_most else value >= bound
+        op = "<=" if at_most else ">="
+        print(f"bar {name}: {value:.3g} {op} {bound:g}  {'ok' if ok else 'MISSED'}", flush=True)
+        self.results.append((name, ok))
+        return ok
+
+    def finish(self, enforce: bool) -> None:
+        missed = [name for name, ok in self.results if not ok]
+        print(f"bars: {len(self.results) - len(missed)} of {len(self.results)} met", flush=True)
+        if missed and enforce:
+            sys.exit(f"missed: {', '.join(missed)} (--no-check to only print)")

@@ -50,7 +50,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench._common import BONN, REPO, TUM, nid
+from bench._common import BONN, REPO, TUM, Bars, add_check_option, nid
 from bench._common import SHARED_MODEL as MODEL
 from nidtools.artifacts.slam_log import LOG_FILENAME, frame_records, last_run, read_records
 
@@ -200,7 +200,10 @@ def run_nid(frames: Path, gt: Path, out: Path, sets: list[str]) -> dict:
 def run_open3d(data: Path, gt: Path, out: Path, reuse: bool) -> dict:
     cached = out / "open3d.json"
     if reuse and cached.is_file():
-        return json.loads(cached.read_text())
+        fig = json.loads(cached.read_text())
+        # Its time is of another moment of a shared machine: say so wherever it is shown.
+        fig["cached_utc"] = _utc(cached.stat().st_mtime)
+        return fig
     out.mkdir(parents=True, exist_ok=True)
     res = subprocess.run(
         [
@@ -221,6 +224,12 @@ def run_open3d(data: Path, gt: Path, out: Path, reuse: bool) -> dict:
     fig["ate_cm"] = ate_cm(out / "traj.txt", gt, out / "metrics.json")
     cached.write_text(json.dumps(fig))
     return fig
+
+
+def _utc(seconds: float) -> str:
+    import datetime as dt
+
+    return dt.datetime.fromtimestamp(seconds, dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
 
 
 def path_length_m(gt: Path, frames: Path) -> float:
@@ -252,6 +261,7 @@ def main() -> None:
         " another moment of a shared machine: compare ATE only)",
     )
     ap.add_argument("--min-frames", type=int, default=10)
+    add_check_option(ap)
     ap.add_argument("--json", type=Path, help="also write the figures here")
     ap.add_argument(
         "--memory-frames",
@@ -283,6 +293,7 @@ def main() -> None:
             rows.append(fig)
             print_row(fig, header=len(rows) == 1)
         print_footer(rows)
+        check_bars(rows, args.check)
         memory = None
         if args.memory_frames and (not args.only or "memory" in args.only):
             memory = memory_run(root / "memory", args.memory_frames, sets)
@@ -341,6 +352,27 @@ def print_row(fig: dict, header: bool) -> None:
     )
 
 
+MOTION_OUTSIDE_PCT = 2.0
+"""The crowds issue's bar: motion masks flag under 2% of a frame away from the segmenter's."""
+
+
+def check_bars(rows: list[dict], enforce: bool) -> None:
+    """The README's claims, checked on this run: nid's ATE at most Open3D's on every
+    sequence both ran, and on the crowds the motion masks' share outside the segmenter's
+    mask under :data:`MOTION_OUTSIDE_PCT`. Exits 1 when one is missed and ``enforce``."""
+    bars = Bars()
+    for r in rows:
+        if r["open3d"]:
+            bars.check(
+                f"{r['name']} ATE nid / Open3D", r["nid"]["ate_cm"] / r["open3d"]["ate_cm"], 1.0
+            )
+        if r["kind"] == "crowd":
+            bars.check(
+                f"{r['name']} motion-only %", r["nid"]["motion_outside_pct"], MOTION_OUTSIDE_PCT
+            )
+    bars.finish(enforce)
+
+
 def print_footer(rows: list[dict]) -> None:
     with_o3d = [r for r in rows if r["open3d"]]
     if not with_o3d:
@@ -348,6 +380,13 @@ def print_footer(rows: list[dict]) -> None:
     worst = max(with_o3d, key=lambda r: r["nid"]["ate_cm"] / r["open3d"]["ate_cm"])
     ratio = worst["nid"]["ate_cm"] / worst["open3d"]["ate_cm"]
     print(f"worst ATE ratio nid/Open3D: {ratio:.2f} ({worst['name']})")
+    for r in with_o3d:
+        if r["open3d"].get("cached_utc"):
+            print(
+                f"{r['name']}: Open3D's figures are cached from {r['open3d']['cached_utc']} "
+                "(--reuse-open3d): its s/f and the time ratio compare two moments of a "
+                "shared machine; compare ATE only"
+            )
     for r in with_o3d:
         if r["open3d"].get("tracking_failures"):
             print(

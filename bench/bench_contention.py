@@ -34,7 +34,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench._common import FR1_RPY_200, REPO, nid
+from bench._common import FR1_RPY_200, REPO, Bars, add_check_option, nid
 from bench._common import SHARED_MODEL as MODEL
 
 BARS = {"busy": 2.5, "pair, --threads 1": 1.3}
@@ -99,7 +99,9 @@ def main() -> None:
     ap.add_argument("--height", type=int, default=240)
     ap.add_argument("--repeats", type=int, default=1, help="measurements per side [1]")
     ap.add_argument("--json", type=Path, help="also write the figures here")
+    add_check_option(ap)
     args = ap.parse_args()
+    bars = Bars()
 
     print(
         f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}, "
@@ -159,16 +161,16 @@ def main() -> None:
                 t_test.append(_timed_case(make_cmd, work, f"t{r}-{len(rows)}", *test))
             alone, beside = statistics.median(t_base), statistics.median(t_test)
             rows[name] = {"alone_s": alone, "contended_s": beside, "ratio": beside / alone}
-            bar = BARS.get(name)
-            verdict = "" if bar is None else ("  ok" if beside / alone <= bar else "  over")
-            bar_text = f"(bar <= {bar})" if bar else ""
             print(
                 f"{name:20s} alone {alone:6.1f} s   contended {beside:6.1f} s   "
-                f"{beside / alone:5.2f}x {bar_text}{verdict}",
+                f"{beside / alone:5.2f}x",
                 flush=True,
             )
+            if name in BARS:  # both sides timed here, one after the other
+                bars.check(f"{name} time ratio", beside / alone, BARS[name])
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2) + "\n")
+    bars.finish(args.check)
 
 
 if __name__ == "__main__":

@@ -120,8 +120,15 @@ def main() -> None:
         )
         print(f"  `nid evaluate` in a fresh process: {(time.perf_counter() - t0) * 1000:7.1f} ms")
         if args.evo:
-            sec, _ = _best(lambda: _evo_ate_rpe(gt, est), 1)
-            print(f"  evo (same metrics, Python API): {sec * 1000:7.1f} ms")
+            # Timed as nid's se3 row is (best of --repeat, files read each time), so the
+            # ratio compares like with like, in this run.
+            se3 = resolve_config(flags={"evaluate.align": "se3"})
+            ours, _ = _best(lambda: run_evaluate(se3, [est], gt), args.repeat)
+            sec, _ = _best(lambda: _evo_ate_rpe(gt, est), args.repeat)
+            print(
+                f"  evo (same metrics, Python API): {sec * 1000:7.1f} ms, best of {args.repeat}; "
+                f"nid / evo {ours / sec:.2f}x (nid's se3 timed again beside it)"
+            )
         if args.mesh:
             cfg = resolve_config()
             sec, rep = _best(lambda: run_evaluate(cfg, mesh=args.mesh, gt_mesh=args.mesh), 1)

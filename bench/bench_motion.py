@@ -36,7 +36,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench._common import nid
+from bench._common import Bars, add_check_option, nid
 from nidtools.artifacts.masks import read_masks
 from nidtools.datasets import open_sequence
 
@@ -88,7 +88,9 @@ def main() -> None:
     ap.add_argument("--width", type=int, default=320)
     ap.add_argument("--height", type=int, default=240)
     ap.add_argument("--json", type=Path)
+    add_check_option(ap)
     args = ap.parse_args()
+    bars = Bars()
     size = ["--frames", args.frames, "--width", args.width, "--height", args.height]
     results: dict = {}
     with tempfile.TemporaryDirectory(prefix="nid-motion-") as tmp:
@@ -139,8 +141,17 @@ def main() -> None:
                     flush=True,
                 )
     print("\nbars: (c) and (d+m) ATE <= 1.3x (a), IoU >= 0.6; static: flagged < 1%, time <= 1.10x")
+    for preset, rows in results.items():
+        if "motion on" in rows:
+            bars.check(f"{preset} flagged", rows["motion on"]["flagged"], 0.01)
+            bars.check(f"{preset} time ratio", rows["motion on"]["time_ratio"], 1.10)
+        for case in ("(c) motion only", "(d+m) degraded + motion"):
+            if case in rows:
+                bars.check(f"{preset} {case} ATE x (a)", rows[case]["ate_ratio"], 1.3)
+                bars.check(f"{preset} {case} IoU", rows[case]["iou"], 0.6, at_most=False)
     if args.json:
         args.json.write_text(json.dumps(results, indent=2) + "\n")
+    bars.finish(args.check)
 
 
 if __name__ == "__main__":
