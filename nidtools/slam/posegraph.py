@@ -85,7 +85,8 @@ def optimize(
 
     Args:
         poses: node id -> (4, 4) ``T_world_kf``, the starting point.
-        edges: constraints; edges touching a node outside ``poses`` are ignored.
+        edges: constraints; edges touching a node outside ``poses``, and non-finite
+            ones, are ignored.
         fixed: nodes held where they are (at least one, or the graph floats).
 
     Returns:
@@ -96,7 +97,15 @@ def optimize(
     if not free or not fixed:
         return dict(poses)
     col = {k: n for n, k in enumerate(free)}
-    used = [e for e in edges if e.i in poses and e.j in poses and e.i != e.j]
+    used = [
+        e
+        for e in edges
+        if e.i in poses
+        and e.j in poses
+        and e.i != e.j
+        and np.isfinite(e.T_i_j).all()
+        and np.isfinite(e.information).all()
+    ]
     cur = {k: np.asarray(T, dtype=np.float64).copy() for k, T in poses.items()}
     cost = edge_cost(used, cur)
     n = 6 * len(free)

@@ -185,6 +185,39 @@ def test_a_diverging_step_never_reaches_the_map_or_the_trajectory(
     assert all(torch.isfinite(v).all() for v in state.values())
 
 
+def test_a_diverging_alignment_never_reaches_the_trajectory_or_the_map(
+    synth_frames, fast_config, tmp_path, monkeypatch
+):
+    """Tracking's own failure: every third dense alignment of a frame diverges (a NaN
+    pose). Those frames keep the motion model's guess and are not mapped; nothing
+    non-finite reaches traj.txt, the checkpoint or the map."""
+    import nidtools.slam.frontends.dense as dense
+
+    real = dense.align
+    calls = {"n": 0}
+
+    def sometimes_nan(*args, **kwargs):
+        res = real(*args, **kwargs)
+        calls["n"] += 1
+        if calls["n"] % 3 == 0:
+            res.T_ref_cur = np.full((4, 4), np.nan)
+        return res
+
+    monkeypatch.setattr(dense, "align", sometimes_nan)
+    one_thread = resolve_config(overrides=[*FAST, "slam.threads=1"])
+    run_slam(synth_frames, tmp_path / "o", one_thread, progress=False, end=8)
+    assert calls["n"] >= 8  # the patch was in the path of every frame
+    traj = read_tum_trajectory(tmp_path / "o" / "traj.txt")
+    assert len(traj) == 8 and np.isfinite(traj.T_world_cam).all()
+    assert (
+        evaluate_trajectory(traj, _gt(synth_frames), fast_config.evaluate).ate_trans_m.rmse < 0.02
+    )
+    state = load_checkpoint(tmp_path / "o" / "ckpt.pt")["state"]
+    assert all(torch.isfinite(T).all() for T in state["poses"].values())
+    assert all(torch.isfinite(k["T_world_cam"]).all() for k in state["keyframes"])
+    assert all(torch.isfinite(v).all() for v in state["map"].values())
+
+
 def test_the_map_and_trajectory_do_not_depend_on_where_mapping_runs(
     synth_frames, fast_config, tmp_path
 ):

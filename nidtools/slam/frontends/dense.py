@@ -129,4 +129,6 @@ class DenseFrontend:
         res = align(self.keyframe_pyramid(a), self.keyframe_pyramid(b), T_a_b_guess, self.align_cfg)
         if res.hessian is None:
             return None
+        if not (np.isfinite(res.T_ref_cur).all() and np.isfinite(res.hessian).all()):
+            return None  # a diverged alignment is no measurement (it crashed the graph)
         return EdgeMeasurement(res.T_ref_cur, res.hessian, res.inlier_share)
