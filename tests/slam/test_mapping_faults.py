@@ -79,14 +79,17 @@ def _ends_with_one_line(proc: subprocess.Popen, code: int, match: str) -> str:
 
 def _resumes(frames: Path, out: Path) -> None:
     tracked = len(read_tum_trajectory(out / "traj.txt"))
-    assert 4 <= tracked < FRAMES
-    # A few frames past the failure show that the checkpoint continues; one thread maps
-    # here, with no mapping process to start (threads may differ on resume).
-    end = tracked + 3
+    # On a loaded machine tracking can finish every frame before the mapping process
+    # fails (in the final mapping pass): the checkpoint then holds them all.
+    assert 4 <= tracked <= FRAMES
+    # A few frames past the failure show that the checkpoint continues (or, with every
+    # frame tracked, the resume runs the final mapping pass); one thread maps here, with
+    # no mapping process to start (threads may differ on resume).
+    end = min(tracked + 3, FRAMES)
+    until = ["--end", str(end)] if end > tracked else []
     res = subprocess.run(
         [sys.executable, "-m", "nidtools.cli.main", "slam", str(frames), "-o", str(out),
-         "--resume", str(out / "ckpt.pt"), "--end", str(end), "--threads", "1", "-q",
-         *_sets()],
+         "--resume", str(out / "ckpt.pt"), *until, "--threads", "1", "-q", *_sets()],
         cwd=REPO, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert res.returncode == 0, res.stderr
