@@ -29,8 +29,8 @@ FRAMES_FILENAME = "frames.h5"
 def default_out_dir(dataset_dir: Path) -> Path:
     """Where ``nid preprocess DATASET`` writes without ``-o``: ``run/NAME`` in the
     current folder, NAME the dataset folder's own name (``tum/fr1_rpy`` and
-    ``tum/fr1_rpy/`` and ``.`` inside it all give ``run/fr1_rpy``), as the Makefile
-    and Snakemake workflow lay out their runs."""
+    ``tum/fr1_rpy/`` and ``.`` inside it all give ``run/fr1_rpy``), as
+    ``examples/Makefile`` lays out its runs."""
     return Path("run") / Path(dataset_dir).absolute().resolve().name
 
 
