@@ -381,8 +381,9 @@ class TrackingConfig:
     0.29, 600-frame loop 0.32 -> 0.32; hybrid costs an ORB extraction and a PnP per frame.
     Since ORB no longer sees masked pixels (``features._fill_masked``; before, a mover
     moved hybrid's pose by 0.3 mm through the patches of keypoints beside it), hybrid
-    gives 1.78, 0.95 and 0.39 on the static segments (the same) and 4.24 and 2.32 on the
-    crowds (the first 0.7 cm worse: its features along the people's edges changed).
+    gives 1.78, 0.95 and 0.39 on the static segments and 0.29 on the synthetic fast
+    rotation (the same), 4.24 and 2.32 on the crowds (the first 0.7 cm worse: its
+    features along the people's edges changed; 4.24 again on an idle machine).
     So ``dense`` by default; the ``bonn`` preset takes ``hybrid``, since on that sensor an
     ORB + PnP probe held where dense alignment drifted (no Bonn frames were at hand to
     measure it here)."""

@@ -35,9 +35,6 @@ def _camera(config: Config, frames: Path | None):
     return camera
 
 
-_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
-
-
 def read_ground_truth(path: Path, fmt: str = "auto", what: str = "ground truth"):
     """A ground truth from a trajectory file (TUM, KITTI, Replica), a ``frames.h5`` (the
     ground truth it carries: the dataset file's rows, else the frames' poses) or a run
@@ -48,8 +45,10 @@ def read_ground_truth(path: Path, fmt: str = "auto", what: str = "ground truth")
         EvaluationError: a folder or frames file without a ground truth.
         DatasetError: a malformed trajectory file.
     """
+    import h5py
+
     path = find_ground_truth(Path(path), what)
-    if path.is_file() and _is_hdf5(path):
+    if path.is_file() and h5py.is_hdf5(path):
         from nidtools.artifacts import FramesReader
 
         with FramesReader(path) as reader:
@@ -82,14 +81,6 @@ def _ground_truth_in_run(run: Path) -> Path | None:
 
         return checkpoint_frames(load_checkpoint(run / "ckpt.pt"), run / "ckpt.pt")
     return None
-
-
-def _is_hdf5(path: Path) -> bool:
-    try:
-        with open(path, "rb") as fh:
-            return fh.read(8) == _HDF5_SIGNATURE
-    except OSError:
-        return False
 
 
 def run_evaluate(

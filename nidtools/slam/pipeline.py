@@ -385,6 +385,8 @@ def plan_run(
     from nidtools.config import config_from_yaml
 
     resume = Path(resume)
+    if frames_path is not None and configs:  # nothing to read from it here
+        return RunPlan(Path(frames_path), Path(out_dir or resume.parent), tuple(configs), None)
     payload = load_checkpoint(resume)
     if frames_path is None:
         frames_path = checkpoint_frames(payload, resume)

@@ -158,22 +158,32 @@ def test_a_frame_without_valid_depth_is_skipped_and_logged(synth_frames, fast_co
     assert records[-1]["run"]["skipped_reasons"] == {"no valid static depth": 2}
 
 
+def _spoil_every_third(monkeypatch, module, name: str, spoil) -> dict[str, int]:
+    """Patch ``module.name`` so that every third call's result goes through ``spoil``
+    (which makes it non-finite); returns the call counter."""
+    real = getattr(module, name)
+    calls = {"n": 0}
+
+    def sometimes_spoiled(*args, **kwargs):
+        out = real(*args, **kwargs)
+        calls["n"] += 1
+        if calls["n"] % 3 == 0:
+            spoil(out)
+        return out
+
+    monkeypatch.setattr(module, name, sometimes_spoiled)
+    return calls
+
+
 def test_a_diverging_step_never_reaches_the_map_or_the_trajectory(
     synth_frames, fast_config, tmp_path, monkeypatch
 ):
     import nidtools.slam.mapper as mapper
 
-    real = mapper.render
-    calls = {"n": 0}
+    def nan_depth(out):
+        out.depth = out.depth * torch.nan
 
-    def sometimes_nan(*args, **kwargs):
-        out = real(*args, **kwargs)
-        calls["n"] += 1
-        if calls["n"] % 3 == 0:
-            out.depth = out.depth * torch.nan
-        return out
-
-    monkeypatch.setattr(mapper, "render", sometimes_nan)
+    _spoil_every_third(monkeypatch, mapper, "render", nan_depth)
     # One thread: the map lives in this process, where the patch is.
     one_thread = resolve_config(overrides=[*FAST, "slam.threads=1"])
     run_slam(synth_frames, tmp_path / "o", one_thread, progress=False, end=6)
@@ -188,22 +198,15 @@ def test_a_diverging_step_never_reaches_the_map_or_the_trajectory(
 def test_a_diverging_alignment_never_reaches_the_trajectory_or_the_map(
     synth_frames, fast_config, tmp_path, monkeypatch
 ):
-    """Tracking's own failure: every third dense alignment of a frame diverges (a NaN
-    pose). Those frames keep the motion model's guess and are not mapped; nothing
-    non-finite reaches traj.txt, the checkpoint or the map."""
+    """Tracking's own failure: every third dense alignment (of a frame, a keyframe pair
+    for the pose graph, or an overlap probe) diverges to a NaN pose; nothing non-finite
+    reaches traj.txt, the checkpoint's poses and keyframes, or the map."""
     import nidtools.slam.frontends.dense as dense
 
-    real = dense.align
-    calls = {"n": 0}
+    def nan_pose(res):
+        res.T_ref_cur = np.full((4, 4), np.nan)
 
-    def sometimes_nan(*args, **kwargs):
-        res = real(*args, **kwargs)
-        calls["n"] += 1
-        if calls["n"] % 3 == 0:
-            res.T_ref_cur = np.full((4, 4), np.nan)
-        return res
-
-    monkeypatch.setattr(dense, "align", sometimes_nan)
+    calls = _spoil_every_third(monkeypatch, dense, "align", nan_pose)
     one_thread = resolve_config(overrides=[*FAST, "slam.threads=1"])
     run_slam(synth_frames, tmp_path / "o", one_thread, progress=False, end=8)
     assert calls["n"] >= 8  # the patch was in the path of every frame
