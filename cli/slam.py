@@ -101,12 +101,18 @@ def slam(
         require_rerun()  # before any work: one line that says what to install
         check_writable(record)
 
+    from nidtools.slam.observers import FrameObserver
     from nidtools.slam.pipeline import plan_run
 
     plan = plan_run(frames, out_dir, resume, configs)
     config = resolve_config(
         plan.presets, {"slam.threads": threads}, overrides, base=plan.base_config
     )
+    observers: list[FrameObserver] = []
+    if record is not None:
+        from nidtools.viz import RecordingObserver
+
+        observers.append(RecordingObserver(record, config.viz))
     summary = run_slam(
         plan.frames_path,
         plan.out_dir,
@@ -118,6 +124,6 @@ def slam(
         end=end,
         save_inpainted=save_inpainted,
         save_masks=save_masks,
-        record=record,
+        observers=observers,
     )
     report(summary.lines(), quiet)

@@ -35,7 +35,7 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Generic, Protocol, TypeVar
 
 import numpy as np
 import torch
@@ -243,10 +243,13 @@ def _describe_exit(exitcode: int | None, peak_mb: float) -> str:
     return f"the mapping process exited unexpectedly (exit code {exitcode}){at}"
 
 
-class Reply:
+T = TypeVar("T")
+
+
+class Reply(Generic[T]):
     """The answer to one request, available once :attr:`done`."""
 
-    def __init__(self, owner: LocalMap | RemoteMap | None = None):
+    def __init__(self, owner: RemoteMap | None = None):
         self._owner = owner
         self._done = owner is None
         self._value: Any = None
@@ -255,13 +258,20 @@ class Reply:
     def _set(self, value: Any = None, error: BaseException | None = None) -> None:
         self._value, self._error, self._done = value, error, True
 
+    @classmethod
+    def failed(cls, error: BaseException) -> Reply[Any]:
+        """A reply born done, holding an error (raised where it is read)."""
+        reply: Reply[Any] = cls()
+        reply._set(error=error)
+        return reply
+
     @property
     def done(self) -> bool:
         if not self._done and self._owner is not None:
             self._owner.poll()
         return self._done
 
-    def result(self) -> Any:
+    def result(self) -> T:
         """The value (waits for it); re-raises the request's error."""
         while not self._done:
             assert self._owner is not None  # a reply without an owner is born done
@@ -271,24 +281,103 @@ class Reply:
         return self._value
 
 
+Progress = Callable[[int, int], None]
+"""Called with (steps done, steps) while a mapping round runs."""
+
+
+class MapClient(Protocol):
+    """What :class:`~nidtools.slam.system.SlamSystem` asks of the map, wherever it runs:
+    :class:`LocalMap` (this thread) and :class:`RemoteMap` (a process of its own) both
+    implement it, so a call site is checked by the type checker, not spelled as a string.
+
+    Every request returns a :class:`Reply`; requests run in the order they are made.
+    """
+
+    background: bool
+    """Whether requests run beside the caller (a reply may not be done yet)."""
+
+    def create(self, lo: np.ndarray, hi: np.ndarray) -> Reply[None]:
+        """A fresh map covering the world box [lo, hi] (metres)."""
+        ...
+
+    def add_keyframe(self, k: int, color_rgb: np.ndarray, depth_m: np.ndarray) -> Reply[None]:
+        """Keyframe ``k``'s images, for the rounds that name it."""
+        ...
+
+    def round(self, req: RoundRequest, progress: Progress | None = None) -> Reply[RoundResult]:
+        """One mapping round (see :class:`RoundRequest`)."""
+        ...
+
+    def grow(self, lo: np.ndarray, hi: np.ndarray) -> Reply[None]:
+        """Extend the map to cover [lo, hi]."""
+        ...
+
+    def state(self) -> Reply[dict]:
+        """The map, its optimiser and generators, as checkpoint entries."""
+        ...
+
+    def load(self, state: dict) -> Reply[None]:
+        """Continue from :meth:`state`'s entries."""
+        ...
+
+    def scene_map(self) -> SceneMap | None:
+        """The map itself where it lives in this process (neural tracking reads it), else
+        None."""
+        ...
+
+    def drain(self) -> None:
+        """Wait until every request has been answered."""
+        ...
+
+    def close(self) -> None:
+        """Stop serving (after what was sent)."""
+        ...
+
+    @property
+    def wait_seconds(self) -> float:
+        """Time the caller spent blocked on the map."""
+        ...
+
+    @property
+    def peak_rss_mb(self) -> float:
+        """Peak memory of the process the map ran in, if not this one (after close)."""
+        ...
+
+
+def _done(value: T) -> Reply[T]:
+    reply: Reply[T] = Reply()
+    reply._set(value)
+    return reply
+
+
 class LocalMap:
-    """:class:`MapServer` called directly, in the calling thread."""
+    """:class:`MapServer` called directly, in the calling thread (a :class:`MapClient`)."""
 
     background = False
 
     def __init__(self, camera: PinholeCamera, cfg: SlamConfig):
         self.server = MapServer(camera, cfg)
-        self.wait_seconds = 0.0
-        """Always 0: requests run in the caller."""
 
-    def call(self, method: str, *args: Any, progress=None) -> Reply:
-        reply = Reply()
-        kwargs = {"progress": progress} if progress is not None else {}
-        reply._set(getattr(self.server, method)(*args, **kwargs))
-        return reply
+    def create(self, lo: np.ndarray, hi: np.ndarray) -> Reply[None]:
+        return _done(self.server.create(lo, hi))
 
-    def poll(self, block: bool = False) -> None:
-        pass
+    def add_keyframe(self, k: int, color_rgb: np.ndarray, depth_m: np.ndarray) -> Reply[None]:
+        return _done(self.server.add_keyframe(k, color_rgb, depth_m))
+
+    def round(self, req: RoundRequest, progress: Progress | None = None) -> Reply[RoundResult]:
+        return _done(self.server.round(req, progress))
+
+    def grow(self, lo: np.ndarray, hi: np.ndarray) -> Reply[None]:
+        return _done(self.server.grow(lo, hi))
+
+    def state(self) -> Reply[dict]:
+        return _done(self.server.state())
+
+    def load(self, state: dict) -> Reply[None]:
+        return _done(self.server.load(state))
+
+    def scene_map(self) -> SceneMap | None:
+        return self.server.nmap
 
     def drain(self) -> None:
         pass
@@ -297,8 +386,24 @@ class LocalMap:
         pass
 
     @property
+    def wait_seconds(self) -> float:
+        return 0.0  # requests run in the caller
+
+    @property
     def peak_rss_mb(self) -> float:
         return 0.0
+
+
+_REQUESTS: dict[str, Callable[..., Any]] = {
+    "create": MapServer.create,
+    "add_keyframe": MapServer.add_keyframe,
+    "round": MapServer.round,
+    "grow": MapServer.grow,
+    "state": MapServer.state,
+    "load": MapServer.load,
+}
+"""The requests the mapping process serves (the names are the wire format of
+:class:`RemoteMap`'s typed methods, nothing else)."""
 
 
 def _report_progress(replies: mp.Queue, seq: int, done: int, total: int) -> None:
@@ -343,7 +448,7 @@ def _serve(requests: mp.Queue, replies: mp.Queue, camera: dict, cfg: SlamConfig,
             kwargs = {}
             if want_progress:
                 kwargs["progress"] = functools.partial(_report_progress, replies, seq)
-            replies.put(("ok", seq, getattr(server, method)(*args, **kwargs)))
+            replies.put(("ok", seq, _REQUESTS[method](server, *args, **kwargs)))
         except BaseException as exc:  # reported to the parent, which raises it
             replies.put(("error", seq, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
     import resource
@@ -352,8 +457,9 @@ def _serve(requests: mp.Queue, replies: mp.Queue, camera: dict, cfg: SlamConfig,
 
 
 class RemoteMap:
-    """:class:`MapServer` in a spawned process; requests and replies go through queues
-    (their feeder threads send big arrays without blocking the caller).
+    """:class:`MapServer` in a spawned process (a :class:`MapClient`); requests and
+    replies go through queues (their feeder threads send big arrays without blocking the
+    caller).
 
     Whatever happens to the process, a wait ends within seconds: a dead process (killed,
     out of memory), one stopped for :data:`STOPPED_GRACE_S`, a reply it could not send,
@@ -385,9 +491,7 @@ class RemoteMap:
         self._seq = 0
         self.max_pending = max(1, max_pending)
         self.stop_requested = stop_requested or (lambda: False)
-        self.wait_seconds = 0.0
-        """Time the caller spent blocked on the mapping process (``log.jsonl``'s
-        ``run.map_wait_s``): how far mapping held tracking back."""
+        self._wait_seconds = 0.0
         self._peak_rss_mb = 0.0
         self._seen_rss_mb = 0.0
         """The process's peak memory as last read from /proc while it ran."""
@@ -395,26 +499,56 @@ class RemoteMap:
         self.failed: str | None = None
         """Why the process failed, once it has (later calls fail at once)."""
 
-    def call(self, method: str, *args: Any, progress=None) -> Reply:
+    def create(self, lo: np.ndarray, hi: np.ndarray) -> Reply[None]:
+        return self._send("create", (lo, hi))
+
+    def add_keyframe(self, k: int, color_rgb: np.ndarray, depth_m: np.ndarray) -> Reply[None]:
+        return self._send("add_keyframe", (k, color_rgb, depth_m))
+
+    def round(self, req: RoundRequest, progress: Progress | None = None) -> Reply[RoundResult]:
+        if self.failed is None:
+            self._bound_rounds()
+        reply: Reply[RoundResult] = self._send("round", (req,), progress)
+        if reply._owner is not None:
+            self._rounds.append(reply)
+        return reply
+
+    def grow(self, lo: np.ndarray, hi: np.ndarray) -> Reply[None]:
+        return self._send("grow", (lo, hi))
+
+    def state(self) -> Reply[dict]:
+        return self._send("state", ())
+
+    def load(self, state: dict) -> Reply[None]:
+        return self._send("load", (state,))
+
+    def scene_map(self) -> SceneMap | None:
+        return None  # it lives in the mapping process
+
+    @property
+    def wait_seconds(self) -> float:
+        """Time the caller spent blocked on the mapping process (``log.jsonl``'s
+        ``run.map_wait_s``): how far mapping held tracking back."""
+        return self._wait_seconds
+
+    def _bound_rounds(self) -> None:
+        """At most ``max_pending`` rounds wait or run: wait for the oldest beyond that."""
+        while self._rounds and self._rounds[0].done:
+            self._rounds.popleft()
+        if len(self._rounds) >= self.max_pending:
+            t0 = time.perf_counter()
+            while not self._rounds[0].done:
+                self.poll(block=True)
+            self._wait_seconds += time.perf_counter() - t0
+            self._rounds.popleft()
+
+    def _send(self, method: str, args: tuple, progress: Progress | None = None) -> Reply[Any]:
         if self.failed is not None:  # the error is the reply's, raised where it is read
-            reply = Reply()
-            reply._set(error=MappingError(self.failed))
-            return reply
-        if method == "round":
-            while self._rounds and self._rounds[0].done:
-                self._rounds.popleft()
-            if len(self._rounds) >= self.max_pending:
-                t0 = time.perf_counter()
-                while not self._rounds[0].done:
-                    self.poll(block=True)
-                self.wait_seconds += time.perf_counter() - t0
-                self._rounds.popleft()
-        reply = Reply(self)
+            return Reply.failed(MappingError(self.failed))
+        reply: Reply[Any] = Reply(self)
         self._seq += 1
         self._waiting.append((self._seq, reply, progress))
         self._requests.put((self._seq, method, args, progress is not None))
-        if method == "round":
-            self._rounds.append(reply)
         return reply
 
     def _watch(self, since: float) -> None:
@@ -500,7 +634,7 @@ class RemoteMap:
         t0 = time.perf_counter()
         while self._waiting:
             self.poll(block=True)
-        self.wait_seconds += time.perf_counter() - t0
+        self._wait_seconds += time.perf_counter() - t0
 
     def close(self) -> None:
         """Stop the process (after what was sent); kill it if it does not stop."""

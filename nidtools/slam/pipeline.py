@@ -35,6 +35,7 @@ import signal
 import threading
 import time
 from collections import deque
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -62,8 +63,10 @@ from nidtools.slam.checkpoint import (
     save_checkpoint,
     slam_config_differences,
 )
+from nidtools.slam.frame_result import FrameResult
 from nidtools.slam.map_server import MappingError, empty_map_state, keep_freed_memory
-from nidtools.slam.system import FrameResult, SlamSystem
+from nidtools.slam.observers import FrameObserver
+from nidtools.slam.system import SlamSystem
 from nidtools.threads import limit_threads, resolve_threads
 from nidtools.trajectory import format_tum_line
 
@@ -215,59 +218,7 @@ def _inpainted_writer(out: Path, camera, config: Config, frames_path: Path):
     return FramesWriter(out / INPAINTED_FILENAME, camera, attrs, compression=1)
 
 
-class _Recorder:
-    """Feeds a :class:`nidtools.viz.SlamRecording` from the frame loop."""
-
-    def __init__(self, path: Path, cam, config: Config, system: SlamSystem):
-        from nidtools.viz import SlamRecording
-
-        self.path = Path(path)
-        self.rec = SlamRecording(path, cam, config.viz)
-        self.cam, self.cfg, self.system = cam, config.viz, system
-        self.n_keyframes = 0
-        self.count = 0
-        self.committed = False
-
-    def frame(self, frame, res) -> None:
-        seg = self.system.dynamic_mask(frame)
-        union = res.mask if res.mask is not None else seg
-        rep = res.inpainted
-        self.rec.frame(
-            frame.index,
-            res.T_world_cam,
-            frame.color_rgb,
-            frame.depth_m,
-            segmenter=seg,
-            motion=union & ~seg,
-            inpainted_rgb=None if rep is None else rep.color_rgb,
-        )
-        self.count += 1
-        kfs = self.system.keyframes
-        if len(kfs) != self.n_keyframes:
-            self.n_keyframes = len(kfs)
-            self.rec.keyframes([k.T_world_cam for k in kfs])
-        if self.count % max(self.cfg.map_every, 1) == 0:
-            self._map()
-
-    def _map(self) -> None:
-        from nidtools.viz import keyframe_points
-
-        self.rec.map_points(*keyframe_points(self.system.keyframes, self.cam))
-
-    def finish(self) -> None:
-        """The final keyframe poses and map points, then the file into place."""
-        if self.count:
-            self.rec.keyframes([k.T_world_cam for k in self.system.keyframes])
-            self._map()
-        self.rec.close(commit=True)
-        self.committed = True
-
-    def close(self, commit: bool) -> None:
-        if not self.committed:
-            self.rec.close(commit=commit)
-
-
-def _inpainted_frame(frame, res, system, T_out_world):
+def _inpainted_frame(frame: PreprocessedFrame, res: FrameResult, system: SlamSystem, T_out_world):
     mask = res.mask if res.mask is not None else np.zeros(frame.depth_m.shape, dtype=bool)
     static = np.where(mask, np.float32(0), system.static_depth(frame))
     rep = res.inpainted
@@ -493,7 +444,7 @@ def _keep_what_was_tracked(
     )
     frame_out.final(reader.timestamps_s, system.poses)
     checkpoint(map_state)
-    tracked = len(system.frame_refs)
+    tracked = len(system.poses)
     map_note = (
         f"the map as of the checkpoint before, {saved_map.name}"
         if map_state["map"] is not None and saved_map is not None
@@ -703,8 +654,8 @@ class _RunStats:
             inpaint_seconds=self.inpaint_s,
             inpaint_filled_share=float(np.mean(self.fills)) if self.fills else None,
             peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-            mapping_peak_rss_mb=system.map.peak_rss_mb,
-            map_wait_seconds=system.map.wait_seconds,
+            mapping_peak_rss_mb=system.mapping_peak_rss_mb,
+            map_wait_seconds=system.map_wait_seconds,
             resumed_from=resumed_from,
             skipped_reasons=self.reasons,
             lost=self.lost,
@@ -713,7 +664,8 @@ class _RunStats:
 
 
 class _FrameOutputs:
-    """The optional per-frame outputs: ``inpainted.h5``, ``masks.h5``, a recording.
+    """The optional per-frame outputs: ``inpainted.h5``, ``masks.h5``, and the callers'
+    observers (a recording).
 
     Each is written under a temporary name and put in place by :meth:`commit`; an
     aborted run discards them (the callbacks registered on ``cleanup``)."""
@@ -724,13 +676,11 @@ class _FrameOutputs:
         cam: PinholeCamera,
         config: Config,
         frames_path: Path,
-        system: SlamSystem,
         cleanup: contextlib.ExitStack,
         save_inpainted: bool,
         save_masks: bool,
-        record: Path | None,
+        observers: Sequence[FrameObserver],
     ):
-        self.system = system
         self.inpainted = (
             _inpainted_writer(out, cam, config, frames_path) if save_inpainted else None
         )
@@ -745,27 +695,33 @@ class _FrameOutputs:
                 {"config_yaml": config_to_yaml(config), "source": reference(frames_path, out)},
             )
             cleanup.callback(self.masks.discard)  # a no-op after commit
-        self.recording = _Recorder(record, cam, config, system) if record is not None else None
-        if self.recording is not None:
-            cleanup.callback(self.recording.close, False)  # a no-op after commit
+        self.observers = list(observers)
+        for obs in self.observers:
+            cleanup.callback(obs.abort)  # a no-op after finish
+
+    def start(self, cam: PinholeCamera, T_out_world: np.ndarray) -> None:
+        for obs in self.observers:
+            obs.start(cam, T_out_world)
 
     def set_output_frame(self, T_out_world: np.ndarray) -> None:
-        if self.recording is not None:
-            self.recording.rec.set_output_frame(T_out_world)
+        for obs in self.observers:
+            obs.output_frame(T_out_world)
 
-    def tracked(self, frame: PreprocessedFrame, res: FrameResult, T_out_world) -> None:
+    def tracked(
+        self, frame: PreprocessedFrame, res: FrameResult, system: SlamSystem, T_out_world
+    ) -> None:
         """A tracked frame's outputs (``inpainted.h5`` poses in the output frame as it
         stands: the identity until the ground truth anchors it)."""
         if self.inpainted is not None:
-            self.inpainted.append(_inpainted_frame(frame, res, self.system, T_out_world))
+            self.inpainted.append(_inpainted_frame(frame, res, system, T_out_world))
         if self.masks is not None:
-            self.masks.append(frame.index, self.system.dynamic_mask(frame), res.mask)
-        if self.recording is not None:
-            self.recording.frame(frame, res)
+            self.masks.append(frame.index, system.dynamic_mask(frame), res.mask)
+        for obs in self.observers:
+            obs.frame(frame, res, system.keyframes)
 
-    def commit(self, complete: bool) -> list[Path]:
+    def commit(self, complete: bool, system: SlamSystem) -> list[Path]:
         """Put the outputs in place and return their paths; ``inpainted.h5`` only when
-        every frame was done (``complete``); masks and recordings cover the frames this
+        every frame was done (``complete``); masks and observers cover the frames this
         call did."""
         written = []
         if self.inpainted is not None and complete:
@@ -774,10 +730,165 @@ class _FrameOutputs:
         if self.masks is not None:
             self.masks.commit()
             written.append(self.masks.path)
-        if self.recording is not None:
-            self.recording.finish()
-            written.append(self.recording.path)
+        for obs in self.observers:
+            written.extend(obs.finish(system.keyframes))
         return written
+
+
+@dataclass
+class _Sequence:
+    """The frames file as slam sees it: its camera, fingerprint and ground truth."""
+
+    reader: FramesReader
+    path: Path
+    camera: PinholeCamera
+    fingerprint: str
+    anchor_frame: int | None
+    """The first frame with ground truth (None: none has it)."""
+
+    @classmethod
+    def open(cls, reader: FramesReader, path: Path) -> _Sequence:
+        n = len(reader)
+        if n == 0:
+            raise ArtifactError(f"{path} holds no frames")
+        cam = _slam_camera(reader)
+        fingerprint = frames_fingerprint(
+            reader.timestamps_s, n, cam.width, cam.height, reader.content_hashes
+        )
+        has_gt = reader.has_gt
+        return cls(reader, path, cam, fingerprint, int(np.argmax(has_gt)) if has_gt.any() else None)
+
+
+class _SlamRun:
+    """One ``nid slam`` call once its inputs are checked: the system, its files and the
+    frame loop (:func:`run_slam` opens, runs and closes it)."""
+
+    def __init__(
+        self,
+        seq: _Sequence,
+        out: Path,
+        config: Config,
+        system: SlamSystem,
+        cleanup: contextlib.ExitStack,
+        stop: _StopRequest,
+        resume: Path | None,
+        T_out_world: np.ndarray,
+        t_start: float,
+    ):
+        self.seq, self.out, self.config, self.system = seq, out, config, system
+        self.stop, self.resume, self.t_start = stop, resume, t_start
+        self.start = system.next_frame if resume is not None else 0
+        reader = seq.reader
+        self.traj = cleanup.enter_context(_open_trajectory(out, seq.path, seq.anchor_frame))
+        self.gt_written = _write_ground_truth(out, reader, seq.path)
+        self.frame_out = _OutputFrame(self.traj, seq.anchor_frame, self.start, T_out_world)
+        for i, T in system.poses.items():  # a resumed run rewrites what the checkpoint knew
+            self.traj.write(float(reader.timestamps_s[i]), T_out_world @ T)
+        resumed_at = self.start if resume is not None else None
+        self.frame_log = _FrameLog(out / LOG_FILENAME, t_start, resumed_at)
+        cleanup.callback(self.frame_log.close)
+        self.stats = _RunStats()
+        self.ckpt_path = out / CKPT_FILENAME
+        self.saved_map = resume
+        """The newest checkpoint holding this run's map, if any."""
+
+    def checkpoint(self, map_state: dict | None = None) -> None:
+        s = self.seq
+        state = self.system.state(map_state)
+        save_checkpoint(
+            self.ckpt_path, state, self.config, s.fingerprint, self.frame_out.T_out_world,
+            s.path, s.camera,
+        )  # fmt: skip
+        if map_state is None:
+            self.saved_map = self.ckpt_path
+
+    def frames(self, end: int, bar: Progress, outputs: _FrameOutputs) -> int | None:
+        """Frames ``start`` to ``end`` and, at the sequence's end, the final mapping pass;
+        returns the frame after which a stop request stopped the loop, or None."""
+        system, stats, every = self.system, self.stats, max(self.config.slam.checkpoint_every, 1)
+        for i in range(self.start, end):
+            frame = self.seq.reader[i]
+            res = system.process(frame)
+            stats.add(res, time.perf_counter() - self.t_start)
+            self.frame_log.add(res)
+            if res.T_world_cam is not None:
+                outputs.tracked(frame, res, system, self.frame_out.T_out_world)
+                if self.frame_out.tracked(frame, res.T_world_cam):
+                    outputs.set_output_frame(self.frame_out.T_out_world)
+            bar.update()
+            if stats.tracked:
+                bar.set_postfix_str(f"fps={bar.n / max(bar.elapsed_s, 1e-9):.2f}")
+            if (i + 1) % every == 0:
+                self.checkpoint()
+            stats.map_s += self.frame_log.write_finished()
+            if self.stop.signum is not None:
+                return i + 1  # a frame boundary: checkpoint and stop
+        final = system.finish_map() if end == len(self.seq.reader) else None
+        system.drain()
+        stats.map_s += self.frame_log.write_finished()
+        if final is not None:
+            stats.map_s += final.result().seconds
+        return None
+
+    def mapping_failed(self, exc: MappingError, end_given: int | None) -> NidError:
+        """The error to raise after the mapping process failed, once what was tracked is
+        kept (:func:`_keep_what_was_tracked`)."""
+        self.frame_log.write_unfinished()
+        return _keep_what_was_tracked(
+            exc, self.system, self.checkpoint, self.saved_map, self.config, self.frame_out,
+            self.seq.reader, self.out, end_given, self.stop.signum,
+        )  # fmt: skip
+
+    def close(self, stopped_after: int | None, outputs: _FrameOutputs, end_given) -> SlamSummary:
+        """The final trajectory, outputs and checkpoint; the summary (or the stop's error)."""
+        self.frame_out.final(self.seq.reader.timestamps_s, self.system.poses)
+        extra = outputs.commit(stopped_after is None, self.system)
+        self.checkpoint()
+        if stopped_after is not None:
+            assert self.stop.signum is not None
+            raise Interrupted(
+                f"stopped by {signal.Signals(self.stop.signum).name} after frame "
+                f"{stopped_after} of {len(self.seq.reader)}; the checkpoint is written: "
+                f"continue with `{resume_command(self.ckpt_path, end_given)}`",
+                128 + self.stop.signum,
+            )
+        self.system.close()  # the mapping process reports its peak memory as it exits
+        resumed = self.start if self.resume is not None else None
+        summary = self.stats.summary(
+            self.out, len(self.seq.reader), self.system, self.t_start, resumed
+        )
+        gt = [self.gt_written] if self.gt_written else []
+        summary.written = [
+            self.out / TRAJ_FILENAME, self.ckpt_path, self.out / LOG_FILENAME, *gt, *extra,
+        ]  # fmt: skip
+        self.frame_log.write_run(summary)
+        return summary
+
+
+def _start_system(
+    seq: _Sequence,
+    config: Config,
+    threads: int,
+    ckpt: dict | None,
+    stop: _StopRequest,
+    map_progress: Callable[[int, int], None],
+    cleanup: contextlib.ExitStack,
+) -> tuple[SlamSystem, np.ndarray]:
+    """The slam system (its mapping process started), restored from ``ckpt`` if given;
+    returns it and the output frame (``T_out_world``)."""
+    system = SlamSystem(
+        seq.camera,
+        config.slam,
+        mapping_process=threads >= 2,
+        mapping_threads=max(threads - 1, 1),
+        stop_requested=lambda: stop.signum is not None,
+        map_progress=map_progress,
+    )
+    cleanup.callback(system.close)
+    if ckpt is None:
+        return system, np.eye(4)
+    system.restore(decode_state(ckpt["state"]))
+    return system, ckpt["T_out_world"].numpy()
 
 
 def run_slam(
@@ -791,7 +902,7 @@ def run_slam(
     end: int | None = None,
     save_inpainted: bool = False,
     save_masks: bool = False,
-    record: Path | None = None,
+    observers: Sequence[FrameObserver] = (),
 ) -> SlamSummary:
     """Run tracking and mapping over a frames artifact.
 
@@ -801,14 +912,16 @@ def run_slam(
         resume: a checkpoint of the same sequence and config to continue from.
         overwrite: replace an earlier run in ``out_dir`` (see :func:`_clear_earlier_run`);
             without it, and without ``resume``, such a folder is refused.
-        deterministic: fixed thread count and deterministic torch algorithms.
+        deterministic: deterministic torch algorithms (a run is reproducible without
+            it; see :func:`_configure_torch`).
         end: one past the last frame to process, as ``dataset.end`` in preprocess (then
             checkpoint and return); a resumed run goes on from its checkpoint to it.
         save_inpainted: also write ``inpainted.h5`` (see :func:`_inpainted_writer`).
         save_masks: also write ``masks.h5``, the dynamic masks used for the frames of
             this call (segmenter and motion parts apart; :mod:`nidtools.artifacts.masks`).
-        record: also write a rerun recording of this call's frames here
-            (:mod:`nidtools.viz.recording`; needs the ``viz`` extra).
+        observers: watch every tracked frame and commit their own files with the run's
+            (:class:`~nidtools.slam.observers.FrameObserver`: ``nid slam --record``'s
+            recording); their files are listed in the summary's ``written``.
 
     Raises:
         ArtifactError: unreadable or foreign frames file or checkpoint, a checkpoint
@@ -816,132 +929,41 @@ def run_slam(
     """
     t_start = time.perf_counter()
     out = Path(out_dir)
-    end_given = end
     threads = _configure_torch(config, deterministic)
     keep_freed_memory()
     with FramesReader(frames_path) as reader, contextlib.ExitStack() as cleanup:
         cleanup.enter_context(output_lock(out, "nid slam"))
         if resume is None:
             _clear_earlier_run(out, overwrite)
-        n = len(reader)
-        if n == 0:
-            raise ArtifactError(f"{frames_path} holds no frames")
-        cam = _slam_camera(reader)
-        fingerprint = frames_fingerprint(
-            reader.timestamps_s, n, cam.width, cam.height, reader.content_hashes
-        )
+        seq = _Sequence.open(reader, Path(frames_path))
         ckpt = None
         if resume is not None:
-            ckpt = _resumable_checkpoint(resume, fingerprint, frames_path, config)
+            ckpt = _resumable_checkpoint(resume, seq.fingerprint, seq.path, config)
         stop = cleanup.enter_context(_StopRequest())
-        system = SlamSystem(
-            cam,
-            config.slam,
-            mapping_process=threads >= 2,
-            mapping_threads=max(threads - 1, 1),
-            stop_requested=lambda: stop.signum is not None,
-        )
-        cleanup.callback(system.close)
-        T_out_world, start = np.eye(4), 0
-        if ckpt is not None:
-            system.restore(decode_state(ckpt["state"]))
-            T_out_world = ckpt["T_out_world"].numpy()
-            start = system.next_frame
-            del ckpt  # the state now lives in the system
-        _check_end(end, start, resume)
-        end = n if end is None else min(n, end)
-        has_gt = reader.has_gt
-        anchor_frame = int(np.argmax(has_gt)) if has_gt.any() else None
-        traj = cleanup.enter_context(_open_trajectory(out, frames_path, anchor_frame))
-        gt_written = _write_ground_truth(out, reader, frames_path)
-        frame_out = _OutputFrame(traj, anchor_frame, start, T_out_world)
-        for i, T in system.poses.items():  # a resumed run rewrites what the checkpoint knew
-            traj.write(float(reader.timestamps_s[i]), T_out_world @ T)
-        frame_log = _FrameLog(out / LOG_FILENAME, t_start, start if resume is not None else None)
-        cleanup.callback(frame_log.close)
-        outputs = _FrameOutputs(
-            out, cam, config, frames_path, system, cleanup, save_inpainted, save_masks, record
-        )
-        outputs.set_output_frame(T_out_world)
-        stats = _RunStats()
-        bar = Progress(end - start, "slam", "frame", enabled=progress)
-        cleanup.callback(bar.close)
-        ckpt_path = out / CKPT_FILENAME
-        saved_map = [resume]  # the newest checkpoint holding this run's map, if any
-
-        def checkpoint(map_state: dict | None = None) -> None:
-            state = system.state(map_state)
-            save_checkpoint(
-                ckpt_path, state, config, fingerprint, frame_out.T_out_world, frames_path, cam
-            )
-            if map_state is None:
-                saved_map[0] = ckpt_path
+        bar: Progress | None = None
 
         def first_map_progress(done: int, total: int) -> None:
-            bar.set_postfix_str(f"building the map {done}/{total}")
+            if bar is not None:
+                bar.set_postfix_str(f"building the map {done}/{total}")
 
-        system.map_progress = first_map_progress
-        if system.map.background and not system.has_map:
+        system, T_out_world = _start_system(
+            seq, config, threads, ckpt, stop, first_map_progress, cleanup
+        )
+        del ckpt  # the state now lives in the system
+        start = system.next_frame if resume is not None else 0
+        _check_end(end, start, resume)
+        last = len(reader) if end is None else min(len(reader), end)
+        bar = cleanup.enter_context(Progress(last - start, "slam", "frame", enabled=progress))
+        if system.maps_in_background and not system.has_map:
             bar.set_postfix_str("starting the mapping process")
-        stopped_after: int | None = None
+        run = _SlamRun(seq, out, config, system, cleanup, stop, resume, T_out_world, t_start)
+        outputs = _FrameOutputs(
+            out, seq.camera, config, seq.path, cleanup, save_inpainted, save_masks, observers
+        )
+        outputs.start(seq.camera, T_out_world)
         try:
-            for i in range(start, end):
-                frame = reader[i]
-                res = system.process(frame)
-                stats.add(res, time.perf_counter() - t_start)
-                frame_log.add(res)
-                if res.T_world_cam is not None:
-                    outputs.tracked(frame, res, frame_out.T_out_world)
-                    if frame_out.tracked(frame, res.T_world_cam):
-                        outputs.set_output_frame(frame_out.T_out_world)
-                bar.update()
-                if stats.tracked:
-                    bar.set_postfix_str(f"fps={bar.n / max(bar.elapsed_s, 1e-9):.2f}")
-                if (i + 1) % max(config.slam.checkpoint_every, 1) == 0:
-                    checkpoint()
-                stats.map_s += frame_log.write_finished()
-                if stop.signum is not None:
-                    stopped_after = i + 1  # a frame boundary: checkpoint and stop
-                    break
-            final = system.finish_map() if end == n and stopped_after is None else None
-            system.map.drain()
-            stats.map_s += frame_log.write_finished()
-            if final is not None:
-                stats.map_s += final.result().seconds
+            stopped_after = run.frames(last, bar, outputs)
         except MappingError as exc:
             bar.close()
-            frame_log.write_unfinished()
-            raise _keep_what_was_tracked(
-                exc,
-                system,
-                checkpoint,
-                saved_map[0],
-                config,
-                frame_out,
-                reader,
-                out,
-                end_given,
-                stop.signum,
-            ) from None
-        frame_out.final(reader.timestamps_s, system.poses)
-        extra = outputs.commit(complete=stopped_after is None)
-        checkpoint()
-        if stopped_after is not None:
-            assert stop.signum is not None
-            raise Interrupted(
-                f"stopped by {signal.Signals(stop.signum).name} after frame {stopped_after} "
-                f"of {n}; the checkpoint is written: continue with "
-                f"`{resume_command(ckpt_path, end_given)}`",
-                128 + stop.signum,
-            )
-        system.close()  # the mapping process reports its peak memory as it exits
-        summary = stats.summary(out, n, system, t_start, start if resume is not None else None)
-        summary.written = [
-            out / TRAJ_FILENAME,
-            ckpt_path,
-            out / LOG_FILENAME,
-            *([gt_written] if gt_written else []),
-            *extra,
-        ]
-        frame_log.write_run(summary)
-    return summary
+            raise run.mapping_failed(exc, end) from None
+        return run.close(stopped_after, outputs, end)

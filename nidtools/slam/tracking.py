@@ -1,0 +1,292 @@
+"""Tracking one frame: its masks, the front-end's alignment, motion masks, the lost check
+and recovery (steps 1-3 of :mod:`nidtools.slam.system`'s loop).
+
+1. the frame's dynamic pixels (the refined mask) and invalid depth are dropped, and
+   the movers the motion masks find from the predicted pose (:mod:`nidtools.slam.motion`);
+2. the frame is tracked against its reference keyframe with the configured front-end
+   (:mod:`nidtools.slam.frontends`), optionally refined by neural steps against the
+   map; motion masks again from the tracked pose, and the frame tracked again without
+   what they add;
+3. the estimate is checked (:mod:`nidtools.slam.lost`): a jump, too little static
+   overlap, a disagreement with the features, or a view the map's budget could not
+   grow to marks the frame lost, and it is tracked again from other hypotheses (the
+   keyframes that overlap its predicted view most, from the motion guess and, with
+   features, from PnP).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from nidtools.artifacts.frames import PreprocessedFrame
+from nidtools.camera import PinholeCamera
+from nidtools.config import SlamConfig
+from nidtools.geometry import invert_pose, orthonormalize_pose
+from nidtools.slam.frame_result import FrameResult
+from nidtools.slam.frontends import FrameView, Frontend, MotionModel, TrackResult
+from nidtools.slam.keyframe_graph import KeyframeGraph
+from nidtools.slam.lost import lost_reason
+from nidtools.slam.map_extent import MapExtent
+from nidtools.slam.maps import SceneMap
+from nidtools.slam.motion import motion_mask, warp_slack_px
+from nidtools.slam.neural_tracking import refine_pose
+
+
+def measured_depth(frame: PreprocessedFrame) -> np.ndarray:
+    """(H, W) float32 revised depth, every pixel, with non-finite and negative values 0."""
+    depth = np.nan_to_num(frame.depth_m, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
+    depth[depth < 0] = 0
+    return depth
+
+
+def segmenter_mask(frame: PreprocessedFrame, use_masks: bool) -> np.ndarray:
+    """(H, W) bool: the pixels the segmenter marked dynamic (none with ``use_masks`` off)."""
+    if not use_masks or frame.mask is None:
+        return np.zeros(frame.depth_m.shape, dtype=bool)
+    return frame.mask
+
+
+@dataclass
+class FrameInputs:
+    """A frame's depth and masks as tracking goes: the segmenter's part is fixed, the
+    motion masks add to it."""
+
+    measured: np.ndarray
+    """(H, W) float32 revised depth, every pixel (non-finite and negative set to 0)."""
+    segmenter: np.ndarray
+    """(H, W) bool: the segmenter's dynamic mask (none with ``use_masks`` off)."""
+    segmenter_depth: np.ndarray
+    """``measured`` with the segmenter's pixels 0."""
+    mask: np.ndarray
+    """(H, W) bool: the mask in use (segmenter and motion masks)."""
+    depth: np.ndarray
+    """``measured`` with ``mask``'s pixels 0: what tracking and mapping use."""
+    view: FrameView | None = None
+    """The front-end's view of the frame under ``mask``."""
+
+    @classmethod
+    def of(cls, frame: PreprocessedFrame, use_masks: bool) -> FrameInputs:
+        measured = measured_depth(frame)
+        mask = segmenter_mask(frame, use_masks)
+        depth = np.where(mask, np.float32(0), measured)
+        return cls(measured, mask, depth, mask, depth)
+
+
+@dataclass
+class Tracked:
+    """A frame's tracking outcome: the estimate, its reference keyframe, whether
+    ``FrameInputs.view`` is the view under the final mask."""
+
+    track: TrackResult
+    ref: int
+    view_current: bool
+
+
+class FrameTracker:
+    """Tracks frames after the first against the keyframe graph (owns the front-end,
+    the motion model and the reference keyframe)."""
+
+    def __init__(
+        self,
+        camera: PinholeCamera,
+        cfg: SlamConfig,
+        frontend: Frontend,
+        graph: KeyframeGraph,
+        extent: MapExtent,
+        scene_map: Callable[[], SceneMap | None],
+        rng: np.random.Generator,
+        generator: torch.Generator,
+    ):
+        """
+        Args:
+            scene_map: the map in this process, for neural tracking steps (None where
+                it lives in a mapping process; those steps keep mapping here).
+            rng, generator: tracking's random generators (the neural steps' rays).
+        """
+        self.camera = camera
+        self.cfg = cfg
+        self.frontend = frontend
+        self.graph = graph
+        self.extent = extent
+        self.scene_map = scene_map
+        self.rng = rng
+        self.generator = generator
+        self.motion = MotionModel()
+        self.ref_keyframe = -1
+        """The keyframe the next frame is tracked against."""
+
+    @property
+    def motion_on(self) -> bool:
+        """Motion masks run unless off, or masking is off altogether (the static baseline)."""
+        return self.cfg.motion.enabled and self.cfg.use_masks
+
+    # --------------------------------------------------------------- one frame
+    def track_frame(
+        self, frame: PreprocessedFrame, inp: FrameInputs, result: FrameResult
+    ) -> Tracked:
+        """Masks, tracking, motion masks and the lost check of a frame after the first;
+        ``result.lost`` (and ``result.recovered``) say whether the track is trusted."""
+        t0 = time.perf_counter()
+        if self.cfg.tracking.reference == "oldest":
+            self._choose_reference(inp.depth)
+        k = self.ref_keyframe
+        views, slack = [], 0.0
+        if self.motion_on:
+            # Movers the segmenter missed, seen from the predicted pose, are kept out
+            # of the first alignment already: they would pull it off.
+            views = self._motion_views(k)
+            slack = self._warp_slack()
+            pre = motion_mask(
+                inp.measured, self.motion.predict(), views, self.camera, self.cfg.motion, slack
+            )
+            pre &= ~inp.mask
+            if pre.any():
+                inp.mask = inp.mask | pre
+                inp.depth = np.where(pre, np.float32(0), inp.depth)
+                inp.view = self.frontend.view(frame.color_rgb, inp.depth, inp.mask, inp.view)
+            result.seconds["motion"] = time.perf_counter() - t0
+        track = self._track(frame, inp, k, self.motion.predict())
+        current = True
+        if self.motion_on:
+            t1 = time.perf_counter()
+            track, motion, current = self._motion_and_retrack(frame, inp, track, k, views, slack)
+            result.motion_share = float(motion.mean())
+            result.seconds["motion"] += time.perf_counter() - t1
+        result.lost = self._lost_reason(frame, inp, track)
+        if result.lost:
+            t1 = time.perf_counter()
+            found = self._recover(frame, inp, k)
+            if found is not None:
+                track, k, result.recovered = found
+            result.seconds["recover"] = time.perf_counter() - t1
+        return Tracked(track, k, current)
+
+    # --------------------------------------------------------------- helpers
+    def _choose_reference(self, depth: np.ndarray) -> None:
+        """Make the oldest keyframe that sees (nearly) as much of the predicted view as
+        the best one the tracking reference (``tracking.reference: oldest``)."""
+        shares = self.graph.overlaps(depth, self.motion.predict())
+        if shares.max() <= 0:
+            return
+        self.ref_keyframe = int(
+            np.flatnonzero(shares >= self.cfg.tracking.reference_ratio * shares.max())[0]
+        )
+
+    def _motion_views(self, ref_index: int) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(static depth, pose) of the keyframes that predict the frame for motion masks."""
+        first = max(ref_index - self.cfg.motion.keyframes + 1, 0)
+        kfs = self.graph.keyframes[first : ref_index + 1]
+        return [(kf.depth_m, kf.T_world_cam) for kf in kfs]
+
+    def _warp_slack(self) -> float:
+        """Pixels a warp into the frame may be off, from the camera's rotation between
+        the last two tracked frames (:func:`nidtools.slam.motion.warp_slack_px`); not
+        from the frame's own estimate, whose error would widen its own tolerance."""
+        return warp_slack_px(self.motion.velocity, self.camera, self.cfg.motion)
+
+    def _track(
+        self, frame: PreprocessedFrame, inp: FrameInputs, k: int, T_world_guess: np.ndarray
+    ) -> TrackResult:
+        """The frame (under ``inp.mask``) tracked against keyframe ``k`` from a guess: the
+        front-end's estimate, then the neural steps against the map if configured."""
+        assert inp.view is not None
+        tc = self.cfg.tracking
+        T_world_ref = self.graph.keyframes[k].T_world_cam
+        if tc.prealign:
+            track = self.frontend.track(inp.view, k, T_world_ref, T_world_guess)
+        else:  # NICE-SLAM / NID-SLAM: the neural steps start from the motion model
+            track = TrackResult(T_world_guess, invert_pose(T_world_ref) @ T_world_guess, 0.0)
+        if tc.neural_iters > 0:
+            nmap = self.scene_map()
+            assert nmap is not None  # map feedback keeps mapping in this process
+            T, track.neural_loss = refine_pose(
+                nmap,
+                track.T_world_cam,
+                frame.color_rgb,
+                inp.depth,
+                self.camera,
+                tc,
+                self.cfg.render,
+                self.generator,
+                self.rng,
+            )
+            track.T_world_cam, track.hessian = T, None  # no longer what the alignment measured
+            track.T_ref_cur = orthonormalize_pose(invert_pose(T_world_ref) @ T)
+        if not tc.prealign:  # the keyframe rules need the overlap
+            o = self.frontend.overlap(inp.view, k, track.T_ref_cur)
+            track.overlap, track.support = o.share, o.support
+        return track
+
+    def _mask_out(self, frame: PreprocessedFrame, inp: FrameInputs, mask: np.ndarray) -> None:
+        """Use ``mask`` (a superset of the segmenter's) from now on, with a new view."""
+        inp.mask = mask
+        inp.depth = np.where(mask, np.float32(0), inp.segmenter_depth)
+        inp.view = self.frontend.view(frame.color_rgb, inp.depth, mask, inp.view)
+
+    def _motion_and_retrack(
+        self, frame: PreprocessedFrame, inp: FrameInputs, track: TrackResult, k: int, views, slack
+    ) -> tuple[TrackResult, np.ndarray, bool]:
+        """Add the motion mask (:mod:`nidtools.slam.motion`) to the segmenter's and track
+        the frame again without it, while that adds pixels (``slam.motion``).
+
+        ``views``: :meth:`_motion_views`; ``slack``: :meth:`_warp_slack`. Updates
+        ``inp`` to the final mask; returns (track, the motion-only mask, whether
+        ``inp.view`` is the view under the final mask).
+        """
+        mc = self.cfg.motion
+        motion = np.zeros_like(inp.segmenter)
+        for attempt in range(mc.max_retracks + 1):
+            found = motion_mask(inp.measured, track.T_world_cam, views, self.camera, mc, slack)
+            found &= ~inp.segmenter
+            added = np.count_nonzero(found & ~motion)
+            motion |= found
+            if added < mc.retrack_share * motion.size or attempt == mc.max_retracks:
+                break
+            self._mask_out(frame, inp, inp.segmenter | motion)
+            track = self._track(frame, inp, k, self.motion.predict())
+        # The final mask is what the check at the tracked pose found (the prediction's
+        # finds are dropped); the view is not rebuilt for it: only a keyframe needs it.
+        current = not motion.any()
+        inp.mask = inp.segmenter | motion
+        inp.depth = np.where(inp.mask, np.float32(0), inp.segmenter_depth)
+        return track, motion, current
+
+    def _recover(
+        self, frame: PreprocessedFrame, inp: FrameInputs, failed: int
+    ) -> tuple[TrackResult, int, str] | None:
+        """Track a lost frame again from other hypotheses: the keyframes that overlap its
+        predicted view most (``tracking.lost.hypotheses``), from the motion guess (and,
+        with a feature front-end, from PnP), and keyframe ``failed`` from the last
+        trusted pose (the camera stood still). The hypothesis that passes
+        :func:`lost_reason` with the most overlap wins; None if none passes."""
+        predicted = self.motion.predict()
+        shares = self.graph.overlaps(inp.depth, predicted)
+        order = [int(j) for j in np.argsort(-shares, kind="stable") if shares[j] > 0]
+        tries = [(j, predicted, "motion") for j in order if j != failed]
+        tries = tries[: self.cfg.tracking.lost.hypotheses]
+        assert self.motion.prev is not None
+        tries.append((failed, self.motion.prev, "still"))
+        best: tuple[TrackResult, int, str] | None = None
+        for j, guess, name in tries:
+            track = self._track(frame, inp, j, guess)
+            if self._lost_reason(frame, inp, track):
+                continue
+            if best is None or track.overlap > best[0].overlap:
+                how = track.start if track.start.startswith("features") else name
+                best = (track, j, f"keyframe {j} from {how}")
+        return best
+
+    def _lost_reason(self, frame: PreprocessedFrame, inp: FrameInputs, track: TrackResult) -> str:
+        prev_t = self.motion.prev_timestamp_s
+        dt = None if prev_t is None else frame.timestamp_s - prev_t
+        why = lost_reason(track, self.motion.prev, dt, self.cfg.tracking)
+        # A view the map could not grow to (a runaway track) is not trusted either.
+        if not why and self.extent.growing:
+            if not self.extent.fits(self.graph.view_sample(inp.depth, track.T_world_cam)):
+                why = f"outside the map's budget ({self.extent.budget_bytes / 1e6:.0f} MB)"
+        return why
