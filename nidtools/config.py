@@ -16,6 +16,7 @@ version, never pickled.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import difflib
 import functools
@@ -25,7 +26,7 @@ import typing
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 import yaml
 
@@ -266,21 +267,22 @@ class SynthConfig:
 # ------------------------------------------------------------------------------ slam
 @dataclass
 class MapConfig:
-    """The neural map (paper, Method C): feature grids and decoders."""
+    """The neural map (paper, Method C): ``kind`` picks the representation, and the keys
+    here hold for every kind.
 
-    kind: Literal["grids"] = "grids"
+    Each kind's own keys (the grids' resolutions, say) are in its config class, a
+    subclass of this one that lives beside the map class
+    (:data:`nidtools.slam.maps.MAP_KINDS`; ``grids``: :class:`GridMapConfig
+    <nidtools.slam.maps.grids.GridMapConfig>`). This module knows no kind: it keeps the
+    section's other keys as given (:attr:`kind_keys`), and the slam stage resolves the
+    section into the kind's class (:func:`nidtools.slam.maps.map_config`), which checks
+    them, fills in its defaults and refuses keys it does not know, before any output is
+    written. Stored configs hold the resolved section, every key at its value.
+    """
+
+    kind: str = "grids"
     """The representation (:data:`nidtools.slam.maps.MAP_KINDS`); ``grids``: NICE-SLAM's
-    dense feature grids with MLP decoders, the paper's map. The keys below shape it."""
-    voxel_m: list[Positive] = field(default_factory=lambda: [0.64, 0.16, 0.08])
-    """Voxel edge of the coarse, mid and fine geometry grids; each divides the previous."""
-    feature_dims: list[AtLeastOne] = field(default_factory=lambda: [8, 16, 16])
-    color_dim: AtLeastOne = 16
-    color_level: Literal["mid", "fine"] = "mid"
-    """The lattice of the colour grid: ``mid`` (0.16 m, NICE-SLAM's colour resolution)
-    or ``fine``. Geometry does not depend on it; ``mid`` halves the fine table, whose
-    dense optimiser step and gradient dominate a mapping step's fixed cost."""
-    hidden: AtLeastOne = 32
-    """Width of the decoders' hidden layer."""
+    dense feature grids with MLP decoders, the paper's map."""
     bounds: list[float] | None = None
     """[xmin, ymin, zmin, xmax, ymax, zmax] in metres (the output frame); None derives the
     extent from the depth of the first frame and grows it as the camera sees further."""
@@ -293,6 +295,17 @@ class MapConfig:
     until the machine runs out of memory). None: a quarter of the memory the process may
     use (the machine's, or its cgroup's limit), at most 8 GB; with the default grids 1 GB
     covers about 1300 m^3 (an 18 x 18 x 4 m floor)."""
+    kind_keys: dict[str, Any] = field(default_factory=dict, repr=False, metadata={"open": True})
+    """The section's other keys, for the kind to check (empty once resolved); written
+    into the section itself, not under this name."""
+
+    open_section: ClassVar[bool] = True
+    """This class takes any further key into :attr:`kind_keys`; a kind's subclass does
+    not (it refuses unknown keys, as every other section does)."""
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        cls.open_section = False
 
 
 @dataclass
@@ -798,20 +811,35 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
     raise TypeError(f"unsupported config annotation {tp!r} at {where}")  # a bug, not input
 
 
+def _open_field(cls: type) -> str | None:
+    """The field an open section (:attr:`MapConfig.open_section`) keeps its other keys in."""
+    if not getattr(cls, "open_section", False):
+        return None
+    return next((f.name for f in dataclasses.fields(cls) if f.metadata.get("open")), None)
+
+
 def from_dict(cls: type, data: dict, where: str = "") -> Any:
-    """Build dataclass ``cls`` from nested plain data, refusing unknown keys."""
+    """Build dataclass ``cls`` from nested plain data, refusing unknown keys (an open
+    section keeps them for its kind to check, see :class:`MapConfig`)."""
     hints = typing.get_type_hints(cls, include_extras=True)
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    kwargs = {}
+    open_key = _open_field(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if not f.metadata.get("open")}
+    kwargs: dict[str, Any] = {}
+    rest: dict[str, Any] = {}
     for key, value in data.items():
         path = f"{where}.{key}" if where else str(key)
         if key not in fields:
+            if open_key is not None:
+                rest[str(key)] = copy.deepcopy(value)
+                continue
             close = difflib.get_close_matches(str(key), fields, n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise ConfigError(
                 f"unknown config key {path!r}{hint}; known here: {', '.join(sorted(fields))}"
             )
         kwargs[key] = _convert(value, hints[key], path)
+    if open_key is not None:
+        kwargs[open_key] = rest
     missing = [
         n
         for n, f in fields.items()
@@ -825,8 +853,27 @@ def from_dict(cls: type, data: dict, where: str = "") -> Any:
 
 
 def to_dict(config: Any) -> dict:
-    """Plain nested data of a config dataclass (lists, dicts, scalars)."""
-    return dataclasses.asdict(config)
+    """Plain nested data of a config dataclass (lists, dicts, scalars); an open section's
+    other keys sit in the section itself, as in YAML."""
+    return _plain(config)
+
+
+def _plain(value: Any) -> Any:
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        out: dict[str, Any] = {}
+        extra: dict[str, Any] = {}
+        for f in dataclasses.fields(value):
+            if f.metadata.get("open"):
+                extra = getattr(value, f.name)
+            else:
+                out[f.name] = _plain(getattr(value, f.name))
+        out.update(copy.deepcopy(extra))
+        return out
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    return copy.deepcopy(value)
 
 
 def config_to_yaml(config: Config) -> str:

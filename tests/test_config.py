@@ -115,7 +115,6 @@ def test_newer_schema_refused():
         ("mesh.voxel_m=0", "mesh.voxel_m", "(0, inf)"),
         ("mesh.voxel_m=-0.1", "mesh.voxel_m", "(0, inf)"),
         ("mesh.level=1", "mesh.level", "(0, 1)"),
-        ("slam.map.voxel_m=[0.64, 0, 0.08]", "slam.map.voxel_m[1]", "(0, inf)"),
         ("slam.map.max_memory_mb=0", "slam.map.max_memory_mb", "(0, inf)"),
         ("dataset.end=0", "dataset.end", "[1, inf)"),
         ("slam.tracking.lost.min_overlap=1.5", "slam.tracking.lost.min_overlap", "[0, 1]"),

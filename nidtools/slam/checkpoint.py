@@ -81,6 +81,7 @@ from nidtools.camera import PinholeCamera
 from nidtools.config import Config, config_from_yaml, config_to_yaml, to_dict
 from nidtools.errors import ArtifactError, ConfigError
 from nidtools.slam.keyframes import Keyframe
+from nidtools.slam.maps import with_map_config
 from nidtools.slam.posegraph import Edge
 
 CKPT_FORMAT = "nidtools.slam-checkpoint"
@@ -316,10 +317,13 @@ def slam_config_differences(stored_yaml: str, config: Config) -> list[str]:
     default keeps the old behaviour); a stored config this version cannot parse is
     compared as written."""
     try:
-        stored = to_dict(config_from_yaml(stored_yaml))
+        stored = to_dict(with_map_config(config_from_yaml(stored_yaml)))
     except ConfigError:
         stored = yaml.safe_load(stored_yaml) or {}
-    now = to_dict(config)
+    try:
+        now = to_dict(with_map_config(config))
+    except ConfigError:
+        now = to_dict(config)
     diffs: list[str] = []
 
     def walk(a: Any, b: Any, prefix: str) -> None:

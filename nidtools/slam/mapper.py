@@ -1,8 +1,10 @@
 """Mapping: optimise grids, decoders and keyframe poses on sampled rays (paper eq. 5).
 
 Each round samples N rays over K frames (the current one and keyframes that overlap
-it), renders them and minimises ``L_g + lambda_p L_p`` (eq. 4-5), plus our direct
-occupancy term (:class:`~nidtools.config.MappingConfig.free_space_weight`).
+it), renders them and minimises ``L_g + lambda_p L_p`` (eq. 4-5), plus the map's own
+term on the samples (:meth:`SceneMap.geometry_loss
+<nidtools.slam.maps.base.SceneMap.geometry_loss>`; the grids: our direct occupancy term,
+``mapping.free_space_weight``).
 
 Each step's level of detail comes from the map (:meth:`SceneMap.schedule
 <nidtools.slam.maps.base.SceneMap.schedule>`): the grids build the first round's map
@@ -171,16 +173,9 @@ class Mapper:
                 loss = loss + cfg.lambda_p * l_p
                 l_p_sum += float(l_p.detach())
                 n_l_p += 1
-            if cfg.free_space_weight > 0:
-                occ = out.occupancy.clamp(1e-5, 1 - 1e-5)
-                dd = depth[:, None]
-                free = z < dd - cfg.free_band_m
-                solid = (z > dd + cfg.free_band_m) & (z < dd + cfg.free_band_m + rc.tau3_m)
-                l_occ = -(
-                    torch.log(1 - occ[free]).sum() / free.sum().clamp(min=1)
-                    + torch.log(occ[solid]).sum() / solid.sum().clamp(min=1)
-                )
-                loss = loss + cfg.free_space_weight * l_occ
+            extra = self.nmap.geometry_loss(out.occupancy, z, depth, cfg, rc)
+            if extra is not None:  # what the map supervises on the samples themselves
+                loss = loss + extra
             self.optimizer.zero_grad(set_to_none=True)
             if pose_opt is not None:
                 pose_opt.zero_grad(set_to_none=True)

@@ -65,6 +65,7 @@ from nidtools.slam.checkpoint import (
 )
 from nidtools.slam.frame_result import FrameResult
 from nidtools.slam.map_server import MappingError, empty_map_state, keep_freed_memory
+from nidtools.slam.maps import with_map_config
 from nidtools.slam.observers import FrameObserver
 from nidtools.slam.system import SlamSystem
 from nidtools.threads import limit_threads, resolve_threads
@@ -929,6 +930,7 @@ def run_slam(
     """
     t_start = time.perf_counter()
     out = Path(out_dir)
+    config = with_map_config(config)  # stored with the map kind's every key
     threads = _configure_torch(config, deterministic)
     keep_freed_memory()
     with FramesReader(frames_path) as reader, contextlib.ExitStack() as cleanup:

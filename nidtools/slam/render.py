@@ -4,7 +4,9 @@ Per ray, ``M_strat`` stratified samples between ``near`` and ``far`` plus ``M_su
 samples within ``tau3`` of the surface (the measured depth where valid, else the
 depth a first stratified pass renders). Samples outside the map's box are dropped
 before any network runs (they get occupancy 0). With occupancies ``o_i`` sorted
-along the ray, the weights are ``w_i = o_i prod_{j<i} (1 - o_j)``;
+along the ray, the map gives the weights (:meth:`SceneMap.ray_weights
+<nidtools.slam.maps.base.SceneMap.ray_weights>`; the grids: ``w_i = o_i prod_{j<i}
+(1 - o_j)``);
 
     D = sum_i w_i d_i,   C = sum_i w_i c_i,   Var(D) = sum_i w_i (d_i - D)^2.
 
@@ -130,11 +132,7 @@ def render(
             if rgb is not None and col is not None:
                 rgb = rgb.index_put((keep,), col)
     occ = occ.view(R, S)
-    # w_i = o_i * prod_{j<i} (1 - o_j), as an exclusive cumulative product.
-    trans = torch.cumprod(
-        torch.cat([torch.ones(R, 1, dtype=z.dtype), 1 - occ + 1e-10], dim=1), dim=1
-    )[:, :-1]
-    w = occ * trans
+    w = nmap.ray_weights(occ)  # by default w_i = o_i * prod_{j<i} (1 - o_j)
     depth = (w * z).sum(1)
     var = (w * (z - depth[:, None]) ** 2).sum(1)
     color = (w[..., None] * rgb.view(R, S, 3)).sum(1) if rgb is not None else None

@@ -29,6 +29,7 @@ continues exactly where the checkpoint was taken.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 
@@ -61,6 +62,7 @@ from nidtools.slam.map_server import (
     Reply,
     RoundRequest,
 )
+from nidtools.slam.maps import map_config
 from nidtools.slam.tracking import FrameInputs, FrameTracker, measured_depth, segmenter_mask
 
 __all__ = ["FrameResult", "SlamSystem"]
@@ -101,6 +103,7 @@ class SlamSystem:
                 "slam.tracking.prealign=false tracks by the neural steps alone: "
                 "set slam.tracking.neural_iters > 0 too"
             )
+        cfg = dataclasses.replace(cfg, map=map_config(cfg.map))  # the kind's own keys checked
         self.camera = camera
         self.cfg = cfg
         self.rng = np.random.default_rng(cfg.seed)

@@ -6,18 +6,35 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+import yaml
 from skimage.measure import marching_cubes
 from torch import nn
 
 import nidtools.slam.maps as maps
 from nidtools.camera import PinholeCamera
-from nidtools.config import MapConfig, MappingConfig, RenderConfig, SlamConfig, resolve_config
+from nidtools.config import (
+    MapConfig,
+    MappingConfig,
+    RenderConfig,
+    SlamConfig,
+    config_from_yaml,
+    config_to_yaml,
+    resolve_config,
+)
 from nidtools.errors import ConfigError
 from nidtools.mesh.extract import occupancy_volume
 from nidtools.slam.map_server import MapServer, RoundRequest
 from nidtools.slam.mapper import Mapper, MapSource
-from nidtools.slam.maps import MAP_KINDS, SceneMap, build_map, map_class, restore_map
-from nidtools.slam.maps.grids import GridMap
+from nidtools.slam.maps import (
+    MAP_KINDS,
+    SceneMap,
+    build_map,
+    map_class,
+    map_config,
+    restore_map,
+    with_map_config,
+)
+from nidtools.slam.maps.grids import GridMap, GridMapConfig
 from nidtools.slam.render import RayBatch, render, sample_depths
 
 
@@ -26,6 +43,7 @@ class WallMap(SceneMap):
     analytic occupancy logit ``sharpness * (z - z0)``."""
 
     kind = "wall"
+    config_class = MapConfig  # no keys of its own
 
     def __init__(self, z0: float = 1.5, sharpness: float = 200.0):
         super().__init__()
@@ -135,9 +153,23 @@ def test_maps_are_chosen_by_kind_and_rebuilt_from_their_description():
     assert set(nmap.schedule(3, first=False)) == {(("coarse", "mid", "fine"), True)}
 
 
-def test_an_unknown_map_kind_is_a_config_error():
-    with pytest.raises(ConfigError, match=r"slam\.map\.kind"):
-        resolve_config(overrides=["slam.map.kind=hashgrid"])
+def test_an_unknown_map_kind_or_key_is_a_config_error():
+    """The config module knows no kind: the slam stage resolves the section into the
+    kind's config class, which checks every key of its own."""
+    with pytest.raises(ConfigError, match=r"slam\.map\.kind: 'hashgrid' is not a map kind"):
+        map_config(resolve_config(overrides=["slam.map.kind=hashgrid"]).slam.map)
+    with pytest.raises(ConfigError, match=r"unknown config key 'slam\.map\.voxl_m'.*voxel_m"):
+        map_config(resolve_config(overrides=["slam.map.voxl_m=0.1"]).slam.map)
+    with pytest.raises(ConfigError, match=r"^slam\.map\.voxel_m\[1\] = .*must be in \(0, inf\)"):
+        map_config(resolve_config(overrides=["slam.map.voxel_m=[0.64, 0, 0.08]"]).slam.map)
+    resolved = map_config(resolve_config(overrides=["slam.map.hidden=8"]).slam.map)
+    assert isinstance(resolved, GridMapConfig) and resolved.hidden == 8
+    assert resolved.voxel_m == [0.64, 0.16, 0.08]  # the kind's defaults filled in
+    # Stored configs hold the resolved section, and read back to the same.
+    config = with_map_config(resolve_config(overrides=["slam.map.hidden=8"]))
+    text = config_to_yaml(config)
+    assert "voxel_m" in yaml.safe_load(text)["slam"]["map"]
+    assert with_map_config(config_from_yaml(text)) == config
 
 
 def test_the_map_server_and_mesh_extraction_take_any_registered_kind(monkeypatch):
@@ -145,7 +177,7 @@ def test_the_map_server_and_mesh_extraction_take_any_registered_kind(monkeypatch
     the same code as the grids."""
     monkeypatch.setitem(maps.MAP_KINDS, "wall", f"{__name__}:WallMap")
     cam = PinholeCamera(40, 30, 30.0, 30.0, 19.5, 14.5)
-    cfg = SlamConfig(map=MapConfig(kind="wall"))  # type: ignore[arg-type]
+    cfg = SlamConfig(map=MapConfig(kind="wall"))
     server = MapServer(cam, cfg)
     server.create(np.zeros(3), np.ones(3))
     assert isinstance(server.nmap, WallMap)

@@ -11,7 +11,7 @@ from nidtools.geometry import se3_log
 from nidtools.slam.lie import se3_exp
 from nidtools.slam.maps import build_map, restore_map
 from nidtools.slam.maps.feature_grid import FeatureGrid, interpolate
-from nidtools.slam.maps.grids import GridMap
+from nidtools.slam.maps.grids import GridMap, GridMapConfig
 from nidtools.slam.render import RayBatch, render, sample_depths
 
 
@@ -103,7 +103,7 @@ def test_surface_samples_sit_around_the_depth():
 
 @pytest.mark.parametrize("dims", [(8, 16, 16)])
 def test_map_geometry_round_trip(dims):
-    cfg = MapConfig(feature_dims=list(dims))
+    cfg = GridMapConfig(feature_dims=list(dims))
     nmap = build_map(cfg, np.array([-1.0, -2.0, 0.0]), np.array([2.0, 1.0, 1.5]), seed=0)
     nmap.grow_to(np.array([-2.0, -2.0, 0.0]), np.array([2.0, 3.0, 1.5]))
     copy = restore_map(cfg, nmap.describe(), nmap.state_dict())
@@ -123,7 +123,7 @@ def test_growth_draws_new_features_from_the_generator_it_is_given():
 
 def test_a_map_with_colour_on_the_fine_level_loads_and_queries_as_it_was_made():
     """Checkpoints from before slam.map.color_level kept colour on the fine level."""
-    old = GridMap.create(MapConfig(color_level="fine"), np.zeros(3), np.full(3, 1.28), seed=3)
+    old = GridMap.create(GridMapConfig(color_level="fine"), np.zeros(3), np.full(3, 1.28), seed=3)
     assert old.grids["fine"].channels == 32 and old.grids["mid"].channels == 16
     new = restore_map(MapConfig(), old.describe(), old.state_dict())  # today's default: mid
     pts = torch.rand(100, 3) * 1.28

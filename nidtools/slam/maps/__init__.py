@@ -3,17 +3,23 @@
 * ``grids``: NICE-SLAM's multi-resolution dense feature grids with MLP decoders and
   occupancy rendering (:mod:`nidtools.slam.maps.grids`; the paper's map).
 
-Each is a :class:`~nidtools.slam.maps.base.SceneMap`; build one with
-:func:`build_map`, rebuild a stored one with :func:`restore_map`.
+Each is a :class:`~nidtools.slam.maps.base.SceneMap` with its config class beside it
+(a :class:`~nidtools.config.MapConfig` subclass holding its own keys); build one with
+:func:`build_map`, rebuild a stored one with :func:`restore_map`. A new kind is one
+module plus one entry here (or :func:`register_map_kind` from the kind's own module, as
+a plug-in or a test does): the config, the renderer, the mapper, the map server,
+checkpoints and ``extract-mesh`` take it as it is.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 
 import numpy as np
 
-from nidtools.config import MapConfig
+from nidtools.config import Config, MapConfig
+from nidtools.errors import ConfigError
 from nidtools.slam.maps.base import Detail, SceneMap
 
 __all__ = [
@@ -23,7 +29,10 @@ __all__ = [
     "build_map",
     "map_budget_bytes",
     "map_class",
+    "map_config",
+    "register_map_kind",
     "restore_map",
+    "with_map_config",
 ]
 
 DEFAULT_BUDGET_SHARE = 0.25
@@ -37,22 +46,46 @@ MAP_KINDS: dict[str, str] = {
 """``slam.map.kind`` -> ``module:class``, imported only when chosen."""
 
 
+def register_map_kind(kind: str, target: str) -> None:
+    """Add a kind: ``target`` is ``module:class`` of its :class:`SceneMap` subclass. A
+    kind registered from its own module at import is known wherever its config is
+    unpickled (the mapping process imports that module to read the config)."""
+    MAP_KINDS[kind] = target
+
+
 def map_class(kind: str) -> type[SceneMap]:
     """The :class:`SceneMap` subclass of a ``slam.map.kind``."""
-    if kind not in MAP_KINDS:  # the config's Literal refuses this first; a bug if reached
-        raise ValueError(f"unknown map kind {kind!r}; known: {', '.join(sorted(MAP_KINDS))}")
+    if kind not in MAP_KINDS:
+        raise ConfigError(
+            f"slam.map.kind: {kind!r} is not a map kind; known: {', '.join(sorted(MAP_KINDS))}"
+        )
     module, name = MAP_KINDS[kind].split(":")
     return getattr(importlib.import_module(module), name)
 
 
+def map_config(cfg: MapConfig) -> MapConfig:
+    """The ``slam.map`` section as its kind's config class: every key checked and typed,
+    the kind's defaults filled in, unknown keys refused (:class:`ConfigError`, naming
+    ``slam.map.KEY``). A section already resolved is returned as it is."""
+    return map_class(cfg.kind).settings(cfg)
+
+
+def with_map_config(config: Config) -> Config:
+    """``config`` with its ``slam.map`` section resolved (:func:`map_config`)."""
+    resolved = map_config(config.slam.map)
+    if resolved is config.slam.map:
+        return config
+    return dataclasses.replace(config, slam=dataclasses.replace(config.slam, map=resolved))
+
+
 def build_map(cfg: MapConfig, lo: np.ndarray, hi: np.ndarray, seed: int) -> SceneMap:
     """A fresh map of kind ``cfg.kind`` covering the world box [lo, hi] (metres)."""
-    return map_class(cfg.kind).create(cfg, lo, hi, seed)
+    return map_class(cfg.kind).create(map_config(cfg), lo, hi, seed)
 
 
 def restore_map(cfg: MapConfig, description: dict, state: dict) -> SceneMap:
     """A stored map: its :meth:`~SceneMap.describe` output and state dict."""
-    nmap = map_class(cfg.kind).from_description(cfg, description)
+    nmap = map_class(cfg.kind).from_description(map_config(cfg), description)
     nmap.load_state_dict(state)
     return nmap
 

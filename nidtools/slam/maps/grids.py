@@ -24,24 +24,40 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
-from typing import cast
+from dataclasses import dataclass, field
+from typing import Literal, cast
 
 import numpy as np
 import torch
 from torch import nn
 
-from nidtools.config import MapConfig
+from nidtools.config import AtLeastOne, MapConfig, Positive
 from nidtools.slam.maps.base import Detail, SceneMap
 from nidtools.slam.maps.feature_grid import FeatureGrid, interpolate
 
 LEVELS = ("coarse", "mid", "fine")
 
 
+@dataclass
+class GridMapConfig(MapConfig):
+    """``slam.map`` with ``kind: grids``: the keys of every map, and these."""
+
+    voxel_m: list[Positive] = field(default_factory=lambda: [0.64, 0.16, 0.08])
+    """Voxel edge of the coarse, mid and fine geometry grids; each divides the previous."""
+    feature_dims: list[AtLeastOne] = field(default_factory=lambda: [8, 16, 16])
+    color_dim: AtLeastOne = 16
+    color_level: Literal["mid", "fine"] = "mid"
+    """The lattice of the colour grid: ``mid`` (0.16 m, NICE-SLAM's colour resolution)
+    or ``fine``. Geometry does not depend on it; ``mid`` halves the fine table, whose
+    dense optimiser step and gradient dominate a mapping step's fixed cost."""
+    hidden: AtLeastOne = 32
+    """Width of the decoders' hidden layer."""
+
+
 @dataclass(frozen=True)
 class GridSpec:
     """Shape of the grids (the ``slam.map`` config section, as tuples; the defaults
-    live in :class:`~nidtools.config.MapConfig` only)."""
+    live in :class:`GridMapConfig` only)."""
 
     voxel_m: tuple[float, float, float]
     """Voxel edge of the coarse, mid and fine geometry grids (metres)."""
@@ -53,6 +69,7 @@ class GridSpec:
 
     @classmethod
     def from_config(cls, cfg: MapConfig) -> GridSpec:
+        cfg = GridMap.settings(cfg)
         v, f = cfg.voxel_m, cfg.feature_dims
         return cls(
             (float(v[0]), float(v[1]), float(v[2])),
@@ -84,6 +101,7 @@ class GridMap(SceneMap):
     """
 
     kind = "grids"
+    config_class = GridMapConfig
 
     def __init__(self, lo: np.ndarray, hi: np.ndarray, spec: GridSpec, seed: int = 0):
         super().__init__()
