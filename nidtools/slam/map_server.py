@@ -359,22 +359,26 @@ class LocalMap:
         self.server = MapServer(camera, cfg)
 
     def create(self, lo: np.ndarray, hi: np.ndarray) -> Reply[None]:
-        return _done(self.server.create(lo, hi))
+        self.server.create(lo, hi)
+        return _done(None)
 
     def add_keyframe(self, k: int, color_rgb: np.ndarray, depth_m: np.ndarray) -> Reply[None]:
-        return _done(self.server.add_keyframe(k, color_rgb, depth_m))
+        self.server.add_keyframe(k, color_rgb, depth_m)
+        return _done(None)
 
     def round(self, req: RoundRequest, progress: Progress | None = None) -> Reply[RoundResult]:
         return _done(self.server.round(req, progress))
 
     def grow(self, lo: np.ndarray, hi: np.ndarray) -> Reply[None]:
-        return _done(self.server.grow(lo, hi))
+        self.server.grow(lo, hi)
+        return _done(None)
 
     def state(self) -> Reply[dict]:
         return _done(self.server.state())
 
     def load(self, state: dict) -> Reply[None]:
-        return _done(self.server.load(state))
+        self.server.load(state)
+        return _done(None)
 
     def scene_map(self) -> SceneMap | None:
         return self.server.nmap

@@ -59,13 +59,13 @@ def test_a_runaway_track_stays_within_the_map_budget(synth_frames, monkeypatch):
     # A budget of twice what the first frame's box takes.
     first = SlamSystem(cam, resolve_config(overrides=FAST).slam)
     first.process(frames[0])
-    assert first._box is not None
-    budget_mb = 2 * GridMap.memory_bytes(first.cfg.map, *first._box) / 1e6
+    assert first.extent.box is not None
+    budget_mb = 2 * GridMap.memory_bytes(first.cfg.map, *first.extent.box) / 1e6
     cfg = _config([f"slam.map.max_memory_mb={budget_mb}"])
     system = SlamSystem(cam, cfg.slam)
     assert system.budget_bytes == int(budget_mb * 1e6)
     results = [system.process(f) for f in frames]
-    used = _table_bytes(system.map.server.nmap)
+    used = _table_bytes(system.map.scene_map())
     assert used <= system.budget_bytes
     assert system.growth_refused > 0 or any("budget" in r.lost for r in results)
     lost = [r for r in results if "budget" in r.lost]
@@ -77,7 +77,7 @@ def test_a_runaway_track_stays_within_the_map_budget(synth_frames, monkeypatch):
     free = SlamSystem(cam, wide.slam)
     for f in frames:
         free.process(f)
-    assert _table_bytes(free.map.server.nmap) > system.budget_bytes
+    assert _table_bytes(free.map.scene_map()) > system.budget_bytes
 
 
 def test_the_default_budget_is_a_quarter_of_memory_at_most_8_gb(monkeypatch):

@@ -24,19 +24,17 @@ def _script(m):
     """The same requests to either kind of map; returns the round results and state."""
     cfg_poses = [np.eye(4), np.eye(4)]
     cfg_poses[1][0, 3] = 0.05
-    m.call("create", np.array([-1.5, -1.2, 0.0]), np.array([1.5, 1.2, 2.5]))
+    m.create(np.array([-1.5, -1.2, 0.0]), np.array([1.5, 1.2, 2.5]))
     for k in (0, 1):
-        m.call("add_keyframe", k, *_view(k))
+        m.add_keyframe(k, *_view(k))
     seen = []
-    first = m.call(
-        "round",
+    first = m.round(
         RoundRequest([(0, cfg_poses[0], False)], None, 8, first=True),
         progress=lambda done, total: seen.append((done, total)),
     ).result()
     color, depth = _view(7)
     later = [
-        m.call(
-            "round",
+        m.round(
             RoundRequest(
                 [(0, cfg_poses[0], False), (1, cfg_poses[1], True)],
                 (color, depth, cfg_poses[1]),
@@ -47,7 +45,7 @@ def _script(m):
         for i in range(3)
     ]
     results = [first, *[r.result() for r in later]]
-    return results, m.call("state").result(), seen
+    return results, m.state().result(), seen
 
 
 @pytest.fixture
@@ -89,11 +87,11 @@ def test_a_mapping_process_gives_the_same_map_as_this_process(cfg):
 def test_an_error_in_the_mapping_process_is_raised_here(cfg):
     m = RemoteMap(CAM, cfg, threads=1)
     try:
-        m.call("create", np.zeros(3), np.ones(3))
-        bad = m.call("round", RoundRequest([(5, np.eye(4), False)], None, 2))
+        m.create(np.zeros(3), np.ones(3))
+        bad = m.round(RoundRequest([(5, np.eye(4), False)], None, 2))
         with pytest.raises(MappingError, match="KeyError"):
             bad.result()
-        assert m.call("state").result()["map"] is not None  # it goes on serving
+        assert m.state().result()["map"] is not None  # it goes on serving
     finally:
         m.close()
 
@@ -101,11 +99,11 @@ def test_an_error_in_the_mapping_process_is_raised_here(cfg):
 def test_a_dead_mapping_process_is_an_error_not_a_hang(cfg):
     m = RemoteMap(CAM, cfg, threads=1)
     try:
-        m.call("state").result()
+        m.state().result()
         m._process.kill()
         m._process.join()
         with pytest.raises(MappingError, match=r"killed \(SIGKILL\)"):
-            m.call("state").result()
+            m.state().result()
     finally:
         m.close()
     m.close()  # twice is fine

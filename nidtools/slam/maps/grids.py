@@ -69,14 +69,14 @@ class GridSpec:
 
     @classmethod
     def from_config(cls, cfg: MapConfig) -> GridSpec:
-        cfg = GridMap.settings(cfg)
-        v, f = cfg.voxel_m, cfg.feature_dims
+        grids: GridMapConfig = GridMap.settings(cfg)
+        v, f = grids.voxel_m, grids.feature_dims
         return cls(
             (float(v[0]), float(v[1]), float(v[2])),
             (int(f[0]), int(f[1]), int(f[2])),
-            cfg.color_dim,
-            cfg.hidden,
-            cfg.color_level,
+            grids.color_dim,
+            grids.hidden,
+            grids.color_level,
         )
 
 
