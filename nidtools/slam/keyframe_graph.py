@@ -54,6 +54,19 @@ class KeyframeGraph:
     def __len__(self) -> int:
         return len(self.keyframes)
 
+    def restore(
+        self,
+        keyframes: list[Keyframe],
+        frame_refs: dict[int, tuple[int, np.ndarray]],
+        edges: list[Edge],
+        last_keyframe_frame: int,
+    ) -> None:
+        """Continue from a checkpoint's keyframes, frame references and edges."""
+        self.keyframes = list(keyframes)
+        self.frame_refs = dict(frame_refs)
+        self.edges = list(edges)
+        self.last_keyframe_frame = last_keyframe_frame
+
     # --------------------------------------------------------------- poses
     def pose(self, frame_index: int) -> np.ndarray:
         """(4, 4) current estimate of a tracked frame's ``T_world_cam``."""

@@ -892,6 +892,50 @@ def _start_system(
     return system, ckpt["T_out_world"].numpy()
 
 
+def _open_run(
+    reader: FramesReader,
+    frames_path: Path,
+    out: Path,
+    config: Config,
+    threads: int,
+    resume: Path | None,
+    overwrite: bool,
+    end: int | None,
+    progress: bool,
+    cleanup: contextlib.ExitStack,
+    t_start: float,
+) -> tuple[_SlamRun, Progress, int]:
+    """Check the inputs and the output folder (locked, cleared of an earlier run unless
+    resuming), start the system (restored from ``resume``) and the run's files; returns
+    the run, its progress bar and the frame to stop before."""
+    cleanup.enter_context(output_lock(out, "nid slam"))
+    if resume is None:
+        _clear_earlier_run(out, overwrite)
+    seq = _Sequence.open(reader, frames_path)
+    ckpt = None
+    if resume is not None:
+        ckpt = _resumable_checkpoint(resume, seq.fingerprint, seq.path, config)
+    stop = cleanup.enter_context(_StopRequest())
+    bar: Progress | None = None
+
+    def first_map_progress(done: int, total: int) -> None:
+        if bar is not None:
+            bar.set_postfix_str(f"building the map {done}/{total}")
+
+    system, T_out_world = _start_system(
+        seq, config, threads, ckpt, stop, first_map_progress, cleanup
+    )
+    del ckpt  # the state now lives in the system
+    start = system.next_frame if resume is not None else 0
+    _check_end(end, start, resume)
+    last = len(reader) if end is None else min(len(reader), end)
+    bar = cleanup.enter_context(Progress(last - start, "slam", "frame", enabled=progress))
+    if system.maps_in_background and not system.has_map:
+        bar.set_postfix_str("starting the mapping process")
+    run = _SlamRun(seq, out, config, system, cleanup, stop, resume, T_out_world, t_start)
+    return run, bar, last
+
+
 def run_slam(
     frames_path: Path,
     out_dir: Path,
@@ -934,35 +978,15 @@ def run_slam(
     threads = _configure_torch(config, deterministic)
     keep_freed_memory()
     with FramesReader(frames_path) as reader, contextlib.ExitStack() as cleanup:
-        cleanup.enter_context(output_lock(out, "nid slam"))
-        if resume is None:
-            _clear_earlier_run(out, overwrite)
-        seq = _Sequence.open(reader, Path(frames_path))
-        ckpt = None
-        if resume is not None:
-            ckpt = _resumable_checkpoint(resume, seq.fingerprint, seq.path, config)
-        stop = cleanup.enter_context(_StopRequest())
-        bar: Progress | None = None
-
-        def first_map_progress(done: int, total: int) -> None:
-            if bar is not None:
-                bar.set_postfix_str(f"building the map {done}/{total}")
-
-        system, T_out_world = _start_system(
-            seq, config, threads, ckpt, stop, first_map_progress, cleanup
-        )
-        del ckpt  # the state now lives in the system
-        start = system.next_frame if resume is not None else 0
-        _check_end(end, start, resume)
-        last = len(reader) if end is None else min(len(reader), end)
-        bar = cleanup.enter_context(Progress(last - start, "slam", "frame", enabled=progress))
-        if system.maps_in_background and not system.has_map:
-            bar.set_postfix_str("starting the mapping process")
-        run = _SlamRun(seq, out, config, system, cleanup, stop, resume, T_out_world, t_start)
+        run, bar, last = _open_run(
+            reader, Path(frames_path), out, config, threads, resume, overwrite, end, progress,
+            cleanup, t_start,
+        )  # fmt: skip
         outputs = _FrameOutputs(
-            out, seq.camera, config, seq.path, cleanup, save_inpainted, save_masks, observers
-        )
-        outputs.start(seq.camera, T_out_world)
+            out, run.seq.camera, config, run.seq.path, cleanup, save_inpainted, save_masks,
+            observers,
+        )  # fmt: skip
+        outputs.start(run.seq.camera, run.frame_out.T_out_world)
         try:
             stopped_after = run.frames(last, bar, outputs)
         except MappingError as exc:

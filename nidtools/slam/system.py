@@ -40,29 +40,16 @@ from nidtools.artifacts.frames import PreprocessedFrame
 from nidtools.camera import PinholeCamera
 from nidtools.config import SlamConfig
 from nidtools.errors import ConfigError
-from nidtools.slam.checkpoint import SystemState, TrackerState
+from nidtools.slam.checkpoint import SystemState
 from nidtools.slam.frame_result import FrameResult
 from nidtools.slam.frontends import TrackResult, build_frontend
 from nidtools.slam.inpaint import inpaint
 from nidtools.slam.keyframe_graph import KeyframeGraph
-from nidtools.slam.keyframes import (
-    Keyframe,
-    backproject,
-    round_kind,
-    select_by_coverage,
-    select_by_overlap,
-)
+from nidtools.slam.keyframes import Keyframe, backproject
 from nidtools.slam.map_extent import MapExtent
-from nidtools.slam.map_server import (
-    LocalMap,
-    MapClient,
-    MappingError,
-    Progress,
-    RemoteMap,
-    Reply,
-    RoundRequest,
-)
+from nidtools.slam.map_server import LocalMap, MapClient, MappingError, Progress, RemoteMap, Reply
 from nidtools.slam.maps import map_config
+from nidtools.slam.rounds import RoundPlanner
 from nidtools.slam.tracking import FrameInputs, FrameTracker, measured_depth, segmenter_mask
 
 __all__ = ["FrameResult", "SlamSystem"]
@@ -129,11 +116,11 @@ class SlamSystem:
             self.rng,
             self.generator,
         )
+        self.rounds = RoundPlanner(camera, cfg.mapping, self.graph, self.extent, self.rng)
         self.has_map = False
         self._last_tracked: int | None = None
         self.view_depths: dict[int, np.ndarray] = {}
         self.next_frame = 0
-        self.map_rounds = 0
         self.finalized = False
         """Whether the after-the-last-frame mapping pass has run."""
 
@@ -300,7 +287,7 @@ class SlamSystem:
         rep = result.inpainted
         color = frame.color_rgb if rep is None else rep.color_rgb
         depth = inp.depth if rep is None else rep.depth_m
-        req, result.selection = self._round_request(color, depth, T, result.keyframe, first)
+        req, result.selection = self.rounds.for_frame(color, depth, T, result.keyframe, first)
         try:
             reply = self.map.round(req, self.map_progress if first else None)
             if first:
@@ -312,41 +299,6 @@ class SlamSystem:
             self.graph.apply_pose_updates(done.refined, done.stats.pose_updates)
         result.map_reply = reply
 
-    def _round_request(
-        self, color: np.ndarray, depth: np.ndarray, T: np.ndarray, is_keyframe: bool, first: bool
-    ) -> tuple[RoundRequest, str]:
-        """A mapping round's request: its keyframes (coverage or overlap selection) with
-        their poses as they are now, and the current frame unless it is a keyframe."""
-        cfg = self.cfg.mapping
-        kind = round_kind(self.map_rounds, cfg.selection, cfg.coverage_period)
-        self.map_rounds += 1
-        kfs = self.graph.keyframes
-        if kind == "coverage":
-            chosen = select_by_coverage(kfs, cfg.keyframes)
-        else:
-            current_points = backproject(depth, self.camera, T, step=16)
-            chosen = select_by_overlap(current_points, kfs, cfg.keyframes, self.camera, self.rng)
-        req = RoundRequest(
-            keyframes=[(i, kfs[i].T_world_cam.copy(), i > 0) for i in chosen],
-            # The current frame (inpainted) with its pose held fixed.
-            current=None if is_keyframe else (color, depth, T.copy()),
-            iterations=cfg.first_iters if first else cfg.iters,
-            first=first,
-            grow=self.extent.take_pending(),
-        )
-        return req, kind
-
-    def _all_keyframes(self, iterations: int, first: bool = False) -> RoundRequest:
-        """A round on every keyframe at its current pose."""
-        kfs = self.graph.keyframes
-        return RoundRequest(
-            keyframes=[(k, kf.T_world_cam.copy(), False) for k, kf in enumerate(kfs)],
-            current=None,
-            iterations=iterations,
-            first=first,
-            grow=None if first else self.extent.take_pending(),
-        )
-
     def _rebuild_map(self) -> None:
         """A map from the keyframes alone (a checkpoint written after the mapping process
         failed before any map was saved): their box, then staged steps on all of them."""
@@ -354,7 +306,7 @@ class SlamSystem:
         self.map.create(*self.extent.start(pts))
         self.has_map = True
         mc = self.cfg.mapping
-        self.map.round(self._all_keyframes(mc.first_iters + mc.iters * len(self.graph), True))
+        self.map.round(self.rounds.all_keyframes(mc.first_iters + mc.iters * len(self.graph), True))
 
     def finish_map(self) -> Reply | None:
         """After the last frame: ``mapping.final_iters`` steps on all keyframes at once
@@ -363,7 +315,7 @@ class SlamSystem:
         if self.finalized or iters <= 0 or not self.graph.keyframes:
             return None
         self.finalized = True
-        return self.map.round(self._all_keyframes(iters))
+        return self.map.round(self.rounds.all_keyframes(iters))
 
     def drain(self) -> None:
         """Wait until the map has answered every request sent."""
@@ -388,7 +340,7 @@ class SlamSystem:
             grow = self.extent.take_pending()
             if grow is not None:
                 self.map.grow(*grow)
-        g, motion = self.graph, self.tracker.motion
+        g = self.graph
         return SystemState(
             map=map_state if map_state is not None else self.map.state().result(),
             keyframes=list(g.keyframes),
@@ -398,12 +350,10 @@ class SlamSystem:
             last_tracked=self._last_tracked,
             view_depths=dict(self.view_depths),
             view_depth_stride=VIEW_DEPTH_STRIDE,
-            tracker=TrackerState(
-                self.tracker.ref_keyframe, motion.prev, motion.velocity, motion.prev_timestamp_s
-            ),
+            tracker=self.tracker.state(),
             last_keyframe_frame=g.last_keyframe_frame,
             next_frame=self.next_frame,
-            map_rounds=self.map_rounds,
+            map_rounds=self.rounds.rounds,
             finalized=self.finalized,
             rng=dict(self.rng.bit_generator.state),
             torch_generator=self.generator.get_state(),
@@ -417,29 +367,20 @@ class SlamSystem:
         g = self.graph
         self.map.load(state.map)
         self.has_map = state.map["map"] is not None
-        g.keyframes = []
-        for kf in state.keyframes:
-            self.map.add_keyframe(len(g.keyframes), kf.color_rgb, kf.depth_m)
-            g.keyframes.append(kf)
+        g.restore(state.keyframes, state.frame_refs, state.edges, state.last_keyframe_frame)
+        self.frontend.clear()
+        for k, kf in enumerate(g.keyframes):
+            self.map.add_keyframe(k, kf.color_rgb, kf.depth_m)
+            self.frontend.add_keyframe(k, kf)
         if not self.has_map and g.keyframes:
             self._rebuild_map()
         elif g.keyframes:  # the box the keyframes made the map grow to
             self.extent.restore(g.points())
-        g.frame_refs = dict(state.frame_refs)
-        g.edges = list(state.edges)
-        g.last_keyframe_frame = state.last_keyframe_frame
+        self.tracker.restore(state.tracker)
         self._last_tracked = state.last_tracked
-        self.frontend.clear()
-        for k, kf in enumerate(g.keyframes):
-            self.frontend.add_keyframe(k, kf)
         self.view_depths = dict(state.view_depths)
-        motion = self.tracker.motion
-        motion.prev = state.tracker.prev
-        motion.velocity = state.tracker.velocity
-        motion.prev_timestamp_s = state.tracker.prev_timestamp_s
-        self.tracker.ref_keyframe = state.tracker.ref_keyframe
         self.next_frame = state.next_frame
-        self.map_rounds = state.map_rounds
+        self.rounds.rounds = state.map_rounds
         self.finalized = state.finalized
         self.rng.bit_generator.state = state.rng
         self.generator.set_state(state.torch_generator)

@@ -27,6 +27,7 @@ from nidtools.artifacts.frames import PreprocessedFrame
 from nidtools.camera import PinholeCamera
 from nidtools.config import SlamConfig
 from nidtools.geometry import invert_pose, orthonormalize_pose
+from nidtools.slam.checkpoint import TrackerState
 from nidtools.slam.frame_result import FrameResult
 from nidtools.slam.frontends import FrameView, Frontend, MotionModel, TrackResult
 from nidtools.slam.keyframe_graph import KeyframeGraph
@@ -119,6 +120,17 @@ class FrameTracker:
         self.motion = MotionModel()
         self.ref_keyframe = -1
         """The keyframe the next frame is tracked against."""
+
+    def state(self) -> TrackerState:
+        """The reference keyframe and the motion model, for a checkpoint."""
+        m = self.motion
+        return TrackerState(self.ref_keyframe, m.prev, m.velocity, m.prev_timestamp_s)
+
+    def restore(self, state: TrackerState) -> None:
+        self.ref_keyframe = state.ref_keyframe
+        self.motion.prev = state.prev
+        self.motion.velocity = state.velocity
+        self.motion.prev_timestamp_s = state.prev_timestamp_s
 
     @property
     def motion_on(self) -> bool:
