@@ -119,29 +119,19 @@ def describe_mesh(path: Path) -> list[str]:
 
 def describe_checkpoint(path: Path) -> list[str]:
     """Summary lines of a slam ``ckpt.pt``."""
-    from nidtools.slam.checkpoint import checkpoint_frames, load_checkpoint
+    from nidtools.slam.checkpoint import SlamCheckpoint
 
-    payload = load_checkpoint(path)
-    frames = checkpoint_frames(payload, path)
-    state = payload["state"]
-    geo = state.get("map_geometry") or {}
+    ckpt = SlamCheckpoint(path)
+    frames = ckpt.frames_path()
     lines = [
-        f"{path}: {payload['format']} v{payload['format_version']} "
-        f"({_fmt_bytes(path.stat().st_size)}), "
-        f"written by nidtools {payload.get('nidtools_version', '?')}",
-        f"frames: {len(state['poses'])} tracked, next frame {state['next_frame']}, "
-        f"{len(state['keyframes'])} keyframes; from "
-        f"{frames if frames is not None else payload.get('frames_path', '?') + ' (not found)'}",
+        f"{path}: {ckpt.format_line} ({_fmt_bytes(path.stat().st_size)})",
+        f"frames: {len(ckpt.poses())} tracked, next frame {ckpt.next_frame}, "
+        f"{ckpt.n_keyframes} keyframes; from "
+        f"{frames if frames is not None else ckpt.stored_frames_path + ' (not found)'}",
     ]
-    if geo:
-        from nidtools.slam.maps import MAP_KINDS, map_class
-
-        stored = yaml.safe_load(payload.get("config_yaml") or "") or {}
-        kind = (stored.get("slam") or {}).get("map", {}).get("kind", "grids")
-        if kind in MAP_KINDS:
-            lines.append(f"map ({kind}): {map_class(kind).summary(geo)}")
-        else:
-            lines.append(f"map ({kind}): a kind this nidtools does not know")
+    summary = ckpt.map_summary()
+    if summary is not None:
+        lines.append(summary)
     lines.append(f"config: `nid info --show-config {path}` prints it")
     return lines
 
@@ -380,9 +370,9 @@ def stored_config(path: Path) -> str:
         if text is not None:
             return text.decode() if isinstance(text, bytes) else str(text)
     if path.suffix.lower() == ".pt":
-        from nidtools.slam.checkpoint import load_checkpoint
+        from nidtools.slam.checkpoint import SlamCheckpoint
 
-        return load_checkpoint(path)["config_yaml"]
+        return SlamCheckpoint(path).config_yaml
     if path.suffix.lower() == ".json":
         doc = _read_json(path)
         if isinstance(doc.get("config"), dict):

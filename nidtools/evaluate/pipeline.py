@@ -77,9 +77,9 @@ def _ground_truth_in_run(run: Path) -> Path | None:
         if (run / name).is_file():
             return run / name
     if (run / "ckpt.pt").is_file():
-        from nidtools.slam.checkpoint import checkpoint_frames, load_checkpoint
+        from nidtools.slam.checkpoint import SlamCheckpoint
 
-        return checkpoint_frames(load_checkpoint(run / "ckpt.pt"), run / "ckpt.pt")
+        return SlamCheckpoint(run / "ckpt.pt").frames_path()
     return None
 
 

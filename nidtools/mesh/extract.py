@@ -30,11 +30,11 @@ from skimage.measure import marching_cubes
 
 from nidtools.artifacts.base import atomic_output, check_writable
 from nidtools.camera import PinholeCamera
-from nidtools.config import MeshConfig, config_from_yaml
+from nidtools.config import MeshConfig
 from nidtools.errors import ArtifactError
 from nidtools.progress import Progress
-from nidtools.slam.checkpoint import load_checkpoint
-from nidtools.slam.maps import SceneMap, restore_map
+from nidtools.slam.checkpoint import SlamCheckpoint
+from nidtools.slam.maps import SceneMap
 from nidtools.threads import limit_threads, resolve_threads
 
 MESH_SUFFIXES = (".ply", ".obj", ".glb")
@@ -150,13 +150,9 @@ def extract_mesh(
         )
     check_writable(out_path)  # before the minutes of work, not after
     limit_threads(resolve_threads(cfg.threads))
-    payload = load_checkpoint(ckpt_path)
-    state = payload["state"]
-    if state["map"] is None:
-        raise ArtifactError(f"{ckpt_path} holds no map yet (no frame was tracked)")
-    slam_cfg = config_from_yaml(payload["config_yaml"]).slam
-    nmap = restore_map(slam_cfg.map, state["map_geometry"], state["map"]).eval()
-    camera = PinholeCamera.from_dict(payload["camera"])
+    ckpt = SlamCheckpoint(ckpt_path)
+    nmap = ckpt.scene_map()
+    camera = ckpt.camera
     n_slices = len(_lattice_axes(nmap, cfg.voxel_m)[0])
     with Progress(n_slices + 4, "extract-mesh", "step", enabled=progress) as bar:
 
@@ -177,7 +173,7 @@ def extract_mesh(
         n_faces = len(faces)
         step("culling")
         if cfg.cull != "none":
-            faces = faces[_seen(verts, state, camera, cfg)[faces].all(axis=1)]
+            faces = faces[_seen(verts, ckpt, camera, cfg)[faces].all(axis=1)]
         step("colour")
         mesh = trimesh.Trimesh(verts, faces, process=False)
         mesh.remove_unreferenced_vertices()
@@ -185,7 +181,7 @@ def extract_mesh(
         colors = vertex_colors(nmap, np.asarray(mesh.vertices), cfg.chunk)
         cast(trimesh.visual.ColorVisuals, mesh.visual).vertex_colors = colors
         step("writing")
-        mesh.apply_transform(payload["T_out_world"].numpy())
+        mesh.apply_transform(ckpt.T_out_world)
         with atomic_output(out_path) as tmp:  # a failed write: ArtifactError, nothing left
             mesh.export(tmp, file_type=out_path.suffix.lower()[1:])
         bar.update()
@@ -194,12 +190,11 @@ def extract_mesh(
     )
 
 
-def _seen(verts: np.ndarray, state: dict, camera: PinholeCamera, cfg: MeshConfig) -> np.ndarray:
+def _seen(
+    verts: np.ndarray, ckpt: SlamCheckpoint, camera: PinholeCamera, cfg: MeshConfig
+) -> np.ndarray:
     """:func:`seen_vertices` with the tracked poses (and view depths) of a checkpoint."""
-    poses = {int(i): T.numpy() for i, T in state["poses"].items()}
-    depths = (
-        {int(i): d.numpy() for i, d in state["view_depths"].items()}
-        if cfg.cull == "visible"
-        else None
+    depths, stride = ckpt.view_depths()
+    return seen_vertices(
+        verts, ckpt.poses(), camera, cfg, depths if cfg.cull == "visible" else None, stride
     )
-    return seen_vertices(verts, poses, camera, cfg, depths, int(state.get("view_depth_stride", 8)))

@@ -81,7 +81,7 @@ from nidtools.camera import PinholeCamera
 from nidtools.config import Config, config_from_yaml, config_to_yaml, to_dict
 from nidtools.errors import ArtifactError, ConfigError
 from nidtools.slam.keyframes import Keyframe
-from nidtools.slam.maps import with_map_config
+from nidtools.slam.maps import MAP_KINDS, SceneMap, map_class, restore_map, with_map_config
 from nidtools.slam.posegraph import Edge
 
 CKPT_FORMAT = "nidtools.slam-checkpoint"
@@ -176,26 +176,31 @@ def encode_state(s: SystemState) -> dict:
     }
 
 
+def _decode_keyframe(k: dict) -> Keyframe:
+    kf = Keyframe(
+        k["frame"],
+        k["timestamp_s"],
+        k["color_rgb"].numpy(),
+        k["depth_m"].numpy(),
+        k["T_world_cam"].numpy(),
+        k["dynamic_share"],
+        None if k["dynamic"] is None else k["dynamic"].numpy(),
+    )
+    kf.voxels = k["voxels"].numpy()
+    return kf
+
+
+def _decode_poses(poses: dict) -> dict[int, np.ndarray]:
+    return {int(i): T.numpy() for i, T in poses.items()}
+
+
 def decode_state(state: dict) -> SystemState:
     """The inverse of :func:`encode_state` (for a resumable version's ``state``)."""
-    keyframes = []
-    for k in state["keyframes"]:
-        kf = Keyframe(
-            k["frame"],
-            k["timestamp_s"],
-            k["color_rgb"].numpy(),
-            k["depth_m"].numpy(),
-            k["T_world_cam"].numpy(),
-            k["dynamic_share"],
-            None if k["dynamic"] is None else k["dynamic"].numpy(),
-        )
-        kf.voxels = k["voxels"].numpy()
-        keyframes.append(kf)
     tr = state["tracker"]
     return SystemState(
         map={k: state[k] for k in MAP_STATE_KEYS},
-        keyframes=keyframes,
-        poses={int(i): T.numpy() for i, T in state["poses"].items()},
+        keyframes=[_decode_keyframe(k) for k in state["keyframes"]],
+        poses=_decode_poses(state["poses"]),
         frame_refs={int(i): (int(k), T.numpy()) for i, (k, T) in state["frame_refs"].items()},
         edges=[Edge(int(i), int(j), T.numpy(), info.numpy()) for i, j, T, info in state["edges"]],
         last_tracked=state["last_tracked"],
@@ -299,6 +304,103 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
         path, payload.get("format"), payload.get("format_version"), CKPT_FORMAT, CKPT_VERSION
     )
     return payload
+
+
+class SlamCheckpoint:
+    """A ``ckpt.pt`` as the stages after slam read it (``extract-mesh``, ``info``,
+    ``view``): checked once (:func:`load_checkpoint`), each part decoded when asked for,
+    in numpy and the checkpoint's own conventions (poses camera-to-world in the slam
+    world; :attr:`T_out_world` takes them to ``traj.txt``'s frame)."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self.payload = load_checkpoint(self.path)
+        self._state: dict[str, Any] = self.payload["state"]
+
+    # ------------------------------------------------------------- about it
+    @property
+    def format_line(self) -> str:
+        p = self.payload
+        return (
+            f"{p['format']} v{p['format_version']}, "
+            f"written by nidtools {p.get('nidtools_version', '?')}"
+        )
+
+    @property
+    def config_yaml(self) -> str:
+        """The resolved config that made it, as stored."""
+        return str(self.payload["config_yaml"])
+
+    def config(self) -> Config:
+        """That config, parsed, with its map section resolved to the map's kind."""
+        return with_map_config(config_from_yaml(self.config_yaml))
+
+    @property
+    def map_kind(self) -> str:
+        """The stored ``slam.map.kind`` (read as plain YAML: known to this nidtools or not)."""
+        stored = yaml.safe_load(self.config_yaml) or {}
+        return str(((stored.get("slam") or {}).get("map") or {}).get("kind", "grids"))
+
+    @property
+    def camera(self) -> PinholeCamera:
+        return PinholeCamera.from_dict(self.payload["camera"])
+
+    @property
+    def T_out_world(self) -> np.ndarray:
+        """(4, 4) float64: slam world -> output (ground-truth) frame."""
+        return self.payload["T_out_world"].numpy()
+
+    def frames_path(self) -> Path | None:
+        """Where its ``frames.h5`` is now (:func:`checkpoint_frames`), or None."""
+        return checkpoint_frames(self.payload, self.path)
+
+    @property
+    def stored_frames_path(self) -> str:
+        """The frames file as the checkpoint names it (relative to its folder)."""
+        return str(self.payload.get("frames_path", "?"))
+
+    # ------------------------------------------------------------- the run
+    @property
+    def next_frame(self) -> int:
+        return int(self._state["next_frame"])
+
+    @property
+    def n_keyframes(self) -> int:
+        return len(self._state["keyframes"])
+
+    def poses(self) -> dict[int, np.ndarray]:
+        """Frame index -> ``T_world_cam`` (4, 4) of every tracked frame."""
+        return _decode_poses(self._state["poses"])
+
+    def keyframes(self) -> list[Keyframe]:
+        return [_decode_keyframe(k) for k in self._state["keyframes"]]
+
+    def view_depths(self) -> tuple[dict[int, np.ndarray], int]:
+        """Frame index -> its depth (float16 metres, subsampled), and the subsampling."""
+        depths = {int(i): d.numpy() for i, d in self._state["view_depths"].items()}
+        return depths, int(self._state.get("view_depth_stride", 8))
+
+    # ------------------------------------------------------------- the map
+    @property
+    def has_map(self) -> bool:
+        return self._state["map"] is not None
+
+    def map_summary(self) -> str | None:
+        """A line on the stored map (its kind's :meth:`~SceneMap.summary`), None if none."""
+        geometry = self._state.get("map_geometry")
+        if not geometry:
+            return None
+        kind = self.map_kind
+        if kind not in MAP_KINDS:
+            return f"map ({kind}): a kind this nidtools does not know"
+        return f"map ({kind}): {map_class(kind).summary(geometry)}"
+
+    def scene_map(self) -> SceneMap:
+        """The learnt map, rebuilt (in eval mode); ArtifactError if it holds none."""
+        if not self.has_map:
+            raise ArtifactError(f"{self.path} holds no map yet (no frame was tracked)")
+        cfg = self.config().slam.map
+        return restore_map(cfg, self._state["map_geometry"], self._state["map"]).eval()
 
 
 def checkpoint_frames(payload: dict[str, Any], path: Path) -> Path | None:

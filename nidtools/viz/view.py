@@ -18,6 +18,7 @@ import numpy as np
 from nidtools.config import VizConfig
 from nidtools.errors import ArtifactError
 from nidtools.progress import Progress
+from nidtools.slam.keyframes import Keyframe
 
 
 @dataclass
@@ -33,14 +34,6 @@ class ViewSummary:
             f"(from {', '.join(self.sources)})",
             f"open it with: rerun {self.path}",
         ]
-
-
-@dataclass
-class _Keyframe:
-    frame: int
-    color_rgb: np.ndarray
-    depth_m: np.ndarray
-    T_world_cam: np.ndarray
 
 
 def build_recording(
@@ -68,25 +61,16 @@ def build_recording(
     sources: list[str] = []
     T_out_world = np.eye(4)
     poses: dict[int, np.ndarray] = {}
-    keyframes: list[_Keyframe] = []
+    keyframes: list[Keyframe] = []
     ckpt_frames = None
     if (run / "ckpt.pt").is_file():
-        from nidtools.slam.checkpoint import checkpoint_frames, load_checkpoint
+        from nidtools.slam.checkpoint import SlamCheckpoint
 
-        ckpt = load_checkpoint(run / "ckpt.pt")
-        state = ckpt["state"]
-        poses = {int(i): T.numpy() for i, T in state["poses"].items()}
-        keyframes = [
-            _Keyframe(
-                int(k["frame"]),
-                k["color_rgb"].numpy(),
-                k["depth_m"].numpy(),
-                k["T_world_cam"].numpy(),
-            )
-            for k in state["keyframes"]
-        ]
-        T_out_world = ckpt["T_out_world"].numpy()
-        ckpt_frames = checkpoint_frames(ckpt, run / "ckpt.pt")
+        ckpt = SlamCheckpoint(run / "ckpt.pt")
+        poses = ckpt.poses()
+        keyframes = ckpt.keyframes()
+        T_out_world = ckpt.T_out_world
+        ckpt_frames = ckpt.frames_path()
         sources.append("ckpt.pt")
     frames_path = _frames_path(run, frames_path, ckpt_frames)
     sources.append(str(frames_path))
