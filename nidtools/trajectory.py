@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from nidtools.atomic import atomic_output
 from nidtools.errors import DatasetError
 from nidtools.geometry import pose_from_quat_xyzw, quat_xyzw_from_rotmat
 
@@ -285,8 +286,6 @@ def format_tum_line(timestamp_s: float, T_world_cam: np.ndarray) -> str:
 
 def write_tum_trajectory(path: Path, trajectory: Trajectory, header: str = "") -> None:
     """Write a TUM-format file (atomic: temporary name, then rename)."""
-    from nidtools.artifacts.base import atomic_output
-
     lines = [f"# {ln}" for ln in header.splitlines()] + ["# timestamp tx ty tz qx qy qz qw"]
     lines += [
         format_tum_line(t, T)
