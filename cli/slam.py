@@ -35,8 +35,11 @@ from .common import common_options, out_option, report, threads_option, with_log
 @click.option(
     "--deterministic",
     is_flag=True,
-    help="Fixed order, seeds, thread count and torch algorithms: a resumed run "
-    "reproduces an uninterrupted one.",
+    help="Also use torch's deterministic algorithms (in the mapping process too). Runs "
+    "reproduce without it: the same frames, config and --threads give the same "
+    "trajectory and map bit for bit, and a resumed run continues exactly; with "
+    "the default tracking, which never reads the map, the trajectory does not depend "
+    "on --threads at all.",
 )
 @click.option(
     "--end",

@@ -55,7 +55,7 @@ def _run_demo(out_dir: Path, config: Config, progress: bool = True) -> DemoRepor
     report = DemoReport(out)
     seq_dir = out / "sequence"
     t0 = time.perf_counter()
-    synth = run_synth(seq_dir, config, progress=progress)
+    synth = run_synth(seq_dir, config, progress=progress, threads=config.preprocess.threads)
     report.stage_seconds["synth"] = time.perf_counter() - t0
     report.artifacts["synth"] = seq_dir
     report.notes.append(

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Callable, Iterator
-from concurrent.futures import ThreadPoolExecutor
 from typing import TypeVar
+
+from nidtools.threads import helper_pool
 
 T = TypeVar("T")
 
@@ -16,10 +17,11 @@ def prefetch(load: Callable[[int], T], count: int, ahead: int = 3, workers: int 
     PNG decoding and undistortion release the GIL, so the network and compression
     of frame i overlap the reading of frame i + 1. Memory stays bounded by
     ``ahead`` items. An exception in ``load`` is raised when its item is reached.
+    ``workers`` 0 loads each item when it is reached, on the caller's thread.
     """
     if count <= 0:
         return
-    with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="nid-prefetch") as pool:
+    with helper_pool(workers, "nid-prefetch") as pool:
         pending: deque = deque()
         nxt = 0
         try:

@@ -18,14 +18,21 @@ pool is made:
   (:func:`limit_threads`), so no pool starts more workers than there are CPUs;
 * OpenMP workers sleep when idle (``OMP_WAIT_POLICY=PASSIVE``, set by the ``nid``
   launcher before torch loads; :func:`prefer_passive_openmp`), onnxruntime's pool
-  does not spin (``session.intra_op.allow_spinning=0``, in ``preprocess/yolo.py``).
+  does not spin (``session.intra_op.allow_spinning=0``, in ``preprocess/yolo.py``);
+* nidtools' own helper threads (reading frames ahead, deflating them, encoding PNGs)
+  come from :func:`helper_pool`, and a stage gives them none at one thread: with
+  ``--threads 1`` a process runs its work on one thread, helpers inline. With N >= 2
+  each stage adds at most its named helpers beside its N-thread pools (README, "Threads").
 """
 
 from __future__ import annotations
 
 import logging
 import os
+from collections.abc import Callable
+from concurrent.futures import Executor, Future, ThreadPoolExecutor
 from pathlib import Path
+from typing import Any
 
 from nidtools.errors import ConfigError
 
@@ -111,3 +118,30 @@ def limit_threads(n: int) -> None:
     # OpenCV's own pool busy-waits too; 1 means "run on the calling thread".
     cv2.setNumThreads(n if n > 1 else 0)
     threadpool_limits(limits=n)
+
+
+class InlineExecutor(Executor):
+    """An :class:`~concurrent.futures.Executor` that runs each task at once, in the
+    caller: what a helper pool is at one thread."""
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future:
+        future: Future = Future()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except BaseException as exc:  # raised where the result is read, as a pool would
+            future.set_exception(exc)
+        return future
+
+
+def helper_pool(workers: int, name: str) -> Executor:
+    """A pool of ``workers`` helper threads named ``name`` (``nid-deflate``...), or, with
+    0, an :class:`InlineExecutor` that starts none."""
+    if workers <= 0:
+        return InlineExecutor()
+    return ThreadPoolExecutor(max_workers=workers, thread_name_prefix=name)
+
+
+def helper_threads(threads: int) -> int:
+    """Helper threads a stage running ``threads`` threads may add per helper pool: none
+    at one thread, one otherwise."""
+    return 0 if threads <= 1 else 1

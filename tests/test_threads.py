@@ -9,6 +9,7 @@ import sys
 import pytest
 
 from nidtools import threads
+from nidtools.config import resolve_config
 from nidtools.errors import ConfigError
 
 
@@ -70,3 +71,62 @@ def test_the_launcher_makes_idle_openmp_workers_sleep():
     env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert out.stdout.strip() == "PASSIVE"
+
+
+@pytest.mark.slow
+def test_one_thread_is_one_thread_and_two_add_only_the_named_helpers(tmp_path, monkeypatch):
+    """``--threads 1``: no stage starts a thread (reading, deflating, PNGs and the map all
+    on the caller's); with 2, only the helpers the README names."""
+    import threading
+
+    from nidtools.mesh import extract_mesh
+    from nidtools.preprocess import run_preprocess
+    from nidtools.slam import run_slam
+    from nidtools.synth import run_synth
+    from tests.helpers.slam_frames import FAST
+
+    started: list[str] = []
+    real_start = threading.Thread.start
+
+    def start(self):
+        started.append(self.name)
+        return real_start(self)
+
+    monkeypatch.setattr(threading.Thread, "start", start)
+
+    def stages(n: int) -> list[str]:
+        root = tmp_path / f"t{n}"
+        cfg = resolve_config(
+            ["tum"],
+            overrides=[
+                *FAST,
+                "synth.frames=6",
+                "synth.width=96",
+                "synth.height=72",
+                "synth.actors=1",
+                "preprocess.segmenter=masks",
+                f"preprocess.masks.dir={root / 'seq' / 'masks'}",
+                f"preprocess.threads={n}",
+                f"slam.threads={n}",
+                f"mesh.threads={n}",
+            ],
+        )
+        started.clear()
+        run_synth(root / "seq", cfg, progress=False, threads=n)
+        run_preprocess(root / "seq", root / "pre", cfg, progress=False)
+        run_slam(
+            root / "pre" / "frames.h5",
+            root / "run",
+            cfg,
+            progress=False,
+            save_inpainted=True,
+            save_masks=True,
+        )
+        extract_mesh(root / "run" / "ckpt.pt", root / "run" / "mesh.ply", cfg.mesh)
+        return list(started)
+
+    assert stages(1) == []
+    helpers = {name.rsplit("_", 1)[0] for name in stages(2)}
+    # synth's PNG encoder, preprocess's reader and deflater, the mapping process's queues
+    assert helpers <= {"nid-png", "nid-prefetch", "nid-deflate", "QueueFeederThread"}
+    assert {"nid-png", "nid-prefetch", "nid-deflate"} <= helpers

@@ -41,7 +41,7 @@ import json
 import zlib
 from collections import deque
 from collections.abc import Iterator
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -55,6 +55,7 @@ from nidtools.artifacts.base import AtomicFile, check_format, package_versions, 
 from nidtools.camera import PinholeCamera
 from nidtools.errors import ArtifactError
 from nidtools.geometry import check_shape
+from nidtools.threads import helper_pool
 from nidtools.trajectory import Trajectory
 
 FRAMES_FORMAT = "nidtools.frames"
@@ -130,7 +131,8 @@ class FramesWriter:
     GIL, so this overlaps the caller's work) and stored with HDF5 direct chunk
     writes; the file is an ordinary gzip-filtered HDF5 that any reader decodes.
     At most ``_MAX_PENDING`` frames wait for their compression, so memory stays flat;
-    ``workers`` compression threads (the stage's thread budget, at most 2).
+    ``workers`` compression threads (0: compressed in the caller, no thread started;
+    :func:`nidtools.threads.helper_threads` gives a stage's share).
     """
 
     _MAX_PENDING = 3
@@ -159,9 +161,7 @@ class FramesWriter:
         self._n_det = 0
         self._closed = False
         self._pending: deque = deque()
-        self._pool = ThreadPoolExecutor(
-            max_workers=max(1, workers), thread_name_prefix="nid-deflate"
-        )
+        self._pool = helper_pool(workers, "nid-deflate")
         try:
             self._create_layout(attrs, expected_frames)
         except BaseException:

@@ -20,7 +20,7 @@ from nidtools.preprocess.depth_revision import revise_depth
 from nidtools.preprocess.refine import refine_mask
 from nidtools.preprocess.segmenter import build_segmenter
 from nidtools.progress import Progress
-from nidtools.threads import limit_threads, resolve_threads
+from nidtools.threads import helper_threads, limit_threads, resolve_threads
 from nidtools.timing import StageTimer
 
 FRAMES_FILENAME = "frames.h5"
@@ -135,11 +135,11 @@ def _run_preprocess(
     timer = StageTimer()
     try:
         with FramesWriter(
-            out_path, seq.camera, attrs, pcfg.compression, len(seq), workers=min(threads, 2)
+            out_path, seq.camera, attrs, pcfg.compression, len(seq), helper_threads(threads)
         ) as writer:
             if seq.gt_path is not None:
                 writer.set_ground_truth(ground_truth_rows(seq.gt_path, seq.timestamps_s))
-            frames = prefetch(seq.__getitem__, len(seq), ahead=3)
+            frames = prefetch(seq.__getitem__, len(seq), 3, helper_threads(threads))
             for frame in timer.timed_iter(frames, "read"):
                 raw = frame.depth_m
                 with timer("depth revision"):

@@ -414,7 +414,14 @@ def _report_progress(replies: mp.Queue, seq: int, done: int, total: int) -> None
     replies.put(("progress", seq, done, total))
 
 
-def _serve(requests: mp.Queue, replies: mp.Queue, camera: dict, cfg: SlamConfig, threads: int):
+def _serve(
+    requests: mp.Queue,
+    replies: mp.Queue,
+    camera: dict,
+    cfg: SlamConfig,
+    threads: int,
+    deterministic: bool = False,
+):
     """The mapping process: answer requests in order until ``None`` arrives, or until
     the parent is gone (killed: it never sends ``None``). Every reply carries its
     request's number, so a reply that could not be sent is noticed, not waited for."""
@@ -425,6 +432,8 @@ def _serve(requests: mp.Queue, replies: mp.Queue, camera: dict, cfg: SlamConfig,
     _die_with_parent()
     keep_freed_memory()
     limit_threads(threads)
+    if deterministic:  # as the caller's (``nid slam --deterministic``)
+        torch.use_deterministic_algorithms(True, warn_only=True)
     broken: list[str] = []
 
     def feeder_failed(exc: BaseException, obj: Any) -> None:
@@ -485,7 +494,14 @@ class RemoteMap:
         self._replies = ctx.Queue()
         self._process = ctx.Process(
             target=_serve,
-            args=(self._requests, self._replies, camera.to_dict(), cfg, threads),
+            args=(
+                self._requests,
+                self._replies,
+                camera.to_dict(),
+                cfg,
+                threads,
+                torch.are_deterministic_algorithms_enabled(),
+            ),
             name="nid-map",
             daemon=True,
         )

@@ -11,8 +11,10 @@
 * ``ckpt.pt`` is written atomically every ``slam.checkpoint_every`` frames and at
   the end; ``resume`` continues from one. Tracking and mapping run in a fixed order
   with seeded generators, so an interrupted and resumed run gives the same
-  trajectory as an uninterrupted one (``deterministic`` also fixes the thread
-  count and torch's algorithms).
+  trajectory and map as an uninterrupted one. The trajectory never depends on the
+  thread count (tracking never reads the map); the map does only through the order of
+  torch's parallel sums, so the same ``--threads`` gives the same map bit for bit
+  (``deterministic`` adds torch's deterministic algorithms on top).
 * ``log.jsonl``: one JSON record per frame (timings, losses, keyframes, skips),
   written once the frame's mapping round has run; a ``resumed_at_frame`` record where
   a resumed call begins and a closing ``run`` record per completed call (see
@@ -22,7 +24,8 @@ Threads: ``slam.threads`` (0: the cores this process may use). With two or more,
 mapping runs in a process of its own beside tracking (threads - 1 torch threads; see
 :mod:`nidtools.slam.map_server` for why a process and not a thread), and this
 process tracks with one. With one, both run here, one after the other. The map
-and the trajectory are the same either way.
+and the trajectory are the same with one thread or two. No other thread is started
+(``inpainted.h5`` is deflated on the tracking thread).
 """
 
 from __future__ import annotations
@@ -216,7 +219,9 @@ def _inpainted_writer(out: Path, camera, config: Config, frames_path: Path):
         "poses": "estimated",
         "source": reference(frames_path, out),
     }
-    return FramesWriter(out / INPAINTED_FILENAME, camera, attrs, compression=1)
+    # Deflated on the tracking thread (workers=0): tracking and the mapping process
+    # already hold slam's thread budget.
+    return FramesWriter(out / INPAINTED_FILENAME, camera, attrs, compression=1, workers=0)
 
 
 def _inpainted_frame(frame: PreprocessedFrame, res: FrameResult, system: SlamSystem, T_out_world):

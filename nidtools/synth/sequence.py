@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import time
 from collections import deque
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -37,6 +36,7 @@ from nidtools.synth.mesh import SeenCells, scene_mesh
 from nidtools.synth.render import Renderer
 from nidtools.synth.scene import build_scene, camera_path
 from nidtools.synth.sensor import exact_depth, kinect_depth, noisy_color
+from nidtools.threads import helper_pool, resolve_threads
 from nidtools.trajectory import Trajectory, write_tum_trajectory
 
 DEPTH_SCALE = 5000.0
@@ -85,14 +85,15 @@ def _png(path: Path, image: np.ndarray) -> None:
 
 
 class _PngWriter:
-    """Encodes PNGs on worker threads (OpenCV releases the GIL), overlapping rendering.
+    """Encodes PNGs on worker threads (OpenCV releases the GIL), overlapping rendering
+    (``workers`` 0: in the caller).
 
     At most ``max_pending`` images wait, so memory stays bounded; a failed write is
     raised on the next call or on close.
     """
 
     def __init__(self, workers: int = 2, max_pending: int = 12):
-        self._pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="nid-png")
+        self._pool = helper_pool(workers, "nid-png")
         self._pending: deque = deque()
         self._max = max_pending
 
@@ -117,17 +118,23 @@ def _to_u16(depth_m: np.ndarray) -> np.ndarray:
     return np.clip(np.round(depth_m * DEPTH_SCALE), 0, 65535).astype(np.uint16)
 
 
-def run_synth(out_dir: Path, config: Config, progress: bool = True) -> SynthSummary:
+def run_synth(
+    out_dir: Path, config: Config, progress: bool = True, threads: int = 0
+) -> SynthSummary:
     """Render the sequence ``config.synth`` describes into ``out_dir``.
 
     The text files (``rgb.txt``, ``groundtruth.txt``, ...) are written last and
     atomically, so an interrupted run never looks like a complete dataset.
+
+    Args:
+        threads: CPU threads in all (0: what the process may use): rendering on this
+            one, PNGs encoded on up to two more (none at one thread).
     """
     with output_lock(Path(out_dir), "nid synth"):
-        return _run_synth(out_dir=out_dir, config=config, progress=progress)
+        return _run_synth(out_dir, config, progress, resolve_threads(threads))
 
 
-def _run_synth(out_dir: Path, config: Config, progress: bool = True) -> SynthSummary:
+def _run_synth(out_dir: Path, config: Config, progress: bool, threads: int) -> SynthSummary:
 
     cfg = config.synth
     _check(cfg)
@@ -147,7 +154,7 @@ def _run_synth(out_dir: Path, config: Config, progress: bool = True) -> SynthSum
     seen = SeenCells(scene, cfg.mesh_cell_m)
     rng = np.random.default_rng([cfg.seed, 2])
     rgb_lines, depth_lines, actor_lines, shares = [], [], [], []
-    png = _PngWriter()
+    png = _PngWriter(workers=min(2, threads - 1))
     bar = Progress(cfg.frames, "synth", "frame", enabled=progress)
     try:
         for t, T in zip(times, poses, strict=True):
