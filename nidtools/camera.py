@@ -196,8 +196,18 @@ def camera_from_config(cfg: DatasetConfig) -> PinholeCamera | None:
         i = cfg.intrinsics
         return PinholeCamera(i.width, i.height, i.fx, i.fy, i.cx, i.cy, tuple(i.distortion))
     if cfg.camera != "auto":
-        return CAMERA_PRESETS[cfg.camera]
+        return camera_preset(cfg.camera)
     return None
+
+
+def camera_preset(name: str) -> PinholeCamera:
+    """The :data:`CAMERA_PRESETS` entry of a ``dataset.camera`` name (the one list)."""
+    if name not in CAMERA_PRESETS:
+        raise ConfigError(
+            f"dataset.camera: {name!r} is not a camera preset; known: auto, "
+            f"{', '.join(CAMERA_PRESETS)}"
+        )
+    return CAMERA_PRESETS[name]
 
 
 class Undistorter:

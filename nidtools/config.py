@@ -118,8 +118,9 @@ class IntrinsicsConfig:
 class DatasetConfig:
     """How a dataset folder is read."""
 
-    layout: Literal["auto", "tum", "replica", "folder"] = "auto"
-    """Folder layout; ``auto`` detects it from the files present."""
+    layout: str = "auto"
+    """Folder layout, one of :data:`nidtools.datasets.LAYOUTS` (``tum``, ``replica``,
+    ``folder``); ``auto`` detects it from the files present."""
     start: Count = 0
     """First frame (index into the associated frame list)."""
     end: AtLeastOne | None = None
@@ -135,8 +136,10 @@ class DatasetConfig:
     depth_scale: Positive | None = None
     """Depth PNG units per metre; ``None`` takes the layout's default (TUM 5000,
     Replica from ``cam_params.json``, a folder from its ``intrinsics.yaml``)."""
-    camera: Literal["auto", "freiburg1", "freiburg2", "freiburg3", "bonn", "replica"] = "auto"
-    """Intrinsics preset; ``auto`` reads ``freiburg1/2/3`` or ``bonn`` from the folder name."""
+    camera: str = "auto"
+    """Intrinsics preset, one of :data:`nidtools.camera.CAMERA_PRESETS` (``freiburg1/2/3``,
+    ``bonn``, ``replica``); ``auto`` reads ``freiburg1/2/3`` or ``bonn`` from the folder
+    name."""
     intrinsics: IntrinsicsConfig | None = None
     """Explicit intrinsics; win over ``camera``."""
     undistort: bool = True

@@ -1,21 +1,63 @@
-"""Dataset readers: TUM RGB-D / Bonn, Replica (NICE-SLAM layout), and a plain folder.
+"""Dataset readers, one per folder layout, chosen by ``dataset.layout`` from
+:data:`LAYOUTS` (``auto``: the first whose files are present):
 
-Each yields :class:`RGBDFrame` lazily through an :class:`RGBDSequence`.
+* ``tum``: TUM RGB-D and Bonn RGB-D Dynamic (``rgb.txt``, ``depth.txt``);
+* ``replica``: Replica in NICE-SLAM's layout (``results/frame*.jpg``);
+* ``folder``: a plain folder (``rgb/``, ``depth/``, ``intrinsics.yaml``).
+
+Each yields :class:`RGBDFrame` lazily through an :class:`RGBDSequence`. A new layout is
+one module with a :class:`DatasetLayout` (its ``LAYOUT``) plus one entry in
+:data:`LAYOUTS`, or :func:`register_layout` from the module itself.
 """
 
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
 
 from nidtools.config import DatasetConfig
-from nidtools.datasets.base import FrameRecord, RGBDFrame, RGBDSequence
-from nidtools.errors import DatasetError
+from nidtools.datasets.base import DatasetLayout, FrameRecord, RGBDFrame, RGBDSequence
+from nidtools.errors import ConfigError, DatasetError
 
-__all__ = ["FrameRecord", "RGBDFrame", "RGBDSequence", "detect_layout", "open_sequence"]
+__all__ = [
+    "LAYOUTS",
+    "DatasetLayout",
+    "FrameRecord",
+    "RGBDFrame",
+    "RGBDSequence",
+    "detect_layout",
+    "layout",
+    "open_sequence",
+    "preset_for",
+    "register_layout",
+]
+
+LAYOUTS: dict[str, str] = {
+    "tum": "nidtools.datasets.tum:LAYOUT",
+    "replica": "nidtools.datasets.replica:LAYOUT",
+    "folder": "nidtools.datasets.folder:LAYOUT",
+}
+"""``dataset.layout`` -> ``module:attribute`` of its :class:`DatasetLayout`, in the order
+auto-detection tries them."""
+
+
+def register_layout(name: str, target: str) -> None:
+    """Add a layout (``module:attribute`` of its :class:`DatasetLayout`); tried last."""
+    LAYOUTS[name] = target
+
+
+def layout(name: str) -> DatasetLayout:
+    """The :class:`DatasetLayout` of a ``dataset.layout`` name."""
+    if name not in LAYOUTS:
+        raise ConfigError(
+            f"dataset.layout: {name!r} is not a layout; known: auto, {', '.join(LAYOUTS)}"
+        )
+    module, attr = LAYOUTS[name].split(":")
+    return getattr(importlib.import_module(module), attr)
 
 
 def detect_layout(root: Path) -> str:
-    """``tum``, ``replica`` or ``folder`` from the files in ``root``.
+    """The first layout of :data:`LAYOUTS` whose files ``root`` holds.
 
     Raises:
         DatasetError: the folder is missing or matches no known layout.
@@ -25,48 +67,32 @@ def detect_layout(root: Path) -> str:
         raise DatasetError(f"dataset folder {root} does not exist")
     if not root.is_dir():
         raise DatasetError(f"{root} is not a folder")
-    if (root / "rgb.txt").is_file():
-        return "tum"
-    if (root / "results").is_dir() and any((root / "results").glob("frame*")):
-        return "replica"
-    if (
-        (root / "intrinsics.yaml").is_file()
-        and (root / "rgb").is_dir()
-        and (root / "depth").is_dir()
-    ):
-        return "folder"
+    layouts = [layout(name) for name in LAYOUTS]
+    for known in layouts:
+        if known.matches(root):
+            return known.name
+    expected = ", ".join(known.expected for known in layouts[:-1])
     raise DatasetError(
-        f"unknown dataset layout in {root}: expected rgb.txt + depth.txt (TUM/Bonn), "
-        "results/frame*.jpg (Replica) or rgb/ + depth/ + intrinsics.yaml (folder)"
+        f"unknown dataset layout in {root}: expected {expected} or {layouts[-1].expected}"
     )
 
 
 def open_sequence(root: Path, cfg: DatasetConfig | None = None) -> RGBDSequence:
     """Open a dataset folder of any supported layout, applying ``cfg``'s selection."""
-    from nidtools.datasets.folder import open_folder
-    from nidtools.datasets.replica import open_replica
-    from nidtools.datasets.tum import open_tum
-
     cfg = cfg or DatasetConfig()
     root = Path(root)
-    layout = detect_layout(root) if cfg.layout == "auto" else cfg.layout
+    name = detect_layout(root) if cfg.layout == "auto" else cfg.layout
+    reader = layout(name)
     if not root.is_dir():
         raise DatasetError(f"dataset folder {root} does not exist")
-    opener = {"tum": open_tum, "replica": open_replica, "folder": open_folder}[layout]
     try:
-        return opener(root, cfg)
+        return reader.open(root, cfg)
     except FileNotFoundError as exc:
-        raise DatasetError(f"{layout} dataset {root}: missing {exc.filename}") from None
+        raise DatasetError(f"{name} dataset {root}: missing {exc.filename}") from None
     except PermissionError as exc:
         raise DatasetError(f"cannot read {exc.filename}: permission denied") from None
 
 
-def preset_for(root: Path, layout: str) -> str | None:
+def preset_for(root: Path, layout_name: str) -> str | None:
     """The shipped preset that fits a dataset: ``tum``, ``bonn``, ``replica`` or None."""
-    from nidtools.datasets.tum import camera_from_name
-
-    if layout == "tum":
-        return "bonn" if camera_from_name(Path(root)) == "bonn" else "tum"
-    if layout == "replica":
-        return "replica"
-    return None
+    return layout(layout_name).preset(Path(root))

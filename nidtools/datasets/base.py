@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from nidtools.camera import PinholeCamera, Undistorter
+from nidtools.config import DatasetConfig
 from nidtools.errors import DatasetError
 from nidtools.imageio import read_color, read_depth
 from nidtools.trajectory import Trajectory, read_trajectory
@@ -208,3 +209,20 @@ def select(
             f"start={start} end={end} stride={stride}"
         )
     return chosen
+
+
+@dataclass(frozen=True)
+class DatasetLayout:
+    """A folder layout ``nid preprocess`` reads: one per reader module (its ``LAYOUT``),
+    listed in :data:`nidtools.datasets.LAYOUTS`."""
+
+    name: str
+    """``dataset.layout``'s value for it."""
+    matches: Callable[[Path], bool]
+    """Whether a folder is in this layout (auto-detection; layouts are tried in order)."""
+    open: Callable[[Path, DatasetConfig], RGBDSequence]
+    """The sequence of a folder in this layout, under ``dataset``'s selection."""
+    expected: str
+    """What such a folder holds, for the error on a folder of no known layout."""
+    preset: Callable[[Path], str | None] = lambda root: None
+    """The shipped config preset that fits a folder (``tum``, ``bonn``...), or None."""

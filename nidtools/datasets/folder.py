@@ -25,7 +25,13 @@ import yaml
 
 from nidtools.camera import PinholeCamera, camera_from_config
 from nidtools.config import DatasetConfig
-from nidtools.datasets.base import FrameRecord, RGBDSequence, load_ground_truth, select
+from nidtools.datasets.base import (
+    DatasetLayout,
+    FrameRecord,
+    RGBDSequence,
+    load_ground_truth,
+    select,
+)
 from nidtools.errors import ConfigError, DatasetError
 from nidtools.geometry import interpolate_poses
 
@@ -124,3 +130,15 @@ def open_folder(root: Path, cfg: DatasetConfig) -> RGBDSequence:
         cfg.gt_tolerance_s,
         None if gt is None else root / "poses.txt",
     )
+
+
+LAYOUT = DatasetLayout(
+    name="folder",
+    matches=lambda root: (
+        (root / "intrinsics.yaml").is_file()
+        and (root / "rgb").is_dir()
+        and (root / "depth").is_dir()
+    ),
+    open=open_folder,
+    expected="rgb/ + depth/ + intrinsics.yaml (folder)",
+)

@@ -12,9 +12,9 @@ import json
 import re
 from pathlib import Path
 
-from nidtools.camera import CAMERA_PRESETS, PinholeCamera, camera_from_config
+from nidtools.camera import PinholeCamera, camera_from_config, camera_preset
 from nidtools.config import DatasetConfig
-from nidtools.datasets.base import FrameRecord, RGBDSequence, select
+from nidtools.datasets.base import DatasetLayout, FrameRecord, RGBDSequence, select
 from nidtools.errors import DatasetError
 from nidtools.trajectory import read_matrix_trajectory
 
@@ -52,7 +52,7 @@ def open_replica(root: Path, cfg: DatasetConfig) -> RGBDSequence:
             float(params["cy"]),
         )
     else:
-        camera = CAMERA_PRESETS["replica" if cfg.camera == "auto" else cfg.camera]
+        camera = camera_preset("replica" if cfg.camera == "auto" else cfg.camera)
     depth_scale = cfg.depth_scale or float((params or {}).get("scale", REPLICA_DEPTH_SCALE))
     poses = (
         read_matrix_trajectory(root / "traj.txt", "Replica traj.txt")
@@ -72,3 +72,12 @@ def open_replica(root: Path, cfg: DatasetConfig) -> RGBDSequence:
         records.append(FrameRecord(float(number), color, depth, pose, color.stem))
     records = select(records, cfg.start, cfg.end, cfg.stride)
     return RGBDSequence(root, "replica", records, camera, depth_scale, cfg.undistort)
+
+
+LAYOUT = DatasetLayout(
+    name="replica",
+    matches=lambda root: (root / "results").is_dir() and any((root / "results").glob("frame*")),
+    open=open_replica,
+    expected="results/frame*.jpg (Replica)",
+    preset=lambda root: "replica",
+)

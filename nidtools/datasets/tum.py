@@ -19,7 +19,13 @@ import numpy as np
 from nidtools.association import associate_greedy
 from nidtools.camera import CAMERA_PRESETS, PinholeCamera, camera_from_config
 from nidtools.config import DatasetConfig
-from nidtools.datasets.base import FrameRecord, RGBDSequence, load_ground_truth, select
+from nidtools.datasets.base import (
+    DatasetLayout,
+    FrameRecord,
+    RGBDSequence,
+    load_ground_truth,
+    select,
+)
 from nidtools.errors import DatasetError
 from nidtools.geometry import interpolate_poses
 
@@ -158,3 +164,16 @@ def open_tum(root: Path, cfg: DatasetConfig) -> RGBDSequence:
         cfg.gt_tolerance_s,
         None if gt is None else gt_path,
     )
+
+
+def _preset(root: Path) -> str:
+    return "bonn" if camera_from_name(Path(root)) == "bonn" else "tum"
+
+
+LAYOUT = DatasetLayout(
+    name="tum",
+    matches=lambda root: (root / "rgb.txt").is_file(),
+    open=open_tum,
+    expected="rgb.txt + depth.txt (TUM/Bonn)",
+    preset=_preset,
+)
