@@ -36,9 +36,9 @@ def main() -> None:
     if not args.model.exists() or not args.dataset.exists():
         sys.exit("this benchmark needs ../shared (model and data)")
 
-    from nidtools.config import DatasetConfig, YoloConfig
+    from nidtools.config import DatasetConfig
     from nidtools.datasets import open_sequence
-    from nidtools.preprocess.yolo import YoloSegmenter, letterbox
+    from nidtools.preprocess.yolo import YoloConfig, YoloSegmenter, letterbox
 
     seq = open_sequence(args.dataset, DatasetConfig(end=args.frames))
     images = [f.color_rgb for f in seq]

@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from nidtools.config import resolve_config
+from nidtools.errors import ConfigError
 
 from .common import (
     common_options,
@@ -28,12 +29,15 @@ from .common import (
 @click.option(
     "--model",
     type=click.Path(path_type=Path),
-    help="YOLO-seg ONNX export (Ultralytics) for --segmenter yolo.",
+    help="Model file of the network segmenter (--segmenter, else the configured one "
+    "if it takes a model, else yolo: an Ultralytics YOLO-seg ONNX export).",
 )
 @config_option(
     "--segmenter",
     key="preprocess.segmenter",
-    help="What marks dynamic objects. yolo needs a model (--model, $NID_MODEL, the "
+    metavar="NAME",
+    help="What marks dynamic objects: yolo, masks or none (the registry "
+    "nidtools.preprocess.segmenter.BACKENDS). yolo needs a model (--model, $NID_MODEL, the "
     "config, or the per-user folder: `nid info --models`); when none is found and "
     "yolo was not asked for by name, preprocessing goes on without segmentation, with "
     "one warning, and slam's motion masks alone find the movers.",
@@ -82,13 +86,13 @@ def preprocess(
     # Imported here, not at the top, so that `nid --help` stays fast.
     from nidtools.datasets import detect_layout, preset_for
     from nidtools.preprocess import default_out_dir, run_preprocess
-    from nidtools.preprocess.models import choose_model
+    from nidtools.preprocess.models import choose_model, model_segmenter
+    from nidtools.preprocess.segmenter import backend
 
     if not configs:
         preset = preset_for(dataset_dir, detect_layout(dataset_dir))
         configs = (preset,) if preset else ()
     flags = {
-        "preprocess.yolo.model": str(model) if model else None,
         "preprocess.segmenter": segmenter,
         "preprocess.masks.dir": str(masks_dir) if masks_dir else None,
         "dataset.start": start,
@@ -96,13 +100,16 @@ def preprocess(
         "dataset.stride": stride,
         "preprocess.threads": threads,
     }
-    if model and not segmenter:
-        flags["preprocess.segmenter"] = "yolo"
     if masks_dir and not segmenter:
         flags["preprocess.segmenter"] = "masks"
     config = resolve_config(configs, flags, overrides)
+    if model and not segmenter:
+        config.preprocess.segmenter = model_segmenter(config)
+    elif model and not backend(config.preprocess.segmenter).takes_model:
+        raise ConfigError(f"--segmenter {segmenter} takes no model; drop --model")
     # --model, NID_MODEL, the config, the per-user model folder; none: no segmentation.
-    choose_model(config, str(model) if model else None, segmenter_given=segmenter == "yolo")
+    given = segmenter is not None and backend(segmenter).takes_model
+    choose_model(config, str(model) if model else None, segmenter_given=given)
     out_dir = out_dir or default_out_dir(dataset_dir)
     summary = run_preprocess(dataset_dir, out_dir, config, progress=not quiet)
     report([f"config: {', '.join(config.presets) or 'defaults'}", *summary.lines()], quiet)

@@ -75,30 +75,6 @@ def _shown(value: Any) -> str:
     return text if len(text) <= MAX_SHOWN_CHARS else text[: MAX_SHOWN_CHARS - 3] + "..."
 
 
-#: COCO class names that count as dynamic by default: people, animals, vehicles.
-DEFAULT_DYNAMIC_CLASSES: tuple[str, ...] = (
-    "person",
-    "bicycle",
-    "car",
-    "motorcycle",
-    "airplane",
-    "bus",
-    "train",
-    "truck",
-    "boat",
-    "bird",
-    "cat",
-    "dog",
-    "horse",
-    "sheep",
-    "cow",
-    "elephant",
-    "bear",
-    "zebra",
-    "giraffe",
-)
-
-
 # --------------------------------------------------------------------------- dataset
 @dataclass
 class IntrinsicsConfig:
@@ -164,38 +140,6 @@ class DepthRevisionConfig:
 
 
 @dataclass
-class YoloConfig:
-    """The YOLO instance-segmentation network (an Ultralytics ONNX export)."""
-
-    model: str | None = None
-    """Path of the ``.onnx`` file; required when ``segmenter: yolo``."""
-    conf_threshold: Share = 0.25
-    iou_threshold: Share = 0.7
-    """NMS IoU threshold (per class), the Ultralytics default."""
-    max_detections: AtLeastOne = 300
-    mask_threshold: Share = 0.5
-    dynamic_classes: list[str] = field(default_factory=lambda: list(DEFAULT_DYNAMIC_CLASSES))
-    """Class names (from the model's metadata) whose masks count as dynamic."""
-    dequantize: bool = True
-    """Rewrite dynamically quantised convolutions (ConvInteger) to float Conv at load
-    time, in memory: the same masks at several times the speed on a CPU."""
-    threads: Count = 0
-    """onnxruntime intra-op threads; 0 = the stage's (``preprocess.threads``)."""
-
-
-@dataclass
-class MaskFilesConfig:
-    """Per-frame dynamic masks written by another tool, one PNG per colour frame."""
-
-    dir: str | None = None
-    """Folder of mask PNGs named like the colour frames (relative to the dataset folder
-    unless absolute)."""
-    dynamic: Literal["nonzero", "zero"] = "nonzero"
-    """Which pixels are dynamic: ``nonzero`` (e.g. 255 = object) or ``zero`` (e.g. the
-    Mask R-CNN masks of DynaSLAM, where 0 marks people)."""
-
-
-@dataclass
 class RefineConfig:
     """Paper, Method A: depth-guided refinement of the mask edges."""
 
@@ -209,16 +153,26 @@ class RefineConfig:
 
 @dataclass
 class PreprocessConfig:
-    segmenter: Literal["yolo", "masks", "none"] = "yolo"
+    """``nid preprocess``. Each segmenter's settings are the section of its name
+    (``preprocess.yolo``, ``preprocess.masks``), in the backend's config class beside it
+    (:data:`nidtools.preprocess.segmenter.BACKENDS`); this module knows no backend and
+    keeps those sections as given (:attr:`backend_keys`) for the stage to check and fill
+    in (:func:`nidtools.preprocess.segmenter.with_segmenter_configs`)."""
+
+    segmenter: str = "yolo"
+    """What marks dynamic objects: a name of
+    :data:`nidtools.preprocess.segmenter.BACKENDS` (``yolo``, ``masks``, ``none``)."""
     depth_revision: DepthRevisionConfig = field(default_factory=DepthRevisionConfig)
-    yolo: YoloConfig = field(default_factory=YoloConfig)
-    masks: MaskFilesConfig = field(default_factory=MaskFilesConfig)
     refine: RefineConfig = field(default_factory=RefineConfig)
     compression: Annotated[int, In("[0, 9]")] = 1
     """gzip level of the frames artifact (0-9); 1 is fast and already compact."""
     threads: Count = 0
     """CPU threads (``--threads``); 0 = what this process may use (its CPU affinity,
     cgroup quota and ``OMP_NUM_THREADS``; see :mod:`nidtools.threads`)."""
+    backend_keys: dict[str, Any] = field(default_factory=dict, repr=False, metadata={"open": True})
+    """The segmenters' sections by name, as plain data (written into the section itself)."""
+
+    open_section: ClassVar[bool] = True
 
 
 # ----------------------------------------------------------------------------- synth

@@ -20,6 +20,7 @@ from nidtools.config import Config
 from nidtools.evaluate import run_evaluate
 from nidtools.mesh import extract_mesh
 from nidtools.preprocess import run_preprocess
+from nidtools.preprocess.segmenter import set_backend_key
 from nidtools.slam import run_slam
 from nidtools.synth import run_synth
 
@@ -64,7 +65,7 @@ def _run_demo(out_dir: Path, config: Config, progress: bool = True) -> DemoRepor
     )
 
     config.preprocess.segmenter = "masks"
-    config.preprocess.masks.dir = str(seq_dir / "masks")
+    set_backend_key(config.preprocess, "masks", "dir", str(seq_dir / "masks"))
     config.dataset.layout = "tum"
     t0 = time.perf_counter()
     pre = run_preprocess(seq_dir, out, config, progress=progress)

@@ -9,6 +9,7 @@ from nidtools.config import (
     resolve_config,
 )
 from nidtools.errors import ConfigError
+from nidtools.preprocess.segmenter import segmenter_settings
 
 
 def test_defaults_resolve():
@@ -16,7 +17,7 @@ def test_defaults_resolve():
     assert isinstance(cfg, Config)
     assert cfg.dataset.association_tolerance_s == 0.02
     assert cfg.preprocess.refine.radius_px == 5
-    assert "person" in cfg.preprocess.yolo.dynamic_classes
+    assert "person" in segmenter_settings(cfg.preprocess, "yolo").dynamic_classes
 
 
 def test_presets_ship_and_load():
@@ -43,7 +44,7 @@ def test_layers_in_order(tmp_path):
     assert cfg.preprocess.depth_revision.tau1_m == 0.2  # the file beats the preset
     assert cfg.preprocess.depth_revision.max_depth_m == 6.0  # the preset beats the defaults
     assert cfg.dataset.stride == 2 and cfg.dataset.start == 0  # None flags are skipped
-    assert cfg.preprocess.yolo.dynamic_classes == ["person", "dog"]
+    assert segmenter_settings(cfg.preprocess, "yolo").dynamic_classes == ["person", "dog"]
     assert cfg.presets == ["tum", str(f)]
 
 
@@ -62,7 +63,6 @@ def test_int_accepted_for_float_and_null_for_optional():
             "unknown config key 'preprocess.refine.radius'.*did you mean 'radius_px'",
         ),
         ("preprocess.refine.radius_px=abc", "preprocess.refine.radius_px: expected an integer"),
-        ("preprocess.segmenter=maskrcnn", "'maskrcnn' is not one of 'yolo', 'masks', 'none'"),
         ("dataset.undistort=3", "expected true or false"),
         ("nonsense", "not of the form section.key=value"),
     ],

@@ -1,11 +1,12 @@
 """Where ``nid preprocess`` finds its segmentation model, without ever downloading one.
 
-In order: ``--model FILE``; the ``NID_MODEL`` environment variable; the config's
-``preprocess.yolo.model``; the per-user model folder (platformdirs' user data dir, on
-Linux ``~/.local/share/nidtools/models``, or ``$XDG_DATA_HOME/nidtools/models``), whose
-only ``.onnx`` file (or, with several, the first by name) is used. ``nid info --models``
-lists that folder and says how to add a model. With none found, preprocessing goes on
-without segmentation and says so in one warning.
+In order: ``--model FILE``; the ``NID_MODEL`` environment variable; the chosen
+segmenter's ``model`` setting (``preprocess.yolo.model``); the per-user model folder
+(platformdirs' user data dir, on Linux ``~/.local/share/nidtools/models``, or
+``$XDG_DATA_HOME/nidtools/models``), whose only ``.onnx`` file (or, with several, the
+first by name) is used. ``nid info --models`` lists that folder and says how to add a
+model. With none found, preprocessing goes on without segmentation and says so in one
+warning.
 """
 
 from __future__ import annotations
@@ -35,15 +36,18 @@ def user_models() -> list[Path]:
     return sorted(folder.glob("*.onnx")) if folder.is_dir() else []
 
 
-def find_model(flag: str | None, configured: str | None) -> tuple[Path | None, str]:
-    """(model path or None, where it came from: flag, NID_MODEL, config or user folder)."""
+def find_model(
+    flag: str | None, configured: str | None, key: str = "preprocess.yolo.model"
+) -> tuple[Path | None, str]:
+    """(model path or None, where it came from: flag, NID_MODEL, config ``key`` or the
+    user folder)."""
     if flag:
         return Path(flag), "--model"
     env = os.environ.get(ENV_VAR, "").strip()
     if env:
         return Path(env), ENV_VAR
     if configured:
-        return Path(configured), "preprocess.yolo.model"
+        return Path(configured), key
     models = user_models()
     if models:
         return models[0], str(user_model_dir())
@@ -75,31 +79,46 @@ def describe_models() -> list[str]:
 def choose_model(config, flag: str | None, segmenter_given: bool) -> None:
     """Settle ``config.preprocess``'s segmentation model before preprocessing.
 
-    With the ``yolo`` segmenter, the model is looked up as the module says and written
-    into the config (so the artifact records the file used). If none is found: an error
-    when ``--segmenter yolo`` was asked for explicitly, else segmentation is switched off
-    with one warning.
+    With a segmenter that takes a model (``yolo``; its backend says so), the model is
+    looked up as the module says and written into its settings (so the artifact records
+    the file used). If none is found: an error when that segmenter was asked for by name,
+    else segmentation is switched off with one warning.
 
     Raises:
-        ConfigError: ``--segmenter yolo`` was given and no model is found.
+        ConfigError: the segmenter was given by name and no model is found.
     """
+    from nidtools.preprocess.segmenter import backend, segmenter_settings, set_backend_key
+
     pcfg = config.preprocess
-    if pcfg.segmenter != "yolo":
+    name = pcfg.segmenter
+    if not backend(name).takes_model:
         return
-    path, _ = find_model(flag, pcfg.yolo.model)
+    key = f"preprocess.{name}.model"
+    path, _ = find_model(flag, segmenter_settings(pcfg, name).model, key)
     if path is not None:
-        pcfg.yolo.model = str(path)
+        set_backend_key(pcfg, name, "model", str(path))
         return
     if segmenter_given:
         raise ConfigError(
-            f"segmenter 'yolo' needs a model: pass --model FILE, set {ENV_VAR}, or copy an "
+            f"segmenter {name!r} needs a model: pass --model FILE, set {ENV_VAR}, or copy an "
             f"Ultralytics YOLO-seg ONNX export into {user_model_dir()} (`nid info --models`)"
         )
     pcfg.segmenter = "none"
     log.warning(
-        "no segmentation model found (--model, %s, preprocess.yolo.model, %s): preprocessing "
+        "no segmentation model found (--model, %s, %s, %s): preprocessing "
         "without segmentation; movers will be found by slam's motion masks only. "
         "`nid info --models` says how to add a model",
         ENV_VAR,
+        key,
         user_model_dir(),
     )
+
+
+def model_segmenter(config) -> str:
+    """The segmenter ``--model`` is for: the configured one if it takes a model, else
+    the first backend that does (``yolo``)."""
+    from nidtools.preprocess.segmenter import BACKENDS, backend
+
+    if backend(config.preprocess.segmenter).takes_model:
+        return config.preprocess.segmenter
+    return next(name for name in BACKENDS if backend(name).takes_model)

@@ -18,7 +18,7 @@ from nidtools.datasets.base import ground_truth_rows
 from nidtools.prefetch import prefetch
 from nidtools.preprocess.depth_revision import revise_depth
 from nidtools.preprocess.refine import refine_mask
-from nidtools.preprocess.segmenter import build_segmenter
+from nidtools.preprocess.segmenter import build_segmenter, with_segmenter_configs
 from nidtools.progress import Progress
 from nidtools.threads import helper_threads, limit_threads, resolve_threads
 from nidtools.timing import StageTimer
@@ -105,6 +105,7 @@ def _run_preprocess(
 ) -> PreprocessSummary:
 
     t0 = time.perf_counter()
+    config = with_segmenter_configs(config)  # every segmenter's section checked, stored whole
     pcfg = config.preprocess
     threads = resolve_threads(pcfg.threads)
     limit_threads(threads)

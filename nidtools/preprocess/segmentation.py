@@ -7,9 +7,10 @@ name from :data:`nidtools.preprocess.segmenter.BACKENDS`.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -43,19 +44,35 @@ class Segmenter(Protocol):
 
 
 class SegmenterFactory(Protocol):
-    """A backend's entry point: the segmenter ``cfg`` asks for, loaded and checked.
+    """A backend's entry point: the segmenter its settings ask for, loaded and checked.
 
     Args:
+        settings: the backend's section (``preprocess.<name>``) as its config class.
         cfg: the ``preprocess`` section.
-        dataset_root: the dataset folder (relative paths in ``cfg`` are resolved there).
+        dataset_root: the dataset folder (relative paths in ``settings`` are resolved there).
         undistorter: the dataset's undistortion, when its frames are undistorted.
         threads: the stage's thread budget.
     """
 
     def __call__(
         self,
+        settings: Any,
         cfg: PreprocessConfig,
         dataset_root: Path,
         undistorter: Undistorter | None,
         threads: int,
     ) -> Segmenter: ...
+
+
+@dataclass(frozen=True)
+class SegmenterBackend:
+    """A backend as :data:`nidtools.preprocess.segmenter.BACKENDS` names it (each
+    backend module's ``BACKEND``)."""
+
+    config_class: type
+    """A dataclass of its settings, the section ``preprocess.<name>`` (beside the backend,
+    checked like every config section)."""
+    build: Callable[..., Any]
+    """Its :class:`SegmenterFactory`, called with its settings as its config class."""
+    takes_model: bool = False
+    """Whether its settings have a ``model`` file, which ``--model`` sets."""

@@ -8,33 +8,110 @@ from :data:`BACKENDS`:
 
 Each is a callable ``segmenter(color_rgb, name) -> Segmentation``
 (:mod:`nidtools.preprocess.segmentation`). A new backend is one module with a
-:class:`~nidtools.preprocess.segmentation.SegmenterFactory` plus one entry in
-:data:`BACKENDS` (and its name in ``PreprocessConfig.segmenter``'s choices).
+:class:`~nidtools.preprocess.segmentation.SegmenterBackend` (its settings' config class,
+the section ``preprocess.<name>``, and its factory) plus one entry in :data:`BACKENDS`.
+The config module knows no backend: :func:`with_segmenter_configs` checks each section
+against its backend's class, fills in its defaults and refuses sections no backend owns.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import difflib
 import importlib
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Literal
 
 import numpy as np
 
 from nidtools.artifacts.frames import DETECTION_DTYPE
 from nidtools.camera import Undistorter
-from nidtools.config import MaskFilesConfig, PreprocessConfig
+from nidtools.config import Config, PreprocessConfig, from_dict, to_dict
 from nidtools.errors import ConfigError, DatasetError
 from nidtools.imageio import read_mask
-from nidtools.preprocess.segmentation import Segmentation, Segmenter, SegmenterFactory
+from nidtools.preprocess.segmentation import Segmentation, Segmenter, SegmenterBackend
 
-__all__ = ["BACKENDS", "MaskFileSegmenter", "NoSegmenter", "Segmentation", "build_segmenter"]
+__all__ = [
+    "BACKENDS",
+    "MaskFileSegmenter",
+    "MaskFilesConfig",
+    "NoSegmenter",
+    "Segmentation",
+    "backend",
+    "build_segmenter",
+    "segmenter_settings",
+    "set_backend_key",
+    "with_segmenter_configs",
+]
 
 BACKENDS: dict[str, str] = {
-    "none": "nidtools.preprocess.segmenter:no_segmenter",
-    "masks": "nidtools.preprocess.segmenter:mask_files",
-    "yolo": "nidtools.preprocess.yolo:from_config",
+    "none": "nidtools.preprocess.segmenter:NONE",
+    "masks": "nidtools.preprocess.segmenter:MASKS",
+    "yolo": "nidtools.preprocess.yolo:BACKEND",
 }
-"""Backend name -> ``module:factory``, imported only when chosen (onnxruntime loads only
-for ``yolo``)."""
+"""Backend name -> ``module:attribute`` of its :class:`SegmenterBackend` (onnxruntime
+loads only when ``yolo`` builds its segmenter)."""
+
+
+@dataclass
+class MaskFilesConfig:
+    """Per-frame dynamic masks written by another tool, one PNG per colour frame."""
+
+    dir: str | None = None
+    """Folder of mask PNGs named like the colour frames (relative to the dataset folder
+    unless absolute)."""
+    dynamic: Literal["nonzero", "zero"] = "nonzero"
+    """Which pixels are dynamic: ``nonzero`` (e.g. 255 = object) or ``zero`` (e.g. the
+    Mask R-CNN masks of DynaSLAM, where 0 marks people)."""
+
+
+@dataclass
+class NoSettings:
+    """A backend without settings (``none``)."""
+
+
+def backend(name: str) -> SegmenterBackend:
+    """The :class:`SegmenterBackend` of a ``preprocess.segmenter`` name."""
+    if name not in BACKENDS:
+        raise ConfigError(
+            f"preprocess.segmenter: {name!r} is not a segmenter; known: "
+            f"{', '.join(sorted(BACKENDS))}"
+        )
+    module, attr = BACKENDS[name].split(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+def segmenter_settings(cfg: PreprocessConfig, name: str) -> Any:
+    """The section ``preprocess.<name>`` as its backend's config class (checked, with
+    its defaults filled in)."""
+    section = cfg.backend_keys.get(name) or {}
+    if not isinstance(section, dict):
+        raise ConfigError(f"preprocess.{name}: expected a mapping, got {section!r}")
+    return from_dict(backend(name).config_class, section, f"preprocess.{name}")
+
+
+def set_backend_key(cfg: PreprocessConfig, name: str, key: str, value: Any) -> None:
+    """Set one of a backend's settings (``--model``, a demo's mask folder)."""
+    cfg.backend_keys.setdefault(name, {})[key] = value
+
+
+def with_segmenter_configs(config: Config) -> Config:
+    """``config`` with every backend's section checked and complete (what a stored
+    config holds); a section no backend owns is refused as an unknown key."""
+    pcfg = config.preprocess
+    backend(pcfg.segmenter)  # a known one
+    known = [f.name for f in dataclasses.fields(PreprocessConfig) if not f.metadata.get("open")]
+    for key in pcfg.backend_keys:
+        if key not in BACKENDS:
+            close = difflib.get_close_matches(str(key), [*known, *BACKENDS], n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ConfigError(
+                f"unknown config key 'preprocess.{key}'{hint}; known here: "
+                f"{', '.join(sorted([*known, *BACKENDS]))}"
+            )
+    sections = {name: to_dict(segmenter_settings(pcfg, name)) for name in BACKENDS}
+    return dataclasses.replace(config, preprocess=dataclasses.replace(pcfg, backend_keys=sections))
 
 
 class NoSegmenter:
@@ -87,23 +164,31 @@ class MaskFileSegmenter:
         return Segmentation(mask, np.zeros(0, DETECTION_DTYPE))
 
 
-def no_segmenter(cfg: PreprocessConfig, dataset_root, undistorter, threads) -> NoSegmenter:
+def no_segmenter(settings, cfg: PreprocessConfig, dataset_root, undistorter, threads):
     """The ``none`` backend."""
     return NoSegmenter()
 
 
 def mask_files(
-    cfg: PreprocessConfig, dataset_root: Path, undistorter: Undistorter | None, threads: int
+    settings: MaskFilesConfig,
+    cfg: PreprocessConfig,
+    dataset_root: Path,
+    undistorter: Undistorter | None,
+    threads: int,
 ) -> MaskFileSegmenter:
     """The ``masks`` backend: ``preprocess.masks.dir``, relative to the dataset if need be."""
-    if not cfg.masks.dir:
+    if not settings.dir:
         raise ConfigError(
             "segmenter 'masks' needs preprocess.masks.dir, the folder of per-frame mask PNGs"
         )
-    mask_dir = Path(cfg.masks.dir)
+    mask_dir = Path(settings.dir)
     if not mask_dir.is_absolute() and not mask_dir.exists():
         mask_dir = Path(dataset_root) / mask_dir
-    return MaskFileSegmenter(mask_dir, cfg.masks, undistorter)
+    return MaskFileSegmenter(mask_dir, settings, undistorter)
+
+
+NONE = SegmenterBackend(NoSettings, no_segmenter)
+MASKS = SegmenterBackend(MaskFilesConfig, mask_files)
 
 
 def build_segmenter(
@@ -117,11 +202,6 @@ def build_segmenter(
     ``threads``: the stage's thread budget, what a network uses unless its own config
     says otherwise.
     """
-    entry = BACKENDS.get(cfg.segmenter)
-    if entry is None:
-        raise ConfigError(
-            f"unknown segmenter {cfg.segmenter!r} (known: {', '.join(sorted(BACKENDS))})"
-        )
-    module, name = entry.split(":")
-    factory: SegmenterFactory = getattr(importlib.import_module(module), name)
-    return factory(cfg, Path(dataset_root), undistorter, threads)
+    chosen = backend(cfg.segmenter)
+    settings = segmenter_settings(cfg, cfg.segmenter)
+    return chosen.build(settings, cfg, Path(dataset_root), undistorter, threads)

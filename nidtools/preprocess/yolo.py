@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import ast
 import logging
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import cv2
@@ -28,12 +28,56 @@ import numpy as np
 
 from nidtools.artifacts.base import sha256_file
 from nidtools.artifacts.frames import DETECTION_DTYPE
-from nidtools.config import PreprocessConfig, YoloConfig
+from nidtools.config import AtLeastOne, Count, PreprocessConfig, Share
 from nidtools.errors import ConfigError, ModelError
 from nidtools.geometry import check_shape
-from nidtools.preprocess.segmentation import Segmentation
+from nidtools.preprocess.segmentation import Segmentation, SegmenterBackend
 
 log = logging.getLogger(__name__)
+
+#: COCO class names that count as dynamic by default: people, animals, vehicles.
+DEFAULT_DYNAMIC_CLASSES: tuple[str, ...] = (
+    "person",
+    "bicycle",
+    "car",
+    "motorcycle",
+    "airplane",
+    "bus",
+    "train",
+    "truck",
+    "boat",
+    "bird",
+    "cat",
+    "dog",
+    "horse",
+    "sheep",
+    "cow",
+    "elephant",
+    "bear",
+    "zebra",
+    "giraffe",
+)
+
+
+@dataclass
+class YoloConfig:
+    """The YOLO instance-segmentation network (an Ultralytics ONNX export)."""
+
+    model: str | None = None
+    """Path of the ``.onnx`` file; required when ``segmenter: yolo``."""
+    conf_threshold: Share = 0.25
+    iou_threshold: Share = 0.7
+    """NMS IoU threshold (per class), the Ultralytics default."""
+    max_detections: AtLeastOne = 300
+    mask_threshold: Share = 0.5
+    dynamic_classes: list[str] = field(default_factory=lambda: list(DEFAULT_DYNAMIC_CLASSES))
+    """Class names (from the model's metadata) whose masks count as dynamic."""
+    dequantize: bool = True
+    """Rewrite dynamically quantised convolutions (ConvInteger) to float Conv at load
+    time, in memory: the same masks at several times the speed on a CPU."""
+    threads: Count = 0
+    """onnxruntime intra-op threads; 0 = the stage's (``preprocess.threads``)."""
+
 
 # COCO-80 in Ultralytics order ("~" joins multi-word names), for exports without metadata.
 _COCO80 = [
@@ -352,16 +396,19 @@ class YoloSegmenter:
 
 
 def from_config(
-    cfg: PreprocessConfig, dataset_root: Path, undistorter, threads: int
+    settings: YoloConfig, cfg: PreprocessConfig, dataset_root: Path, undistorter, threads: int
 ) -> YoloSegmenter:
     """The ``yolo`` backend (:data:`nidtools.preprocess.segmenter.BACKENDS`): the model of
     ``preprocess.yolo.model`` on the stage's threads unless ``preprocess.yolo.threads``
     says otherwise."""
-    if not cfg.yolo.model:
+    if not settings.model:
         raise ConfigError(
             "segmenter 'yolo' needs a model: pass --model FILE (an Ultralytics YOLO-seg ONNX "
             "export) or choose --segmenter masks or none"
         )
     return YoloSegmenter(
-        Path(cfg.yolo.model), replace(cfg.yolo, threads=cfg.yolo.threads or threads)
+        Path(settings.model), replace(settings, threads=settings.threads or threads)
     )
+
+
+BACKEND = SegmenterBackend(YoloConfig, from_config, takes_model=True)

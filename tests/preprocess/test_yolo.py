@@ -3,10 +3,9 @@ import onnx
 import onnxruntime as ort
 import pytest
 
-from nidtools.config import YoloConfig
 from nidtools.errors import ConfigError, ModelError
 from nidtools.preprocess.onnx_dequant import dequantize_conv_integer
-from nidtools.preprocess.yolo import YoloSegmenter, letterbox, nms_per_class
+from nidtools.preprocess.yolo import YoloConfig, YoloSegmenter, letterbox, nms_per_class
 from tests.helpers.onnx_graphs import constant_yolo_model, float_conv_model, single_output_model
 
 NC, NM, A = 2, 2, 4

@@ -4,12 +4,12 @@ import cv2
 import numpy as np
 import pytest
 
-from nidtools.config import YoloConfig, resolve_config
+from nidtools.config import resolve_config
 from nidtools.datasets import open_sequence
 from nidtools.imageio import read_mask
 from nidtools.preprocess.depth_revision import revise_depth
 from nidtools.preprocess.refine import refine_mask
-from nidtools.preprocess.yolo import YoloSegmenter
+from nidtools.preprocess.yolo import YoloConfig, YoloSegmenter
 
 
 @pytest.fixture(scope="module")
