@@ -812,6 +812,7 @@ class _SlamRun:
         """Frames ``start`` to ``end`` and, at the sequence's end, the final mapping pass;
         returns the frame after which a stop request stopped the loop, or None."""
         system, stats, every = self.system, self.stats, max(self.config.slam.checkpoint_every, 1)
+        stopped_after = None
         for i in range(self.start, end):
             frame = self.seq.reader[i]
             res = system.process(frame)
@@ -828,13 +829,17 @@ class _SlamRun:
                 self.checkpoint()
             stats.map_s += self.frame_log.write_finished()
             if self.stop.signum is not None:
-                return i + 1  # a frame boundary: checkpoint and stop
-        final = system.finish_map() if end == len(self.seq.reader) else None
+                stopped_after = i + 1  # a frame boundary: checkpoint and stop
+                break
+        complete = end == len(self.seq.reader) and stopped_after is None
+        final = system.finish_map() if complete else None
+        # Waited for here, where a failing mapping process is reported as such (a stop
+        # request included), not in the checkpoint after.
         system.drain()
         stats.map_s += self.frame_log.write_finished()
         if final is not None:
             stats.map_s += final.result().seconds
-        return None
+        return stopped_after
 
     def mapping_failed(self, exc: MappingError, end_given: int | None) -> NidError:
         """The error to raise after the mapping process failed, once what was tracked is

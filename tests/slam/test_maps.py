@@ -138,7 +138,10 @@ def test_the_mapper_learns_any_scene_map_through_its_parameter_groups():
 
 
 def test_maps_are_chosen_by_kind_and_rebuilt_from_their_description():
-    assert map_class("grids") is GridMap and set(MAP_KINDS) == {"grids"}
+    # (A test's own kind may be registered too: tests/slam/sdf_voxels.py.)
+    assert (
+        map_class("grids") is GridMap and MAP_KINDS["grids"] == "nidtools.slam.maps.grids:GridMap"
+    )
     cfg = MapConfig()
     nmap = build_map(cfg, np.zeros(3), np.ones(3), seed=0)
     assert isinstance(nmap, GridMap) and isinstance(nmap, SceneMap)
