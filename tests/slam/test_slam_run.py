@@ -239,6 +239,23 @@ def test_the_map_and_trajectory_do_not_depend_on_where_mapping_runs(
     assert all(torch.equal(map_a[k], map_b[k]) for k in map_a)
 
 
+def test_runs_reproduce_and_the_trajectory_does_not_depend_on_the_threads(synth_frames, tmp_path):
+    """What ``--deterministic``'s help says holds without it: the same ``--threads``
+    twice gives the same trajectory and map bit for bit, and another thread count (two
+    torch threads mapping instead of one) the same trajectory."""
+    runs = {}
+    for name, threads in (("a", 2), ("b", 2), ("c", 3)):
+        cfg = resolve_config(overrides=[*FAST, f"slam.threads={threads}"])
+        run_slam(synth_frames, tmp_path / name, cfg, progress=False)
+        runs[name] = (
+            (tmp_path / name / "traj.txt").read_text(),
+            load_checkpoint(tmp_path / name / "ckpt.pt")["state"]["map"],
+        )
+    (traj_a, map_a), (traj_b, map_b), (traj_c, _) = runs["a"], runs["b"], runs["c"]
+    assert traj_a == traj_b == traj_c
+    assert all(torch.equal(map_a[k], map_b[k]) for k in map_a)
+
+
 def test_the_pose_graph_moves_keyframes_and_the_trajectory_follows(synth_frames, tmp_path):
     """The same run with and without the pose graph: with it, keyframes sit millimetres
     away from where tracking's chain put them, the trajectory file follows them, and the
