@@ -5,6 +5,7 @@
     python bench/bench_slam.py --only synth    # 100 frames from `nid synth --config synth-static`
     python bench/bench_slam.py --set slam.mapping.iters=8   # any config override
     python bench/bench_slam.py --baseline a5e8d4e    # and the old code, in this run
+    python bench/bench_slam.py --pace both     # offline and --pace realtime, one after the other
 
 Each sequence is preprocessed (the shared YOLO model when present, else no
 segmentation), then slam runs in a fresh process with the default config and the
@@ -14,6 +15,9 @@ ATE RMSE with `nid evaluate` defaults, and for the synthetic room the mesh metri
 against the generator's mesh of what the camera saw (mesh_seen.ply). With
 ``--baseline REV`` slam (and extract-mesh) also run on the old code, on the same
 frames, one after the other with this checkout's, and a ratio row follows each pair.
+With ``--pace both`` each sequence runs offline and then at the sensor's rate
+(``--pace realtime``: frames this machine cannot track in time are dropped), and the rows
+say how many frames and mapping rounds were dropped; ATE is over the frames tracked.
 """
 
 from __future__ import annotations
@@ -52,6 +56,8 @@ def slam_figures(
     ate = json.loads(metrics.read_text())["trajectories"][0]["ate"]["trans_m"]["rmse"]
     return {
         "frames": n,
+        "dropped": run.get("dropped", 0),
+        "rounds_dropped": run.get("rounds_dropped", 0),
         "track_s": track,
         "map_s": mapping,
         "ate_cm": 100 * ate,
@@ -66,10 +72,27 @@ def main() -> None:
     )
     ap.add_argument("--only", choices=["fr1", "synth"])
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument(
+        "--pace",
+        choices=["offline", "realtime", "both"],
+        default="offline",
+        help="slam.pace of the runs; both: offline then realtime, one after the other",
+    )
     add_baseline_option(ap)
     args = ap.parse_args()
+    if args.baseline and args.pace == "both":
+        sys.exit("--pace both compares two paces of this checkout; leave out --baseline")
     old = checkout(args.baseline) if args.baseline else None
     versions = [(f"old: {args.baseline}", old), ("this checkout", None)] if old else [("", None)]
+    if args.pace == "both":
+        versions = [("offline", None), ("realtime", None)]
+    elif args.pace == "realtime":
+        args.overrides.append("slam.pace=realtime")
+
+    def sets(label: str) -> list[str]:
+        pace = [f"slam.pace={label}"] if label in ("offline", "realtime") else []
+        return [*args.overrides, *pace]
+
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -81,9 +104,9 @@ def main() -> None:
             for label, code in versions:
                 fig = slam_figures(
                     tmp / "fr1" / "frames.h5",
-                    tmp / f"fr1-{code is None}",
+                    tmp / f"fr1-{code is None}-{label}",
                     FR1 / "groundtruth.txt",
-                    args.overrides,
+                    sets(label),
                     code,
                 )
                 rows.append(("TUM fr1/rpy (200 frames, 640x480)", label, fig, None))
@@ -92,10 +115,10 @@ def main() -> None:
             nid("synth", seq, "--config", "synth-static", "-q")
             nid("preprocess", seq, "-o", tmp / "synth_run", "--segmenter", "none", "-q")
             for label, code in versions:
-                run = tmp / f"synth_run-{code is None}"
+                run = tmp / f"synth_run-{code is None}-{label}"
                 fig = slam_figures(
                     tmp / "synth_run" / "frames.h5", run, seq / "groundtruth.txt",
-                    args.overrides, code,
+                    sets(label), code,
                 )  # fmt: skip
                 nid("extract-mesh", run / "ckpt.pt", "-o", run / "mesh.ply", "-q", code=code)
                 recon = run / "recon.json"
@@ -127,6 +150,11 @@ def main() -> None:
             f"{name:<46} {total:>8.2f} {fig['track_s']:>7.2f} {fig['map_s']:>7.2f} "
             f"{fig['peak_mb']:>8.0f} {fig['map_peak_mb']:>8.0f} {fig['ate_cm']:>7.2f}  {mesh}"
             + (f"  ({label})" if label else "")
+            + (
+                f"  dropped {fig['dropped']} frames, {fig['rounds_dropped']} rounds"
+                if fig["dropped"] or fig["rounds_dropped"]
+                else ""
+            )
         )
         if old is not None and k % 2 == 1:  # the pair old, new of one sequence
             before = rows[k - 1][2]

@@ -8,7 +8,7 @@ import click
 
 from nidtools.config import resolve_config
 
-from .common import common_options, out_option, report, threads_option, with_logging
+from .common import common_options, config_option, out_option, report, threads_option, with_logging
 
 
 @click.command()
@@ -65,6 +65,13 @@ from .common import common_options, out_option, report, threads_option, with_log
     help="Also write a rerun recording of the run (poses, images, masks, map); "
     "`rerun FILE.rrd` opens it. Needs pip install 'nidtools[viz]'.",
 )
+@config_option(
+    "--pace",
+    key="slam.pace",
+    help="offline: every frame, for as long as it takes (reproducible); realtime: frames "
+    "as the sensor delivered them (their timestamps), tracking taking the newest one when "
+    "free and mapping what it can beside it; log.jsonl says what was dropped.",
+)
 @threads_option("slam.threads")
 @common_options("slam.motion.enabled=false")
 @with_logging
@@ -78,6 +85,7 @@ def slam(
     save_inpainted: bool,
     save_masks: bool,
     record,
+    pace,
     threads,
     configs,
     overrides,
@@ -109,7 +117,7 @@ def slam(
 
     plan = plan_run(frames, out_dir, resume, configs)
     config = resolve_config(
-        plan.presets, {"slam.threads": threads}, overrides, base=plan.base_config
+        plan.presets, {"slam.threads": threads, "slam.pace": pace}, overrides, base=plan.base_config
     )
     observers: list[FrameObserver] = []
     if record is not None:

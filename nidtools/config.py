@@ -562,6 +562,16 @@ class SlamConfig:
     more, mapping runs in a process of its own beside tracking."""
     checkpoint_every: AtLeastOne = 50
     """Write ckpt.pt every this many frames (and at the end)."""
+    pace: Literal["offline", "realtime"] = "offline"
+    """``offline``: every frame, each tracked and mapped for as long as it takes (a run
+    reproduces bit for bit). ``realtime``: the frames come as the sensor delivered them
+    (their timestamps, from when the first frame is tracked and its map built): tracking
+    takes the newest frame delivered once it is free and drops those in between, and
+    mapping does what it can beside it: a frame's round is dropped while an earlier one
+    still runs (or, on one thread, when tracking is late), a keyframe's never. Such a run
+    depends on the machine's speed; ``log.jsonl`` (each frame's ``skipped`` and
+    ``map_dropped``, the ``run`` record's ``dropped`` and ``rounds_dropped``) says what
+    was dropped."""
     map: MapConfig = field(default_factory=MapConfig)
     render: RenderConfig = field(default_factory=RenderConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)

@@ -91,7 +91,7 @@ Version 1 is still read by extract-mesh and info, but cannot be resumed."""
 RESUMABLE_VERSION = 2
 
 #: slam config keys that may differ between a checkpoint and a resumed run.
-RESUMABLE_DIFFERENCES = {"checkpoint_every", "threads"}
+RESUMABLE_DIFFERENCES = {"checkpoint_every", "threads", "pace"}
 
 
 MAP_STATE_KEYS = ("map", "map_geometry", "optimizer", "map_rng", "map_generator")

@@ -33,6 +33,8 @@ class FrameResult:
     overlap: float = float("nan")
     inpainted: InpaintResult | None = None
     selection: str = ""
+    map_dropped: bool = False
+    """``slam.pace: realtime``: the frame's mapping round was dropped (mapping was busy)."""
     map_depth_l1_m: float = float("nan")
     map_color_l1: float = float("nan")
     map_skipped_steps: int = 0
@@ -77,6 +79,7 @@ class FrameResult:
                 None if self.inpainted is None else round(self.inpainted.filled_share, 4)
             ),
             "selection": self.selection or None,
+            **({"map_dropped": True} if self.map_dropped else {}),
             "map_depth_l1_m": None
             if np.isnan(self.map_depth_l1_m)
             else round(self.map_depth_l1_m, 5),

@@ -325,6 +325,10 @@ class MapClient(Protocol):
         None."""
         ...
 
+    def busy(self) -> bool:
+        """Whether a mapping round sent earlier is still waiting or running."""
+        ...
+
     def drain(self) -> None:
         """Wait until every request has been answered."""
         ...
@@ -382,6 +386,9 @@ class LocalMap:
 
     def scene_map(self) -> SceneMap | None:
         return self.server.nmap
+
+    def busy(self) -> bool:
+        return False  # requests run in the caller
 
     def drain(self) -> None:
         pass
@@ -544,6 +551,11 @@ class RemoteMap:
 
     def scene_map(self) -> SceneMap | None:
         return None  # it lives in the mapping process
+
+    def busy(self) -> bool:
+        while self._rounds and self._rounds[0].done:
+            self._rounds.popleft()
+        return bool(self._rounds)
 
     @property
     def wait_seconds(self) -> float:

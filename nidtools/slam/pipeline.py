@@ -70,6 +70,7 @@ from nidtools.slam.frame_result import FrameResult
 from nidtools.slam.map_server import MappingError, empty_map_state, keep_freed_memory
 from nidtools.slam.maps import with_map_config
 from nidtools.slam.observers import FrameObserver
+from nidtools.slam.pace import SensorClock
 from nidtools.slam.system import SlamSystem
 from nidtools.threads import limit_threads, resolve_threads
 from nidtools.trajectory import format_tum_line
@@ -77,6 +78,8 @@ from nidtools.trajectory import format_tum_line
 log = logging.getLogger(__name__)
 
 TRAJ_FILENAME = "traj.txt"
+DROPPED = "dropped: delivered while tracking was busy (slam.pace: realtime)"
+"""The ``skipped`` reason of a frame the realtime pace dropped."""
 CKPT_FILENAME = "ckpt.pt"
 GT_FILENAME = "groundtruth.txt"
 _GT_HEADER = "# nid slam: ground truth of "
@@ -112,6 +115,11 @@ class SlamSummary:
     model's guess and stayed out of the keyframes and the map)."""
     written: list[Path] = field(default_factory=list)
     """Every file this call wrote or rewrote, in the order the closing line lists them."""
+    pace: str = "offline"
+    dropped: int = 0
+    """Frames the realtime pace dropped (also among ``skipped``)."""
+    rounds_dropped: int = 0
+    """Mapping rounds the realtime pace dropped."""
 
     def log_record(self) -> dict:
         """The figures of this call, as ``log.jsonl``'s closing ``run`` record."""
@@ -132,6 +140,9 @@ class SlamSummary:
             "peak_rss_mb": round(self.peak_rss_mb, 1),
             "mapping_peak_rss_mb": round(self.mapping_peak_rss_mb, 1),
             "map_wait_s": round(self.map_wait_seconds, 3),
+            "pace": self.pace,
+            "dropped": self.dropped,
+            "rounds_dropped": self.rounds_dropped,
         }
 
     def lines(self) -> list[str]:
@@ -156,6 +167,11 @@ class SlamSummary:
                     if self.lost > self.recovered
                     else ""
                 )
+            )
+        if self.pace == "realtime":
+            out.append(
+                f"realtime pace: {self.dropped} of {self.frames} frames dropped while tracking "
+                f"was busy, {self.rounds_dropped} mapping rounds dropped"
             )
         if self.first_frame_s is not None:
             out.append(f"first frame tracked and mapped {self.first_frame_s:.1f} s after the start")
@@ -812,10 +828,14 @@ class _SlamRun:
         """Frames ``start`` to ``end`` and, at the sequence's end, the final mapping pass;
         returns the frame after which a stop request stopped the loop, or None."""
         system, stats, every = self.system, self.stats, max(self.config.slam.checkpoint_every, 1)
+        reader = self.seq.reader
+        realtime = self.config.slam.pace == "realtime"
+        clock: SensorClock | None = None
         stopped_after = None
-        for i in range(self.start, end):
-            frame = self.seq.reader[i]
-            res = system.process(frame)
+        i = self.start
+        while i < end:
+            frame = reader[i]
+            res = system.process(frame, late=clock is not None and clock.latest() > i)
             stats.add(res, time.perf_counter() - self.t_start)
             self.frame_log.add(res)
             if res.T_world_cam is not None:
@@ -823,14 +843,23 @@ class _SlamRun:
                 if self.frame_out.tracked(frame, res.T_world_cam):
                     outputs.set_output_frame(self.frame_out.T_out_world)
             bar.update()
+            if realtime and clock is None:  # the sensor starts once the first frame is done
+                clock = SensorClock(reader.timestamps_s, i)
+            nxt = i + 1 if clock is None else clock.next_frame(i, end)
+            for k in range(i + 1, nxt):  # delivered while tracking was busy: dropped
+                dropped = FrameResult(k, float(reader.timestamps_s[k]), None, skipped=DROPPED)
+                stats.add(dropped, time.perf_counter() - self.t_start)
+                self.frame_log.add(dropped)
+                bar.update()
             if stats.tracked:
                 bar.set_postfix_str(f"fps={bar.n / max(bar.elapsed_s, 1e-9):.2f}")
-            if (i + 1) % every == 0:
+            if nxt // every > i // every:  # a multiple of checkpoint_every passed
                 self.checkpoint()
             stats.map_s += self.frame_log.write_finished()
             if self.stop.signum is not None:
                 stopped_after = i + 1  # a frame boundary: checkpoint and stop
                 break
+            i = nxt
         complete = end == len(self.seq.reader) and stopped_after is None
         final = system.finish_map() if complete else None
         # Waited for here, where a failing mapping process is reported as such (a stop
@@ -868,6 +897,9 @@ class _SlamRun:
         summary = self.stats.summary(
             self.out, len(self.seq.reader), self.system, self.t_start, resumed
         )
+        summary.pace = self.config.slam.pace
+        summary.dropped = self.stats.reasons.get(DROPPED, 0)
+        summary.rounds_dropped = self.system.rounds_dropped
         gt = [self.gt_written] if self.gt_written else []
         summary.written = [
             self.out / TRAJ_FILENAME, self.ckpt_path, self.out / LOG_FILENAME, *gt, *extra,

@@ -123,6 +123,8 @@ class SlamSystem:
         self.next_frame = 0
         self.finalized = False
         """Whether the after-the-last-frame mapping pass has run."""
+        self.rounds_dropped = 0
+        """Mapping rounds dropped in this call (``slam.pace: realtime``)."""
 
     # ------------------------------------------------------------ what callers read
     @property
@@ -169,8 +171,11 @@ class SlamSystem:
         return np.where(self.dynamic_mask(frame), np.float32(0), measured_depth(frame))
 
     # --------------------------------------------------------------- the loop
-    def process(self, frame: PreprocessedFrame) -> FrameResult:
-        """Track (and map) one frame; frames must come in order."""
+    def process(self, frame: PreprocessedFrame, late: bool = False) -> FrameResult:
+        """Track (and map) one frame; frames must come in order.
+
+        ``late`` (``slam.pace: realtime``): the camera has delivered a newer frame
+        already, so a non-keyframe's mapping round is dropped rather than waited for."""
         t0 = time.perf_counter()
         self.next_frame = frame.index + 1
         inp = FrameInputs.of(frame, self.cfg.use_masks)
@@ -208,8 +213,19 @@ class SlamSystem:
             self.view_depths[frame.index] = inp.depth[::stride, ::stride].astype(np.float16)
             self._inpaint(frame, inp, result, T, first)
             if first or frame.index % max(self.cfg.mapping.every, 1) == 0:
-                self._send_round(frame, inp, result, T, first)
+                if self._drops_round(result, late):
+                    result.map_dropped = True
+                    self.rounds_dropped += 1
+                else:
+                    self._send_round(frame, inp, result, T, first)
         return result
+
+    def _drops_round(self, result: FrameResult, late: bool) -> bool:
+        """``slam.pace: realtime``: drop a non-keyframe's round while mapping is busy
+        beside tracking, or (mapping here, on one thread) when tracking is late."""
+        if self.cfg.pace != "realtime" or result.keyframe:
+            return False
+        return self.map.busy() if self.map.background else late
 
     def _start_map(self, frame: PreprocessedFrame, inp: FrameInputs, result: FrameResult):
         """The first frame: the map's box, the first keyframe; returns its pose."""
