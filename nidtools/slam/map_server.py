@@ -553,8 +553,7 @@ class RemoteMap:
         return None  # it lives in the mapping process
 
     def busy(self) -> bool:
-        while self._rounds and self._rounds[0].done:
-            self._rounds.popleft()
+        self._drop_finished_rounds()
         return bool(self._rounds)
 
     @property
@@ -563,10 +562,13 @@ class RemoteMap:
         ``run.map_wait_s``): how far mapping held tracking back."""
         return self._wait_seconds
 
-    def _bound_rounds(self) -> None:
-        """At most ``max_pending`` rounds wait or run: wait for the oldest beyond that."""
+    def _drop_finished_rounds(self) -> None:
         while self._rounds and self._rounds[0].done:
             self._rounds.popleft()
+
+    def _bound_rounds(self) -> None:
+        """At most ``max_pending`` rounds wait or run: wait for the oldest beyond that."""
+        self._drop_finished_rounds()
         if len(self._rounds) >= self.max_pending:
             t0 = time.perf_counter()
             while not self._rounds[0].done:

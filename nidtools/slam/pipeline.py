@@ -116,10 +116,13 @@ class SlamSummary:
     written: list[Path] = field(default_factory=list)
     """Every file this call wrote or rewrote, in the order the closing line lists them."""
     pace: str = "offline"
-    dropped: int = 0
-    """Frames the realtime pace dropped (also among ``skipped``)."""
     rounds_dropped: int = 0
     """Mapping rounds the realtime pace dropped."""
+
+    @property
+    def dropped(self) -> int:
+        """Frames the realtime pace dropped (counted among ``skipped``)."""
+        return self.skipped_reasons.get(DROPPED, 0)
 
     def log_record(self) -> dict:
         """The figures of this call, as ``log.jsonl``'s closing ``run`` record."""
@@ -794,12 +797,12 @@ class _SlamRun:
         cleanup: contextlib.ExitStack,
         stop: _StopRequest,
         resume: Path | None,
+        start: int,
         T_out_world: np.ndarray,
         t_start: float,
     ):
         self.seq, self.out, self.config, self.system = seq, out, config, system
-        self.stop, self.resume, self.t_start = stop, resume, t_start
-        self.start = system.next_frame if resume is not None else 0
+        self.stop, self.resume, self.start, self.t_start = stop, resume, start, t_start
         reader = seq.reader
         self.traj = cleanup.enter_context(_open_trajectory(out, seq.path, seq.anchor_frame))
         self.gt_written = _write_ground_truth(out, reader, seq.path)
@@ -898,7 +901,6 @@ class _SlamRun:
             self.out, len(self.seq.reader), self.system, self.t_start, resumed
         )
         summary.pace = self.config.slam.pace
-        summary.dropped = self.stats.reasons.get(DROPPED, 0)
         summary.rounds_dropped = self.system.rounds_dropped
         gt = [self.gt_written] if self.gt_written else []
         summary.written = [
@@ -974,7 +976,7 @@ def _open_run(
     bar = cleanup.enter_context(Progress(last - start, "slam", "frame", enabled=progress))
     if system.maps_in_background and not system.has_map:
         bar.set_postfix_str("starting the mapping process")
-    run = _SlamRun(seq, out, config, system, cleanup, stop, resume, T_out_world, t_start)
+    run = _SlamRun(seq, out, config, system, cleanup, stop, resume, start, T_out_world, t_start)
     return run, bar, last
 
 

@@ -164,8 +164,6 @@ class SlamSystem:
         ``use_masks`` off)."""
         return segmenter_mask(frame, self.cfg.use_masks)
 
-    measured_depth = staticmethod(measured_depth)
-
     def static_depth(self, frame: PreprocessedFrame) -> np.ndarray:
         """Revised depth with dynamic and non-finite pixels set to 0 (= not used)."""
         return np.where(self.dynamic_mask(frame), np.float32(0), measured_depth(frame))
