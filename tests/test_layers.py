@@ -30,6 +30,7 @@ LAYERS: list[set[str]] = [
         "nidtools",
         "errors",
         "atomic",
+        "jit",
         "geometry",
         "threads",
         "memory",

@@ -25,6 +25,7 @@ import numpy as np
 
 from nidtools.camera import PinholeCamera
 from nidtools.geometry import so3_log
+from nidtools.jit import njit
 from nidtools.slam.keyframes import Keyframe
 
 
@@ -62,59 +63,84 @@ def order_by_proximity(
     return sorted(range(len(keyframes)), key=lambda i: distance(keyframes[i]))
 
 
-_BLOCK = 8
+@njit
+def _splat_keyframe(
+    depth_kf: np.ndarray,
+    color_kf: np.ndarray,
+    T_cur_kf: np.ndarray,
+    intrinsics: tuple[float, float, float, float],
+    mask: np.ndarray,
+    best_key: np.ndarray,
+    best_z: np.ndarray,
+    best_c: np.ndarray,
+) -> None:
+    """One keyframe's z-buffer over the masked pixels of the current frame.
 
-
-def _grow_3x3(m: np.ndarray) -> np.ndarray:
-    """(H, W) bool ``m`` grown by one cell in each of the 8 directions."""
-    g = m.copy()
-    g[1:] |= m[:-1]
-    g[:-1] |= m[1:]
-    g[:, 1:] |= g[:, :-1].copy()
-    g[:, :-1] |= g[:, 1:].copy()
-    return g
-
-
-def _candidate_pixels(
-    kf: Keyframe, T_cur_kf: np.ndarray, camera: PinholeCamera, box: tuple[int, int, int, int]
-) -> tuple[np.ndarray, np.ndarray]:
-    """Rows and columns of a keyframe's valid pixels that may land in ``box``.
-
-    A coarse pass projects each 8x8 block's centre at the block's nearest and farthest
-    valid depth and keeps the blocks where either lands within a margin of the box (and
-    their neighbours), so only the blocks facing the dynamic region are projected at
-    full resolution. The margin covers a block's own extent, magnified when the
-    current view is closer than the keyframe.
+    Each valid keyframe pixel (``depth_kf`` (H, W) metres, ``color_kf`` (H, W, 3)) is
+    moved into the current camera by ``T_cur_kf`` (4, 4) and offered to the pixel it
+    falls in and, as a second choice, to the 2x2 pixels around its projection; a
+    masked pixel (``mask`` (H, W) bool) keeps the direct hit before any second choice,
+    then the nearest surface. ``best_key`` (H*W, float64, inf = none) holds that order
+    (depth + 1 km for a second choice), ``best_z`` and ``best_c`` (H*W, 3) its depth
+    and colour.
     """
-    H, W = kf.depth_m.shape
-    d_min, d_max = kf.depth_range_per_block(_BLOCK)
-    Hb, Wb = d_max.shape
-    bv, bu = np.nonzero(d_max > 0)
-    if bv.size == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    z = np.concatenate([d_min[bv, bu], d_max[bv, bu]])
-    c = (_BLOCK - 1) / 2
-    v0 = np.tile(bv * _BLOCK + c, 2)
-    u0 = np.tile(bu * _BLOCK + c, 2)
-    q = camera.backproject(u0, v0, z).astype(np.float32) @ T_cur_kf[:3, :3].T + T_cur_kf[:3, 3]
-    uq, vq, front = camera.project(q)
-    margin = _BLOCK * np.maximum(z / np.maximum(q[:, 2], 0.05), 1.0)
-    near = (
-        front
-        & (vq >= box[0] - margin)
-        & (vq <= box[1] + margin)
-        & (uq >= box[2] - margin)
-        & (uq <= box[3] + margin)
-    )
-    near = near[: bv.size] | near[bv.size :]
-    if not near.any():
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    blocks = np.zeros((Hb, Wb), bool)
-    blocks[bv[near], bu[near]] = True
-    grown = _grow_3x3(blocks)  # neighbours of a block that lands near may land in
-    sel = np.repeat(np.repeat(grown, _BLOCK, 0), _BLOCK, 1)[:H, :W]
-    v, u = np.nonzero(sel & (kf.depth_m > 0))
-    return v, u
+    fx, fy, cx, cy = intrinsics
+    H, W = mask.shape
+    T = T_cur_kf
+    for v in range(depth_kf.shape[0]):
+        for u in range(depth_kf.shape[1]):
+            z = np.float64(depth_kf[v, u])
+            if z <= 0:
+                continue
+            x, y = (u - cx) / fx * z, (v - cy) / fy * z
+            qz = T[2, 0] * x + T[2, 1] * y + T[2, 2] * z + T[2, 3]
+            if qz <= 0.05:
+                continue
+            qx = T[0, 0] * x + T[0, 1] * y + T[0, 2] * z + T[0, 3]
+            qy = T[1, 0] * x + T[1, 1] * y + T[1, 2] * z + T[1, 3]
+            uq, vq = fx * qx / qz + cx, fy * qy / qz + cy
+            if not (-2.0 < uq < W + 1.0 and -2.0 < vq < H + 1.0):
+                continue
+            u0, v0 = int(np.floor(uq)), int(np.floor(vq))
+            ur, vr = int(np.floor(uq + 0.5)), int(np.floor(vq + 0.5))
+            for c in range(5):
+                if c == 0:
+                    pu, pv, key = ur, vr, qz
+                else:
+                    pu, pv, key = u0 + (c - 1) % 2, v0 + (c - 1) // 2, qz + 1e3
+                if pu < 0 or pu >= W or pv < 0 or pv >= H or not mask[pv, pu]:
+                    continue
+                pix = pv * W + pu
+                if key < best_key[pix]:
+                    best_key[pix] = key
+                    best_z[pix] = qz
+                    best_c[pix, 0] = color_kf[v, u, 0]
+                    best_c[pix, 1] = color_kf[v, u, 1]
+                    best_c[pix, 2] = color_kf[v, u, 2]
+
+
+@njit
+def _merge(
+    masked_pix: np.ndarray,
+    best_key: np.ndarray,
+    best_z: np.ndarray,
+    best_c: np.ndarray,
+    zbuf: np.ndarray,
+    cbuf: np.ndarray,
+    occlusion_margin_m: float,
+) -> None:
+    """Merge one keyframe's z-buffer into the frame's (``zbuf``, ``cbuf``) at the masked
+    pixels (flat indices): fill empty pixels, replace only with a clearly nearer
+    surface; then clear the keyframe's buffer for the next one."""
+    for pix in masked_pix:
+        if not np.isfinite(best_key[pix]):
+            continue
+        z = np.float32(best_z[pix])
+        if not np.isfinite(zbuf[pix]) or z < zbuf[pix] - occlusion_margin_m:
+            zbuf[pix] = z
+            for c in range(3):
+                cbuf[pix, c] = best_c[pix, c]
+        best_key[pix] = np.inf
 
 
 def inpaint(
@@ -147,55 +173,19 @@ def inpaint(
     zbuf = np.full(H * W, np.inf, dtype=np.float32)
     cbuf = np.zeros((H * W, 3), dtype=np.uint8)
     target = mask.reshape(-1)
+    masked_pix = np.flatnonzero(target)
+    best_key = np.full(H * W, np.inf)  # one keyframe's z-buffer, cleared by _merge
+    best_z = np.zeros(H * W)
+    best_c = np.zeros((H * W, 3), dtype=np.uint8)
     T_cam_world = np.linalg.inv(T_world_cam)
-    ys, xs = np.nonzero(mask)
-    box = (ys.min() - 1, ys.max() + 1, xs.min() - 1, xs.max() + 1)  # the mask's bounding box
-    grown = _grow_3x3(np.pad(mask, 1))  # the mask grown by one pixel, with a 1-pixel border
+    intrinsics = (camera.fx, camera.fy, camera.cx, camera.cy)
     for k in order_by_proximity(T_world_cam, keyframes)[:max_keyframes]:
         kf = keyframes[k]
-        T = (T_cam_world @ kf.T_world_cam).astype(np.float32)  # keyframe camera -> this one
-        v, u = _candidate_pixels(kf, T, camera, box)
-        if v.size == 0:
-            continue
-        z = kf.depth_m[v, u]
-        q = camera.backproject(u, v, z).astype(np.float32) @ T[:3, :3].T + T[:3, 3]
-        uq, vq, front = camera.project(q)
-        uq, vq, zq = uq[front], vq[front], q[front, 2]
-        ur, vr = np.floor(uq + 0.5).astype(np.int64), np.floor(vq + 0.5).astype(np.int64)
-        # Every pixel a point may fill lies within one pixel of its nearest pixel, so
-        # points whose nearest pixel is off the grown mask can go now.
-        keep = (ur >= -1) & (ur <= W) & (vr >= -1) & (vr <= H)
-        keep[keep] = grown[vr[keep] + 1, ur[keep] + 1]
-        if not keep.any():
-            continue
-        uq, vq, zk, ur, vr = uq[keep], vq[keep], zq[keep], ur[keep], vr[keep]
-        colk = kf.color_rgb[v[front][keep], u[front][keep]]
-        # The pixel each point falls in, and the 2x2 pixels around its projection as a
-        # second choice (they close the pinholes; a direct hit is exact, so it wins).
-        u0, v0 = np.floor(uq).astype(np.int64), np.floor(vq).astype(np.int64)
-        pu = np.concatenate([ur, u0, u0 + 1, u0, u0 + 1])
-        pv = np.concatenate([vr, v0, v0, v0 + 1, v0 + 1])
-        prio = np.repeat(np.array([0, 1, 1, 1, 1], np.int8), len(uq))
-        pz = np.tile(zk, 5)
-        pc = np.tile(colk, (5, 1))
-        inside = (pu >= 0) & (pu < W) & (pv >= 0) & (pv < H)
-        pix = pv[inside] * W + pu[inside]
-        pz, pc, prio = pz[inside], pc[inside], prio[inside]
-        on_mask = target[pix]
-        pix, pz, pc, prio = pix[on_mask], pz[on_mask], pc[on_mask], prio[on_mask]
-        if pix.size == 0:
-            continue
-        # z-buffer within this keyframe: per pixel, direct hits first, then the nearest.
-        # One key orders both (depths are far below 1 km); a scatter-min beats a sort.
-        key = pz.astype(np.float64) + 1e3 * prio
-        best = np.full(H * W, np.inf)
-        np.minimum.at(best, pix, key)
-        win = key == best[pix]
-        pix, pz, pc = pix[win], pz[win], pc[win]
-        # Across keyframes: fill empty pixels; replace only with a clearly nearer surface.
-        take = np.isinf(zbuf[pix]) | (pz < zbuf[pix] - occlusion_margin_m)
-        zbuf[pix[take]] = pz[take]
-        cbuf[pix[take]] = pc[take]
+        T_cur_kf = T_cam_world @ kf.T_world_cam
+        _splat_keyframe(
+            kf.depth_m, kf.color_rgb, T_cur_kf, intrinsics, mask, best_key, best_z, best_c
+        )
+        _merge(masked_pix, best_key, best_z, best_c, zbuf, cbuf, occlusion_margin_m)
     got = np.isfinite(zbuf) & target
     filled = got.reshape(H, W)
     depth.reshape(-1)[got] = zbuf[got]

@@ -48,24 +48,6 @@ class Keyframe:
     voxels: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64), repr=False)
     """Keys of the coverage voxels its points fall in (for coverage-based selection)."""
 
-    _block_ranges: dict = field(default_factory=dict, init=False, repr=False, compare=False)
-
-    def depth_range_per_block(self, block: int) -> tuple[np.ndarray, np.ndarray]:
-        """Nearest and farthest valid depth (m) of each block x block tile, cached.
-
-        Returns two (ceil(H / block), ceil(W / block)) float32 arrays; tiles without
-        valid depth hold inf and 0.
-        """
-        if block not in self._block_ranges:
-            H, W = self.depth_m.shape
-            Hb, Wb = -(-H // block), -(-W // block)
-            padded = np.zeros((Hb * block, Wb * block), np.float32)
-            padded[:H, :W] = self.depth_m
-            tiles = padded.reshape(Hb, block, Wb, block)
-            d_min = np.where(tiles > 0, tiles, np.inf).min(axis=(1, 3))
-            self._block_ranges[block] = (d_min, tiles.max(axis=(1, 3)))
-        return self._block_ranges[block]
-
 
 COVERAGE_VOXEL_M = 0.2
 

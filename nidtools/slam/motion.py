@@ -37,7 +37,8 @@ import numpy as np
 
 from nidtools.camera import PinholeCamera
 from nidtools.config import MotionConfig
-from nidtools.geometry import invert_pose, rotation_angle_deg, transform_points
+from nidtools.geometry import invert_pose, rotation_angle_deg
+from nidtools.jit import njit
 
 _KERNEL = np.ones((3, 3), np.uint8)
 
@@ -54,33 +55,52 @@ def predict_depth(
     ``T_world_cam`` by ``camera``; 0 where none. ``views``: (depth (h, w), T_world_view)
     pairs at ``camera``'s resolution, dynamic pixels 0."""
     h, w = camera.height, camera.width
-    pred = np.full(h * w, np.inf, dtype=np.float32)
+    pred = np.full((h, w), np.inf, dtype=np.float32)
     T_cam_world = invert_pose(T_world_cam)
+    intrinsics = (camera.fx, camera.fy, camera.cx, camera.cy)
     for depth, T_world_view in views:
-        v, u = np.nonzero(depth > 0)
-        if v.size == 0:
-            continue
-        p_view = camera.backproject(u, v, depth[v, u].astype(np.float64))
-        p = transform_points(T_cam_world @ T_world_view, p_view)
-        uf, vf, ok = camera.project(p, min_depth_m=1e-3)
-        uc, vc = np.rint(uf[ok]).astype(np.int64), np.rint(vf[ok]).astype(np.int64)
-        zc = p[ok, 2].astype(np.float32)
-        inside = (uc >= 0) & (uc < w) & (vc >= 0) & (vc < h)
-        idx, zc = vc[inside] * w + uc[inside], zc[inside]
-        # The z-buffer: written far to near, so the nearest surface per pixel stays
-        # (a sort is many times faster than np.minimum.at).
-        order = np.argsort(-zc, kind="stable")
-        idx, zc = idx[order], zc[order]
-        pred[idx] = np.minimum(pred[idx], zc)
-    pred_hw = pred.reshape(h, w)
+        _splat_nearest(pred, depth, T_cam_world @ T_world_view, intrinsics)
     # Forward warping leaves one-pixel holes where the view magnifies (the camera moved
     # closer); each takes the nearest surface around it (a 3x3 min filter), which can
     # only lower the prediction, so it never adds a flag.
-    holes = ~np.isfinite(pred_hw)
-    eroded = cv2.erode(pred_hw, _KERNEL, borderType=cv2.BORDER_REPLICATE)
-    pred_hw = np.where(holes, eroded, pred_hw)
-    pred_hw[~np.isfinite(pred_hw)] = 0
-    return pred_hw
+    holes = ~np.isfinite(pred)
+    eroded = cv2.erode(pred, _KERNEL, borderType=cv2.BORDER_REPLICATE)
+    pred = np.where(holes, eroded, pred)
+    pred[~np.isfinite(pred)] = 0
+    return pred
+
+
+@njit
+def _splat_nearest(
+    pred: np.ndarray,
+    depth: np.ndarray,
+    T_cam_view: np.ndarray,
+    intrinsics: tuple[float, float, float, float],
+) -> None:
+    """Forward-warp a view's (h, w) depth into ``pred`` (h, w, float32, inf where
+    nothing landed yet), keeping the nearest surface per pixel (a z-buffer): each
+    valid pixel is back-projected, moved by ``T_cam_view`` (4, 4) and rounded to the
+    nearest pixel of the same camera (``intrinsics``: fx, fy, cx, cy)."""
+    fx, fy, cx, cy = intrinsics
+    h, w = pred.shape
+    T = T_cam_view
+    for v in range(depth.shape[0]):
+        for u in range(depth.shape[1]):
+            z = np.float64(depth[v, u])
+            if z <= 0:
+                continue
+            x, y = (u - cx) / fx * z, (v - cy) / fy * z
+            qx = T[0, 0] * x + T[0, 1] * y + T[0, 2] * z + T[0, 3]
+            qy = T[1, 0] * x + T[1, 1] * y + T[1, 2] * z + T[1, 3]
+            qz = T[2, 0] * x + T[2, 1] * y + T[2, 2] * z + T[2, 3]
+            if qz <= 1e-3:
+                continue
+            uc = int(np.rint(fx * qx / qz + cx))
+            vc = int(np.rint(fy * qy / qz + cy))
+            if 0 <= uc < w and 0 <= vc < h:
+                zc = np.float32(qz)
+                if zc < pred[vc, uc]:
+                    pred[vc, uc] = zc
 
 
 def motion_mask(
@@ -188,17 +208,55 @@ def _grow_to_depth_edges(
     return out
 
 
+@njit
 def _grow(
     mask: np.ndarray, depth: np.ndarray, allowed: np.ndarray, steps: int, edge_ratio: float
 ) -> np.ndarray:
-    valid = depth > 0
-    for _ in range(steps):
-        near = cv2.dilate(np.where(mask, depth, 0).astype(np.float32), _KERNEL)
-        ring = (near > 0) & ~mask
-        if not ring.any():
+    """``mask`` grown ``steps`` times by one pixel (8-neighbours), each time over the
+    ring pixels whose depth is invalid, or ``allowed`` and within ``edge_ratio`` of the
+    farthest masked neighbour's depth. Only the neighbours of the last step's pixels can
+    join at the next (the others' masked neighbours did not change), so each step visits
+    the new front, not the whole image."""
+    H, W = mask.shape
+    joined = np.full((H, W), -1, np.int32)  # the step a pixel joined at; -1: not (yet)
+    front_v = np.empty(H * W, np.int32)
+    front_u = np.empty(H * W, np.int32)
+    n_front = 0
+    for v in range(H):
+        for u in range(W):
+            if mask[v, u]:
+                joined[v, u] = 0
+                front_v[n_front], front_u[n_front] = v, u
+                n_front += 1
+    seen = np.zeros((H, W), np.int32)  # the last step a pixel was considered at
+    new_v = np.empty(H * W, np.int32)
+    new_u = np.empty(H * W, np.int32)
+    for step in range(1, steps + 1):
+        n_new = 0
+        for f in range(n_front):
+            for dv in range(-1, 2):
+                for du in range(-1, 2):
+                    a, b = front_v[f] + dv, front_u[f] + du
+                    if a < 0 or a >= H or b < 0 or b >= W or joined[a, b] >= 0:
+                        continue
+                    if seen[a, b] == step:
+                        continue
+                    seen[a, b] = step
+                    near = np.float32(0.0)  # farthest masked neighbour (the old mask)
+                    for ev in range(max(a - 1, 0), min(a + 2, H)):
+                        for eu in range(max(b - 1, 0), min(b + 2, W)):
+                            if 0 <= joined[ev, eu] < step and depth[ev, eu] > near:
+                                near = depth[ev, eu]
+                    if near <= 0:
+                        continue
+                    d = depth[a, b]
+                    if d <= 0 or (allowed[a, b] and abs(d - near) <= edge_ratio * near):
+                        new_v[n_new], new_u[n_new] = a, b
+                        n_new += 1
+        if n_new == 0:
             break
-        ok = ring & (~valid | (allowed & (np.abs(depth - near) <= edge_ratio * near)))
-        if not ok.any():
-            break
-        mask = mask | ok
-    return mask
+        for k in range(n_new):
+            joined[new_v[k], new_u[k]] = step
+        front_v[:n_new], front_u[:n_new] = new_v[:n_new], new_u[:n_new]
+        n_front = n_new
+    return joined >= 0

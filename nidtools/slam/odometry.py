@@ -25,6 +25,7 @@ import numpy as np
 from nidtools.camera import PinholeCamera
 from nidtools.config import TrackingConfig
 from nidtools.geometry import orthonormalize_pose, se3_exp
+from nidtools.jit import njit
 
 
 @dataclass
@@ -68,45 +69,58 @@ def _vertex_map(depth: np.ndarray, fx: float, fy: float, cx: float, cy: float) -
     return np.stack([x, y, depth], axis=-1).astype(np.float32)
 
 
+@njit
 def _normal_map(vertex: np.ndarray, depth: np.ndarray, max_jump_m: float = 0.1) -> np.ndarray:
-    """Normals from central differences of the vertex map; 0 where neighbours are
-    missing or across depth jumps."""
-    n = np.zeros_like(vertex)
-    dx = vertex[1:-1, 2:] - vertex[1:-1, :-2]
-    dy = vertex[2:, 1:-1] - vertex[:-2, 1:-1]
-    c = np.cross(dx, dy)
-    norm = np.linalg.norm(c, axis=-1, keepdims=True)
-    d = depth
-    ok = (
-        (d[1:-1, 2:] > 0)
-        & (d[1:-1, :-2] > 0)
-        & (d[2:, 1:-1] > 0)
-        & (d[:-2, 1:-1] > 0)
-        & (d[1:-1, 1:-1] > 0)
-        & (np.abs(d[1:-1, 2:] - d[1:-1, :-2]) < max_jump_m)
-        & (np.abs(d[2:, 1:-1] - d[:-2, 1:-1]) < max_jump_m)
-        & (norm[..., 0] > 1e-12)
-    )
-    c = np.where(ok[..., None], c / np.maximum(norm, 1e-12), 0)
-    # Face the camera: normals point against the viewing ray (n . v < 0).
-    flip = np.sum(c * vertex[1:-1, 1:-1], axis=-1, keepdims=True) > 0
-    n[1:-1, 1:-1] = np.where(flip, -c, c)
+    """(H, W, 3) float32 unit normals from central differences of the (H, W, 3) vertex
+    map, facing the camera (``n . v < 0``); 0 on the border, where a neighbour's depth is
+    missing, and across depth jumps of ``max_jump_m`` or more."""
+    H, W = depth.shape
+    n = np.zeros((H, W, 3), dtype=np.float32)
+    for i in range(1, H - 1):
+        for j in range(1, W - 1):
+            dl, dr, du, dd = depth[i, j - 1], depth[i, j + 1], depth[i - 1, j], depth[i + 1, j]
+            if not (dl > 0 and dr > 0 and du > 0 and dd > 0 and depth[i, j] > 0):
+                continue
+            if abs(dr - dl) >= max_jump_m or abs(dd - du) >= max_jump_m:
+                continue
+            ax = vertex[i, j + 1, 0] - vertex[i, j - 1, 0]
+            ay = vertex[i, j + 1, 1] - vertex[i, j - 1, 1]
+            az = vertex[i, j + 1, 2] - vertex[i, j - 1, 2]
+            bx = vertex[i + 1, j, 0] - vertex[i - 1, j, 0]
+            by = vertex[i + 1, j, 1] - vertex[i - 1, j, 1]
+            bz = vertex[i + 1, j, 2] - vertex[i - 1, j, 2]
+            cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+            norm = np.sqrt(cx * cx + cy * cy + cz * cz)
+            if norm <= 1e-12:
+                continue
+            cx, cy, cz = cx / norm, cy / norm, cz / norm
+            if cx * vertex[i, j, 0] + cy * vertex[i, j, 1] + cz * vertex[i, j, 2] > 0:
+                cx, cy, cz = -cx, -cy, -cz
+            n[i, j, 0], n[i, j, 1], n[i, j, 2] = cx, cy, cz
     return n
 
 
+@njit
 def _downsample_depth(depth: np.ndarray) -> np.ndarray:
     """Halve a depth image: mean of the valid values of each 2x2 block, if they agree
     within 5 cm (else the nearest), so no value is invented across an edge."""
     H, W = depth.shape
-    blocks = depth[: H // 2 * 2, : W // 2 * 2].reshape(H // 2, 2, W // 2, 2)
-    d = blocks.transpose(0, 2, 1, 3).reshape(H // 2, W // 2, 4)
-    valid = d > 0
-    n = valid.sum(-1)
-    mean = np.where(n > 0, d.sum(-1) / np.maximum(n, 1), 0)
-    big = np.where(valid, d, -np.inf).max(-1)
-    small = np.where(valid, d, np.inf).min(-1)
-    agree = (big - small) < 0.05
-    return np.where(n > 0, np.where(agree, mean, small), 0).astype(np.float32)
+    out = np.zeros((H // 2, W // 2), dtype=np.float32)
+    for i in range(H // 2):
+        for j in range(W // 2):
+            n = 0
+            total = np.float32(0.0)
+            big, small = -np.inf, np.inf
+            for di in range(2):
+                for dj in range(2):
+                    d = depth[2 * i + di, 2 * j + dj]
+                    if d > 0:
+                        n += 1
+                        total += d
+                        big, small = max(big, d), min(small, d)
+            if n > 0:
+                out[i, j] = total / n if big - small < 0.05 else small
+    return out
 
 
 def make_level(
@@ -152,24 +166,148 @@ def build_pyramid(
         depth = _downsample_depth(depth)
         if dyn is not None:  # a coarse pixel is dynamic if any of its four is
             h2, w2 = depth.shape
-            dyn = dyn[: 2 * h2, : 2 * w2].reshape(h2, 2, w2, 2).max(axis=(1, 3))
+            dyn = (
+                dyn[0 : 2 * h2 : 2, 0 : 2 * w2 : 2]
+                | dyn[1 : 2 * h2 : 2, 0 : 2 * w2 : 2]
+                | dyn[0 : 2 * h2 : 2, 1 : 2 * w2 : 2]
+                | dyn[1 : 2 * h2 : 2, 1 : 2 * w2 : 2]
+            )
         gray = cv2.resize(gray, (depth.shape[1], depth.shape[0]), interpolation=cv2.INTER_AREA)
         fx, fy = fx / 2, fy / 2
         cx, cy = (cx + 0.5) / 2 - 0.5, (cy + 0.5) / 2 - 0.5
     return out
 
 
-def _bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Bilinear samples of (H, W) ``img`` at float pixel coordinates (N,), inside the image."""
-    u0 = np.floor(u).astype(np.int64)
-    v0 = np.floor(v).astype(np.int64)
-    fu = (u - u0).astype(np.float32)
-    fv = (v - v0).astype(np.float32)
-    a = img[v0, u0]
-    b = img[v0, u0 + 1]
-    c = img[v0 + 1, u0]
-    d = img[v0 + 1, u0 + 1]
-    return (a * (1 - fu) + b * fu) * (1 - fv) + (c * (1 - fu) + d * fu) * fv
+_NO_MOVERS = np.zeros((0, 0), dtype=bool)
+"""The ``dynamic`` argument of :func:`_normal_equations` for a level without movers."""
+
+
+@njit
+def _huber(r: float, k: float = 1.345) -> float:
+    """Huber weight of a normalised residual."""
+    a = abs(r)
+    return 1.0 if a <= k else k / a
+
+
+@njit
+def _accumulate(Hm: np.ndarray, b: np.ndarray, J: np.ndarray, r: float, w: float) -> None:
+    """Add one weighted residual to the upper triangle of ``Hm`` and to ``b``."""
+    for i in range(6):
+        wj = w * J[i]
+        b[i] += wj * r
+        for j in range(i, 6):
+            Hm[i, j] += wj * J[j]
+
+
+@njit
+def _normal_equations(
+    p: np.ndarray,
+    i_cur: np.ndarray,
+    T: np.ndarray,
+    depth: np.ndarray,
+    normal: np.ndarray,
+    vertex: np.ndarray,
+    gray: np.ndarray,
+    grad_x: np.ndarray,
+    grad_y: np.ndarray,
+    dynamic: np.ndarray,
+    intrinsics: tuple[float, float, float, float],
+    gate_m: float,
+    sigma_geo_m: float,
+    sigma_photo: float,
+    photo_weight: float,
+) -> tuple[np.ndarray, np.ndarray, int, int, int]:
+    """One Gauss-Newton step's (6, 6) normal matrix and (6,) gradient, in one pass.
+
+    Each current point ``p`` (N, 3, metres, current camera) with intensity ``i_cur``
+    (N,) is moved by ``T`` (4, 4, T_ref_cur) and projected into the reference level
+    (its arrays, and ``dynamic``: (H, W) bool, or (0, 0) for none). Inside the image it
+    adds a point-to-plane residual against the nearest reference pixel (where that has
+    depth within ``gate_m`` and a normal) and a photometric one at the bilinear sample,
+    each Huber-weighted; the Jacobians are those of the left perturbation
+    ``exp(xi) T``, xi = (rho, phi): ``[n, q x n]`` and ``[a, q x a]`` with ``a`` the
+    intensity gradient through the projection.
+
+    Returns:
+        ``(H, b, inside, matched, edge)``: the system, and how many points landed
+        inside the image, had a geometric match, and fell on a reference pixel with
+        depth but no normal (a depth edge).
+    """
+    fx, fy, cx, cy = intrinsics
+    Hr, Wr = depth.shape
+    masked = dynamic.shape[0] > 0
+    Hm = np.zeros((6, 6))
+    b = np.zeros(6)
+    J = np.empty(6)
+    inside = matched = edge = 0
+    for k in range(p.shape[0]):
+        px, py, pz = p[k, 0], p[k, 1], p[k, 2]
+        qx = T[0, 0] * px + T[0, 1] * py + T[0, 2] * pz + T[0, 3]
+        qy = T[1, 0] * px + T[1, 1] * py + T[1, 2] * pz + T[1, 3]
+        qz = T[2, 0] * px + T[2, 1] * py + T[2, 2] * pz + T[2, 3]
+        if qz <= 1e-3:
+            continue
+        u = fx * qx / qz + cx
+        v = fy * qy / qz + cy
+        if not (u >= 0 and u < Wr - 1 and v >= 0 and v < Hr - 1):
+            continue
+        inside += 1
+        # Geometric term: the nearest reference pixel.
+        un, vn = int(np.rint(u)), int(np.rint(v))
+        d_ref = depth[vn, un]
+        nx, ny, nz = normal[vn, un, 0], normal[vn, un, 1], normal[vn, un, 2]
+        has_normal = abs(nx) + abs(ny) + abs(nz) > 0
+        if d_ref > 0 and not has_normal:
+            edge += 1
+        if d_ref > 0 and has_normal and abs(qz - d_ref) < gate_m:
+            matched += 1
+            r = (
+                nx * (qx - vertex[vn, un, 0])
+                + ny * (qy - vertex[vn, un, 1])
+                + nz * (qz - vertex[vn, un, 2])
+            ) / sigma_geo_m
+            J[0], J[1], J[2] = nx / sigma_geo_m, ny / sigma_geo_m, nz / sigma_geo_m
+            J[3] = (qy * nz - qz * ny) / sigma_geo_m
+            J[4] = (qz * nx - qx * nz) / sigma_geo_m
+            J[5] = (qx * ny - qy * nx) / sigma_geo_m
+            _accumulate(Hm, b, J, r, _huber(r))
+        # Photometric term: bilinear intensity and gradient (none on the reference's movers).
+        if masked and dynamic[vn, un]:
+            continue
+        u0, v0 = int(np.floor(u)), int(np.floor(v))
+        fu, fv = u - u0, v - v0
+        w00, w01 = (1 - fu) * (1 - fv), fu * (1 - fv)
+        w10, w11 = (1 - fu) * fv, fu * fv
+        i_ref = (
+            w00 * gray[v0, u0]
+            + w01 * gray[v0, u0 + 1]
+            + w10 * gray[v0 + 1, u0]
+            + w11 * gray[v0 + 1, u0 + 1]
+        )
+        gx = (
+            w00 * grad_x[v0, u0]
+            + w01 * grad_x[v0, u0 + 1]
+            + w10 * grad_x[v0 + 1, u0]
+            + w11 * grad_x[v0 + 1, u0 + 1]
+        )
+        gy = (
+            w00 * grad_y[v0, u0]
+            + w01 * grad_y[v0, u0 + 1]
+            + w10 * grad_y[v0 + 1, u0]
+            + w11 * grad_y[v0 + 1, u0 + 1]
+        )
+        ax, ay = gx * fx / qz, gy * fy / qz
+        az = -(gx * fx * qx + gy * fy * qy) / (qz * qz)
+        r = (i_ref - i_cur[k]) / sigma_photo
+        J[0], J[1], J[2] = ax / sigma_photo, ay / sigma_photo, az / sigma_photo
+        J[3] = (qy * az - qz * ay) / sigma_photo
+        J[4] = (qz * ax - qx * az) / sigma_photo
+        J[5] = (qx * ay - qy * ax) / sigma_photo
+        _accumulate(Hm, b, J, r, _huber(r) * photo_weight)
+    for i in range(6):
+        for j in range(i):
+            Hm[i, j] = Hm[j, i]
+    return Hm, b, inside, matched, edge
 
 
 def _huber_weights(r: np.ndarray, k: float = 1.345) -> np.ndarray:
@@ -297,62 +435,35 @@ def align(
     hessian = None
     for li in range(n_levels - 1, -1, -1):  # coarse to fine
         r_lvl, c_lvl = ref[li], cur[li]
-        H, W = r_lvl.shape
         valid = c_lvl.depth_m > 0
         vs, us = np.nonzero(valid)
         step = max(1, int(np.ceil(len(vs) / cfg.max_points)))
         vs, us = vs[::step], us[::step]
         p = c_lvl.vertex[vs, us].astype(np.float64)
         i_cur = c_lvl.gray[vs, us]
+        dynamic = _NO_MOVERS if r_lvl.dynamic is None else r_lvl.dynamic
+        intrinsics = (r_lvl.fx, r_lvl.fy, r_lvl.cx, r_lvl.cy)
         for _ in range(iters[n_levels - 1 - li]):
             total += 1
-            q = p @ T[:3, :3].T + T[:3, 3]
-            z = q[:, 2]
-            front = z > 1e-3
-            zs = np.where(front, z, 1.0)
-            u = r_lvl.fx * q[:, 0] / zs + r_lvl.cx
-            v = r_lvl.fy * q[:, 1] / zs + r_lvl.cy
-            inside = front & (u >= 0) & (u < W - 1) & (v >= 0) & (v < H - 1)
-            idx = np.nonzero(inside)[0]
-            if idx.size < 30:
+            Hm, b, inside, matched, edge = _normal_equations(
+                p,
+                i_cur,
+                T,
+                r_lvl.depth_m,
+                r_lvl.normal,
+                r_lvl.vertex,
+                r_lvl.gray,
+                r_lvl.grad_x,
+                r_lvl.grad_y,
+                dynamic,
+                intrinsics,
+                gates[n_levels - 1 - li],
+                cfg.sigma_geo_m,
+                cfg.sigma_photo,
+                cfg.photo_weight,
+            )
+            if inside < 30:
                 break
-            ui, vi = u[idx], v[idx]
-            qi = q[idx]
-            # Geometric term: nearest reference pixel.
-            un = np.rint(ui).astype(np.int64)
-            vn = np.rint(vi).astype(np.int64)
-            n_ref = r_lvl.normal[vn, un].astype(np.float64)
-            v_ref = r_lvl.vertex[vn, un].astype(np.float64)
-            d_ref = r_lvl.depth_m[vn, un]
-            has_normal = np.abs(n_ref).sum(1) > 0
-            geo_ok = (
-                (d_ref > 0) & has_normal & (np.abs(qi[:, 2] - d_ref) < gates[n_levels - 1 - li])
-            )
-            r_g = np.einsum("ij,ij->i", n_ref, qi - v_ref)[geo_ok] / cfg.sigma_geo_m
-            n_g = n_ref[geo_ok]
-            q_g = qi[geo_ok]
-            J_g = np.concatenate([n_g, np.cross(q_g, n_g)], axis=1) / cfg.sigma_geo_m
-            w_g = _huber_weights(r_g)
-            # Photometric term: bilinear intensity and gradient in the reference.
-            i_ref = _bilinear(r_lvl.gray, ui, vi)
-            gxs = _bilinear(r_lvl.grad_x, ui, vi).astype(np.float64)
-            gys = _bilinear(r_lvl.grad_y, ui, vi).astype(np.float64)
-            zi = qi[:, 2]
-            a = np.stack(
-                [
-                    gxs * r_lvl.fx / zi,
-                    gys * r_lvl.fy / zi,
-                    -(gxs * r_lvl.fx * qi[:, 0] + gys * r_lvl.fy * qi[:, 1]) / zi**2,
-                ],
-                axis=1,
-            )
-            r_p = (i_ref - i_cur[idx]).astype(np.float64) / cfg.sigma_photo
-            J_p = np.concatenate([a, np.cross(qi, a)], axis=1) / cfg.sigma_photo
-            w_p = _huber_weights(r_p) * cfg.photo_weight
-            if r_lvl.dynamic is not None:  # no photometric match on the reference's movers
-                w_p = w_p * ~r_lvl.dynamic[vn, un]
-            Hm = (J_g * w_g[:, None]).T @ J_g + (J_p * w_p[:, None]).T @ J_p
-            b = (J_g * w_g[:, None]).T @ r_g + (J_p * w_p[:, None]).T @ r_p
             if anchors is not None:
                 extra = _anchor_system(T, anchors)
                 if extra is not None:
@@ -366,11 +477,9 @@ def align(
             T = se3_exp(xi) @ T
             if li == 0:
                 hessian = Hm
-            inlier_share = float(geo_ok.sum()) / max(len(p), 1)
-            comparable = len(p) - int(((d_ref > 0) & ~has_normal).sum())
-            support = (
-                float(geo_ok.sum()) / comparable if comparable >= 0.1 * len(p) else inlier_share
-            )
+            inlier_share = matched / max(len(p), 1)
+            comparable = len(p) - edge
+            support = matched / comparable if comparable >= 0.1 * len(p) else inlier_share
             if np.linalg.norm(xi[:3]) < 1e-5 and np.linalg.norm(xi[3:]) < 1e-5:
                 break
     return AlignResult(orthonormalize_pose(T), inlier_share, total, hessian, support)

@@ -83,27 +83,3 @@ def test_the_nearer_surface_wins_whichever_keyframe_saw_it(box_in_nearest):
     near_expected = ndimage.binary_dilation(expected, iterations=1)
     assert not (at_box & ~near_expected).any()
     assert np.isclose(res.depth_m[res.filled & ~near_expected], 3.0, atol=0.01).all()
-
-
-def test_block_preselection_keeps_every_pixel_that_lands_in_the_box(views):
-    """The coarse 8x8 pass may keep extra pixels but must never drop one that lands."""
-    from nidtools.slam.inpaint import _candidate_pixels
-
-    T_cur = views[3][2]
-    for c, d, T_kf in views[:3]:
-        kf = Keyframe(0, 0.0, c, d, T_kf)
-        T = (np.linalg.inv(T_cur) @ T_kf).astype(np.float32)
-        box = (30, 90, 50, 110)
-        v, u = _candidate_pixels(kf, T, CAM, box)
-        kept = np.zeros(d.shape, bool)
-        kept[v, u] = True
-        vv, uu = np.nonzero(d > 0)
-        z = d[vv, uu]
-        p = np.stack([(uu - CAM.cx) / CAM.fx * z, (vv - CAM.cy) / CAM.fy * z, z], 1)
-        q = p @ T[:3, :3].T + T[:3, 3]
-        uq = CAM.fx * q[:, 0] / q[:, 2] + CAM.cx
-        vq = CAM.fy * q[:, 1] / q[:, 2] + CAM.cy
-        lands = (q[:, 2] > 0.05) & (vq >= 30) & (vq <= 90) & (uq >= 50) & (uq <= 110)
-        assert lands.sum() > 100  # the case is not trivial
-        assert kept[vv[lands], uu[lands]].all()
-        assert kept.sum() < (d > 0).sum()  # and the pass does cull

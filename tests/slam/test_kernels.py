@@ -1,0 +1,219 @@
+"""The compiled loops (``nidtools.jit``) against numpy references of the same math.
+
+Each reference is the whole-array numpy code the loop replaced (issue 25), kept here as
+the oracle: a pyramid level's normals and halving, a Gauss-Newton step's normal
+equations, and the motion masks' z-buffer, on a rendered room with holes, movers and
+depth edges.
+"""
+
+import numpy as np
+import pytest
+
+from nidtools.camera import PinholeCamera
+from nidtools.config import SynthConfig
+from nidtools.geometry import invert_pose, se3_exp, transform_points
+from nidtools.slam import motion, odometry
+from nidtools.synth.render import Renderer
+from nidtools.synth.scene import build_scene, camera_path
+from nidtools.synth.sensor import exact_depth
+
+CAM = PinholeCamera(160, 120, 131.25, 131.25, 79.5, 59.5)
+
+
+@pytest.fixture(scope="module")
+def views():
+    """Two rendered RGB-D views 3 cm / 4 degrees apart, with holes and a masked blob."""
+    renderer = Renderer(build_scene(SynthConfig(actors=0, seed=3)), CAM)
+    T0 = camera_path(SynthConfig(seed=3), np.array([0.3]))[0]
+    T1 = T0 @ se3_exp(np.array([0.02, -0.01, 0.02, 0.03, -0.05, 0.02]))
+    rng = np.random.default_rng(0)
+    out = []
+    for T in (T0, T1):
+        r = renderer.render(T, 0.0)
+        depth = exact_depth(r.depth_m, 0.3, 6.0).astype(np.float32)
+        depth[rng.random(depth.shape) < 0.05] = 0  # sensor holes
+        color = (np.clip(r.color, 0, 1) * 255).astype(np.uint8)
+        out.append((color, depth, T))
+    return out
+
+
+# --------------------------------------------------------------- references
+def _normal_map_ref(vertex, depth, max_jump_m=0.1):
+    n = np.zeros_like(vertex)
+    dx = vertex[1:-1, 2:] - vertex[1:-1, :-2]
+    dy = vertex[2:, 1:-1] - vertex[:-2, 1:-1]
+    c = np.cross(dx, dy)
+    norm = np.linalg.norm(c, axis=-1, keepdims=True)
+    d = depth
+    ok = (
+        (d[1:-1, 2:] > 0)
+        & (d[1:-1, :-2] > 0)
+        & (d[2:, 1:-1] > 0)
+        & (d[:-2, 1:-1] > 0)
+        & (d[1:-1, 1:-1] > 0)
+        & (np.abs(d[1:-1, 2:] - d[1:-1, :-2]) < max_jump_m)
+        & (np.abs(d[2:, 1:-1] - d[:-2, 1:-1]) < max_jump_m)
+        & (norm[..., 0] > 1e-12)
+    )
+    c = np.where(ok[..., None], c / np.maximum(norm, 1e-12), 0)
+    flip = np.sum(c * vertex[1:-1, 1:-1], axis=-1, keepdims=True) > 0
+    n[1:-1, 1:-1] = np.where(flip, -c, c)
+    return n
+
+
+def _downsample_ref(depth):
+    H, W = depth.shape
+    blocks = depth[: H // 2 * 2, : W // 2 * 2].reshape(H // 2, 2, W // 2, 2)
+    d = blocks.transpose(0, 2, 1, 3).reshape(H // 2, W // 2, 4)
+    valid = d > 0
+    n = valid.sum(-1)
+    mean = np.where(n > 0, d.sum(-1) / np.maximum(n, 1), 0)
+    big = np.where(valid, d, -np.inf).max(-1)
+    small = np.where(valid, d, np.inf).min(-1)
+    agree = (big - small) < 0.05
+    return np.where(n > 0, np.where(agree, mean, small), 0).astype(np.float32)
+
+
+def _bilinear_ref(img, u, v):
+    u0, v0 = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
+    fu, fv = u - u0, v - v0
+    a, b = img[v0, u0], img[v0, u0 + 1]
+    c, d = img[v0 + 1, u0], img[v0 + 1, u0 + 1]
+    return (a * (1 - fu) + b * fu) * (1 - fv) + (c * (1 - fu) + d * fu) * fv
+
+
+def _normal_equations_ref(p, i_cur, T, lvl, gate, s_geo, s_photo, photo_weight):
+    huber = lambda r: np.where(np.abs(r) <= 1.345, 1.0, 1.345 / np.maximum(np.abs(r), 1e-12))  # noqa: E731
+    H, W = lvl.shape
+    q = p @ T[:3, :3].T + T[:3, 3]
+    front = q[:, 2] > 1e-3
+    zs = np.where(front, q[:, 2], 1.0)
+    u = lvl.fx * q[:, 0] / zs + lvl.cx
+    v = lvl.fy * q[:, 1] / zs + lvl.cy
+    idx = np.nonzero(front & (u >= 0) & (u < W - 1) & (v >= 0) & (v < H - 1))[0]
+    ui, vi, qi = u[idx], v[idx], q[idx]
+    un, vn = np.rint(ui).astype(np.int64), np.rint(vi).astype(np.int64)
+    n_ref = lvl.normal[vn, un].astype(np.float64)
+    v_ref = lvl.vertex[vn, un].astype(np.float64)
+    d_ref = lvl.depth_m[vn, un]
+    has_normal = np.abs(n_ref).sum(1) > 0
+    geo_ok = (d_ref > 0) & has_normal & (np.abs(qi[:, 2] - d_ref) < gate)
+    r_g = np.einsum("ij,ij->i", n_ref, qi - v_ref)[geo_ok] / s_geo
+    J_g = np.concatenate([n_ref[geo_ok], np.cross(qi[geo_ok], n_ref[geo_ok])], 1) / s_geo
+    w_g = huber(r_g)
+    i_ref = _bilinear_ref(lvl.gray.astype(np.float64), ui, vi)
+    gx = _bilinear_ref(lvl.grad_x.astype(np.float64), ui, vi)
+    gy = _bilinear_ref(lvl.grad_y.astype(np.float64), ui, vi)
+    z = qi[:, 2]
+    a = np.stack(
+        [
+            gx * lvl.fx / z,
+            gy * lvl.fy / z,
+            -(gx * lvl.fx * qi[:, 0] + gy * lvl.fy * qi[:, 1]) / z**2,
+        ],
+        axis=1,
+    )
+    r_p = (i_ref - i_cur[idx]) / s_photo
+    J_p = np.concatenate([a, np.cross(qi, a)], axis=1) / s_photo
+    w_p = huber(r_p) * photo_weight
+    if lvl.dynamic is not None:
+        w_p = w_p * ~lvl.dynamic[vn, un]
+    Hm = (J_g * w_g[:, None]).T @ J_g + (J_p * w_p[:, None]).T @ J_p
+    b = (J_g * w_g[:, None]).T @ r_g + (J_p * w_p[:, None]).T @ r_p
+    edge = int(((d_ref > 0) & ~has_normal).sum())
+    return Hm, b, len(idx), int(geo_ok.sum()), edge
+
+
+def _predict_depth_ref(views, T_world_cam, camera):
+    h, w = camera.height, camera.width
+    pred = np.full(h * w, np.inf, dtype=np.float32)
+    for depth, T_world_view in views:
+        v, u = np.nonzero(depth > 0)
+        p_view = camera.backproject(u, v, depth[v, u].astype(np.float64))
+        p = transform_points(invert_pose(T_world_cam) @ T_world_view, p_view)
+        uf, vf, ok = camera.project(p, min_depth_m=1e-3)
+        uc, vc = np.rint(uf[ok]).astype(np.int64), np.rint(vf[ok]).astype(np.int64)
+        zc = p[ok, 2].astype(np.float32)
+        inside = (uc >= 0) & (uc < w) & (vc >= 0) & (vc < h)
+        np.minimum.at(pred, vc[inside] * w + uc[inside], zc[inside])
+    return pred.reshape(h, w)
+
+
+# -------------------------------------------------------------------- tests
+def test_normals_and_halving_match_the_numpy_reference(views):
+    _, depth, _ = views[0]
+    depth = depth.copy()
+    depth[40:60, 50:80] += 0.3  # a depth jump: no normal across it
+    vertex = odometry._vertex_map(depth, CAM.fx, CAM.fy, CAM.cx, CAM.cy)
+    np.testing.assert_allclose(
+        odometry._normal_map(vertex, depth), _normal_map_ref(vertex, depth), atol=1e-6
+    )
+    has = odometry._normal_map(vertex, depth).any(-1)
+    assert (has == _normal_map_ref(vertex, depth).any(-1)).all() and 0.5 < has.mean() < 0.99
+    odd = depth[:119, :159]  # odd sizes drop the last row and column, as before
+    np.testing.assert_allclose(odometry._downsample_depth(odd), _downsample_ref(odd), rtol=1e-6)
+
+
+@pytest.mark.parametrize("movers", [False, True])
+def test_the_normal_equations_match_the_numpy_reference(views, movers):
+    (c0, d0, T0), (c1, d1, T1) = views
+    dynamic = np.zeros(d0.shape, bool)
+    dynamic[30:70, 60:100] = movers
+    ref = odometry.build_pyramid(c0, d0, CAM, 1, 0, dynamic if movers else None)[0]
+    cur = odometry.build_pyramid(c1, d1, CAM, 1, 0)[0]
+    vs, us = np.nonzero(cur.depth_m > 0)
+    p = cur.vertex[vs, us].astype(np.float64)
+    i_cur = cur.gray[vs, us]
+    # Off the true pose by 1 cm and half a degree, so residuals and weights vary.
+    T = se3_exp(np.array([0.01, 0.0, -0.005, 0.005, 0.0, 0.004])) @ invert_pose(T0) @ T1
+    args = (0.1, 0.01, 0.03, 0.7)
+    got = odometry._normal_equations(
+        p, i_cur, T, ref.depth_m, ref.normal, ref.vertex, ref.gray, ref.grad_x, ref.grad_y,
+        ref.dynamic if movers else odometry._NO_MOVERS, (ref.fx, ref.fy, ref.cx, ref.cy), *args,
+    )  # fmt: skip
+    want = _normal_equations_ref(p, i_cur, T, ref, *args)
+    assert got[2:] == want[2:] and want[3] > 1000 and want[4] > 0
+    np.testing.assert_allclose(got[0], want[0], rtol=1e-9, atol=1e-6 * np.abs(want[0]).max())
+    np.testing.assert_allclose(got[1], want[1], rtol=1e-9, atol=1e-6 * np.abs(want[1]).max())
+
+
+def test_the_z_buffer_matches_the_numpy_reference(views):
+    (_, d0, T0), (_, d1, T1) = views
+    pairs = [(d0[::2, ::2], T0), (d1[::2, ::2], T1)]  # strided views, as motion masks pass
+    small = motion._subsampled(CAM, 2)
+    T_world_cam = T0 @ se3_exp(np.array([0.01, 0.02, -0.03, 0.02, 0.01, -0.03]))
+    got = np.full((small.height, small.width), np.inf, np.float32)
+    for depth, T in pairs:
+        T_cam_view = invert_pose(T_world_cam) @ T
+        motion._splat_nearest(got, depth, T_cam_view, (small.fx, small.fy, small.cx, small.cy))
+    want = _predict_depth_ref(pairs, T_world_cam, small)
+    assert np.isfinite(want).mean() > 0.5
+    np.testing.assert_array_equal(got, want)
+
+
+def _grow_ref(mask, depth, allowed, steps, edge_ratio):
+    import cv2
+
+    valid = depth > 0
+    for _ in range(steps):
+        near = cv2.dilate(np.where(mask, depth, 0).astype(np.float32), np.ones((3, 3), np.uint8))
+        ring = (near > 0) & ~mask
+        ok = ring & (~valid | (allowed & (np.abs(depth - near) <= edge_ratio * near)))
+        if not ok.any():
+            break
+        mask = mask | ok
+    return mask
+
+
+@pytest.mark.parametrize("steps", [1, 3, 40])
+def test_mask_growth_matches_the_numpy_reference(views, steps):
+    _, depth, _ = views[0]
+    rng = np.random.default_rng(steps)
+    allowed = rng.random(depth.shape) < 0.9
+    mask = np.zeros(depth.shape, bool)
+    mask[50:56, 70:75] = True
+    mask[10, 10] = True
+    got = motion._grow(mask, depth, allowed, steps, 0.04)
+    want = _grow_ref(mask, depth, allowed, steps, 0.04)
+    assert want.sum() > mask.sum() + steps  # it grows
+    np.testing.assert_array_equal(got, want)
