@@ -217,3 +217,26 @@ def test_mask_growth_matches_the_numpy_reference(views, steps):
     want = _grow_ref(mask, depth, allowed, steps, 0.04)
     assert want.sum() > mask.sum() + steps  # it grows
     np.testing.assert_array_equal(got, want)
+
+
+def test_grid_corners_and_their_scatter_match_the_tensor_versions():
+    """The map's compiled corner pass and gradient scatter against the torch ops they
+    replace for points without gradients (mapping)."""
+    import torch
+
+    from nidtools.slam.maps.feature_grid import FeatureGrid, interpolate
+
+    grid = FeatureGrid(np.array([-1.0, -0.5, 0.2]), 0.16, (20, 12, 9), 16)
+    rng = np.random.default_rng(0)
+    lo, hi = grid.origin - 0.1, grid.origin + grid.extent_m + 0.1  # some outside: clamped
+    pts = torch.from_numpy(rng.uniform(lo, hi, (5000, 3)).astype(np.float32))
+    idx, w = grid.corners(pts)
+    idx_t, w_t = grid.corners(pts.clone().requires_grad_(True))  # the tensor path
+    assert torch.equal(idx, idx_t)
+    assert torch.equal(w, w_t.detach())  # the same float32 operations, bit for bit
+    g_out = torch.from_numpy(rng.normal(size=(5000, 16)).astype(np.float32))
+    interpolate(grid.table, idx, w).backward(g_out)
+    want = torch.zeros_like(grid.table)
+    for k in range(8):
+        want.index_add_(0, idx[:, k], g_out * w[:, k : k + 1])
+    torch.testing.assert_close(grid.table.grad, want, rtol=1e-5, atol=1e-6)

@@ -22,6 +22,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from nidtools.jit import njit
+
 # Corner offsets (dx, dy, dz) of a voxel, in the order the weights use.
 _OFFSETS = torch.tensor(
     [[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=torch.long
@@ -77,9 +79,15 @@ class FeatureGrid(torch.nn.Module):
         """Corner indices (N, 8) into ``table`` and trilinear weights (N, 8).
 
         Points outside the box are clamped to it (callers drop them first). The
-        weights are differentiable with respect to ``points``.
+        weights are differentiable with respect to ``points``; points that need no
+        gradient (mapping, which moves no pose by default) take one compiled pass
+        (:func:`_corners`, the same float32 arithmetic) instead of a dozen tensor ops.
         """
         scale = 1.0 / self.voxel_m
+        if not points.requires_grad and points.dtype == torch.float32:
+            origin = np.asarray(self.origin, dtype=np.float32)
+            idx, w = _corners(points.detach().numpy(), origin, np.float32(scale), self.dims)
+            return torch.from_numpy(idx), torch.from_numpy(w)
         x = (points - torch.as_tensor(self.origin, dtype=points.dtype)) * scale
         hi = torch.tensor(self.dims, dtype=points.dtype)
         x = torch.minimum(torch.clamp(x, min=0.0), hi)
@@ -129,8 +137,9 @@ class _TrilinearGather(torch.autograd.Function):
     """``out[n] = sum_k w[n, k] * table[idx[n, k]]`` with a scatter-add backward.
 
     Forward is PyTorch's embedding_bag kernel (fast on CPU). Its own backward sorts
-    the indices; accumulating each corner with ``index_add_`` is about 3x faster
-    here, and the gradient of the weights (needed only when points move: tracking,
+    the indices; one compiled pass over points and corners (:func:`_scatter_corners`)
+    accumulates the table's gradient instead (``index_add_`` per corner, as before,
+    for other dtypes), and the gradient of the weights (needed only when points move: tracking,
     pose refinement) is computed only when asked for.
     """
 
@@ -145,8 +154,16 @@ class _TrilinearGather(torch.autograd.Function):
         grad_table = grad_w = None
         if ctx.needs_input_grad[0]:
             grad_table = torch.zeros_like(table)
-            for k in range(idx.shape[1]):
-                grad_table.index_add_(0, idx[:, k], grad_out * w[:, k : k + 1])
+            if grad_out.dtype == w.dtype == table.dtype == torch.float32:
+                _scatter_corners(
+                    grad_table.numpy(),
+                    idx.numpy(),
+                    w.detach().contiguous().numpy(),
+                    grad_out.contiguous().numpy(),
+                )
+            else:
+                for k in range(idx.shape[1]):
+                    grad_table.index_add_(0, idx[:, k], grad_out * w[:, k : k + 1])
         if ctx.needs_input_grad[2]:
             grad_w = torch.stack(
                 [
@@ -156,6 +173,53 @@ class _TrilinearGather(torch.autograd.Function):
                 dim=1,
             )
         return grad_table, None, grad_w
+
+
+@njit
+def _corners(
+    points: np.ndarray, origin: np.ndarray, scale: np.float32, dims: tuple[int, int, int]
+) -> tuple[np.ndarray, np.ndarray]:
+    """:meth:`FeatureGrid.corners` of (N, 3) float32 points without gradients: (N, 8)
+    int64 table rows and (N, 8) float32 trilinear weights, corner order of
+    ``_OFFSETS``, in the tensor version's float32 operations and order."""
+    nx, ny, nz = dims
+    hi = (np.float32(nx), np.float32(ny), np.float32(nz))
+    n = points.shape[0]
+    idx = np.empty((n, 8), dtype=np.int64)
+    w = np.empty((n, 8), dtype=np.float32)
+    x0 = np.empty(3, dtype=np.int64)
+    f = np.empty(3, dtype=np.float32)
+    for p in range(n):
+        for a in range(3):
+            x = (points[p, a] - origin[a]) * scale
+            x = min(max(x, np.float32(0.0)), hi[a])
+            x0[a] = int(min(np.floor(x), hi[a] - np.float32(1.0)))
+            f[a] = x - np.float32(x0[a])
+        base = (x0[2] * (ny + 1) + x0[1]) * (nx + 1) + x0[0]
+        c = 0
+        for i in range(2):
+            wx = f[0] if i else np.float32(1.0) - f[0]
+            for j in range(2):
+                wy = f[1] if j else np.float32(1.0) - f[1]
+                for k in range(2):
+                    wz = f[2] if k else np.float32(1.0) - f[2]
+                    idx[p, c] = base + i + j * (nx + 1) + k * (nx + 1) * (ny + 1)
+                    w[p, c] = wx * wy * wz
+                    c += 1
+    return idx, w
+
+
+@njit
+def _scatter_corners(
+    grad_table: np.ndarray, idx: np.ndarray, w: np.ndarray, grad_out: np.ndarray
+) -> None:
+    """``grad_table[idx[n, k]] += w[n, k] * grad_out[n]`` over all points n and corners k:
+    (V, C) += scatter of (N, 8) rows and weights and (N, C) output gradients."""
+    for n in range(idx.shape[0]):
+        for k in range(idx.shape[1]):
+            row, wk = idx[n, k], w[n, k]
+            for c in range(grad_out.shape[1]):
+                grad_table[row, c] += wk * grad_out[n, c]
 
 
 def interpolate(table: torch.Tensor, idx: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
