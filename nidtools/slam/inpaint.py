@@ -70,6 +70,7 @@ def _splat_keyframe(
     T_cur_kf: np.ndarray,
     intrinsics: tuple[float, float, float, float],
     mask: np.ndarray,
+    box: tuple[int, int, int, int],
     best_key: np.ndarray,
     best_z: np.ndarray,
     best_c: np.ndarray,
@@ -79,27 +80,35 @@ def _splat_keyframe(
     Each valid keyframe pixel (``depth_kf`` (H, W) metres, ``color_kf`` (H, W, 3)) is
     moved into the current camera by ``T_cur_kf`` (4, 4) and offered to the pixel it
     falls in and, as a second choice, to the 2x2 pixels around its projection; a
-    masked pixel (``mask`` (H, W) bool) keeps the direct hit before any second choice,
-    then the nearest surface. ``best_key`` (H*W, float64, inf = none) holds that order
-    (depth + 1 km for a second choice), ``best_z`` and ``best_c`` (H*W, 3) its depth
-    and colour.
+    masked pixel (``mask`` (H, W) bool, within ``box``: its first and last rows and
+    columns) keeps the direct hit before any second choice,
+    then the nearest surface. ``best_key`` (H*W, float64, inf = none yet) holds that
+    order (depth + 1 km for a second choice), ``best_z`` (float32) and ``best_c``
+    (H*W, 3) its depth and colour; all three are read and written at masked pixels only.
     """
     fx, fy, cx, cy = intrinsics
     H, W = mask.shape
     T = T_cur_kf
+    # Every pixel a point offers itself to is floor(its projection) or the next one.
+    v_lo, v_hi, u_lo, u_hi = box[0] - 1.0, box[1] + 1.0, box[2] - 1.0, box[3] + 1.0
     for v in range(depth_kf.shape[0]):
+        ry = (v - cy) / fy
+        # Each row's rotated ray direction without its column part, then per column.
+        ax, ay, az = T[0, 1] * ry + T[0, 2], T[1, 1] * ry + T[1, 2], T[2, 1] * ry + T[2, 2]
         for u in range(depth_kf.shape[1]):
             z = np.float64(depth_kf[v, u])
             if z <= 0:
                 continue
-            x, y = (u - cx) / fx * z, (v - cy) / fy * z
-            qz = T[2, 0] * x + T[2, 1] * y + T[2, 2] * z + T[2, 3]
+            rx = (u - cx) / fx
+            qz = (T[2, 0] * rx + az) * z + T[2, 3]
             if qz <= 0.05:
                 continue
-            qx = T[0, 0] * x + T[0, 1] * y + T[0, 2] * z + T[0, 3]
-            qy = T[1, 0] * x + T[1, 1] * y + T[1, 2] * z + T[1, 3]
-            uq, vq = fx * qx / qz + cx, fy * qy / qz + cy
-            if not (-2.0 < uq < W + 1.0 and -2.0 < vq < H + 1.0):
+            iz = 1.0 / qz
+            uq = fx * ((T[0, 0] * rx + ax) * z + T[0, 3]) * iz + cx
+            if not u_lo <= uq < u_hi:
+                continue
+            vq = fy * ((T[1, 0] * rx + ay) * z + T[1, 3]) * iz + cy
+            if not v_lo <= vq < v_hi:
                 continue
             u0, v0 = int(np.floor(uq)), int(np.floor(vq))
             ur, vr = int(np.floor(uq + 0.5)), int(np.floor(vq + 0.5))
@@ -113,7 +122,7 @@ def _splat_keyframe(
                 pix = pv * W + pu
                 if key < best_key[pix]:
                     best_key[pix] = key
-                    best_z[pix] = qz
+                    best_z[pix] = np.float32(qz)
                     best_c[pix, 0] = color_kf[v, u, 0]
                     best_c[pix, 1] = color_kf[v, u, 1]
                     best_c[pix, 2] = color_kf[v, u, 2]
@@ -135,7 +144,7 @@ def _merge(
     for pix in masked_pix:
         if not np.isfinite(best_key[pix]):
             continue
-        z = np.float32(best_z[pix])
+        z = best_z[pix]
         if not np.isfinite(zbuf[pix]) or z < zbuf[pix] - occlusion_margin_m:
             zbuf[pix] = z
             for c in range(3):
@@ -170,24 +179,29 @@ def inpaint(
     filled = np.zeros((H, W), dtype=bool)
     if n_masked == 0 or not keyframes:
         return InpaintResult(color, depth, filled, n_masked)
-    zbuf = np.full(H * W, np.inf, dtype=np.float32)
-    cbuf = np.zeros((H * W, 3), dtype=np.uint8)
-    target = mask.reshape(-1)
-    masked_pix = np.flatnonzero(target)
-    best_key = np.full(H * W, np.inf)  # one keyframe's z-buffer, cleared by _merge
-    best_z = np.zeros(H * W)
-    best_c = np.zeros((H * W, 3), dtype=np.uint8)
+    masked_pix = np.flatnonzero(mask)
+    rows, cols = np.divmod(masked_pix, W)
+    box = (int(rows[0]), int(rows[-1]), int(cols.min()), int(cols.max()))
+    # Per-pixel buffers, read and written at masked pixels only: left uninitialised
+    # elsewhere, their untouched pages are never faulted in (a few ms a frame at 640x480).
+    zbuf = np.empty(H * W, dtype=np.float32)  # the frame's: nearest accepted surface
+    cbuf = np.empty((H * W, 3), dtype=np.uint8)
+    best_key = np.empty(H * W)  # one keyframe's z-buffer, cleared by _merge
+    best_z = np.empty(H * W, dtype=np.float32)
+    best_c = np.empty((H * W, 3), dtype=np.uint8)
+    zbuf[masked_pix] = np.inf
+    best_key[masked_pix] = np.inf
     T_cam_world = np.linalg.inv(T_world_cam)
     intrinsics = (camera.fx, camera.fy, camera.cx, camera.cy)
     for k in order_by_proximity(T_world_cam, keyframes)[:max_keyframes]:
         kf = keyframes[k]
         T_cur_kf = T_cam_world @ kf.T_world_cam
         _splat_keyframe(
-            kf.depth_m, kf.color_rgb, T_cur_kf, intrinsics, mask, best_key, best_z, best_c
+            kf.depth_m, kf.color_rgb, T_cur_kf, intrinsics, mask, box, best_key, best_z, best_c
         )
         _merge(masked_pix, best_key, best_z, best_c, zbuf, cbuf, occlusion_margin_m)
-    got = np.isfinite(zbuf) & target
-    filled = got.reshape(H, W)
+    got = masked_pix[np.isfinite(zbuf[masked_pix])]
+    filled.reshape(-1)[got] = True
     depth.reshape(-1)[got] = zbuf[got]
     color.reshape(-1, 3)[got] = cbuf[got]
     return InpaintResult(color, depth, filled, n_masked)

@@ -88,7 +88,7 @@ class MapServer:
         self.mapper: Mapper | None = None
         self.keyframes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         """Keyframe index -> (colour, depth); valid pixels and sampling weights are made
-        per round (about 1 ms a frame) rather than kept (3 MB a keyframe)."""
+        per round (about 1 ms a keyframe at 640x480) rather than kept (5 MB a keyframe)."""
         self.rng, self.generator = _generators(cfg)
 
     def create(self, lo: np.ndarray, hi: np.ndarray) -> None:

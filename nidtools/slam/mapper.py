@@ -23,6 +23,7 @@ import torch
 
 from nidtools.camera import PinholeCamera
 from nidtools.config import MappingConfig, RenderConfig
+from nidtools.jit import njit
 from nidtools.slam.lie import se3_exp
 from nidtools.slam.maps import SceneMap
 from nidtools.slam.rays import pixel_rays
@@ -53,8 +54,20 @@ def area_cdf(depth_m: np.ndarray, valid_flat: np.ndarray) -> np.ndarray:
     evenly over the surface instead of over the image: far walls, which few pixels
     cover, get their share (``slam.mapping.pixel_sampling: area``).
     """
-    z = depth_m.reshape(-1)[valid_flat].astype(np.float64)
-    return np.cumsum(z * z)
+    return _cumulative_squares(depth_m.reshape(-1), valid_flat)
+
+
+@njit
+def _cumulative_squares(depth_flat: np.ndarray, valid_flat: np.ndarray) -> np.ndarray:
+    """Running float64 sum of ``depth_flat[i]^2`` over the indices ``valid_flat``, in
+    order (numpy's cumsum of the squares, in one pass instead of four)."""
+    out = np.empty(valid_flat.size)
+    total = 0.0
+    for j in range(valid_flat.size):
+        z = np.float64(depth_flat[valid_flat[j]])
+        total += z * z
+        out[j] = total
+    return out
 
 
 @dataclass
