@@ -24,7 +24,7 @@ import numpy as np
 
 from nidtools.camera import PinholeCamera
 from nidtools.config import TrackingConfig
-from nidtools.geometry import orthonormalize_pose, se3_exp
+from nidtools.geometry import orthonormalize_pose
 from nidtools.jit import njit
 
 
@@ -310,11 +310,6 @@ def _normal_equations(
     return Hm, b, inside, matched, edge
 
 
-def _huber_weights(r: np.ndarray, k: float = 1.345) -> np.ndarray:
-    a = np.abs(r)
-    return np.where(a <= k, 1.0, k / np.maximum(a, 1e-12))
-
-
 @dataclass
 class AlignResult:
     T_ref_cur: np.ndarray
@@ -380,26 +375,158 @@ class Anchors:
     weight: float
 
 
-def _anchor_system(T: np.ndarray, anchors: Anchors) -> tuple[np.ndarray, np.ndarray] | None:
-    """(6, 6) normal matrix and (6,) gradient of the anchors' residuals at ``T``."""
-    q = anchors.points_cur.astype(np.float64) @ T[:3, :3].T + T[:3, 3]
-    front = q[:, 2] > 1e-3
-    if front.sum() < 3:
-        return None
-    q, obs = q[front], anchors.xy_ref[front].astype(np.float64)
-    iz = 1.0 / q[:, 2]
-    r = np.concatenate([q[:, 0] * iz - obs[:, 0], q[:, 1] * iz - obs[:, 1]]) / anchors.sigma
-    zero = np.zeros_like(iz)
-    a = np.concatenate(
-        [
-            np.stack([iz, zero, -q[:, 0] * iz**2], axis=1),
-            np.stack([zero, iz, -q[:, 1] * iz**2], axis=1),
-        ]
-    )
-    qq = np.concatenate([q, q])
-    J = np.concatenate([a, np.cross(qq, a)], axis=1) / anchors.sigma
-    w = _huber_weights(r) * anchors.weight
-    return (J * w[:, None]).T @ J, (J * w[:, None]).T @ r
+@njit
+def _add_anchor_terms(
+    T: np.ndarray, points: np.ndarray, xy_ref: np.ndarray, sigma: float, weight: float,
+    Hm: np.ndarray, b: np.ndarray,
+) -> None:  # fmt: skip
+    """Add the anchors' reprojection residuals at ``T`` (see :class:`Anchors`) to the
+    normal equations (``Hm`` (6, 6), ``b`` (6,)); nothing if fewer than 3 lie in front."""
+    front = 0
+    for m in range(points.shape[0]):
+        px, py, pz = points[m, 0], points[m, 1], points[m, 2]
+        if T[2, 0] * px + T[2, 1] * py + T[2, 2] * pz + T[2, 3] > 1e-3:
+            front += 1
+    if front < 3:
+        return
+    J = np.empty(6)
+    Hu = np.zeros((6, 6))
+    for m in range(points.shape[0]):
+        px, py, pz = points[m, 0], points[m, 1], points[m, 2]
+        qx = T[0, 0] * px + T[0, 1] * py + T[0, 2] * pz + T[0, 3]
+        qy = T[1, 0] * px + T[1, 1] * py + T[1, 2] * pz + T[1, 3]
+        qz = T[2, 0] * px + T[2, 1] * py + T[2, 2] * pz + T[2, 3]
+        if qz <= 1e-3:
+            continue
+        iz = 1.0 / qz
+        for axis in range(2):  # x, then y: d(q_axis / qz) / dq, then its rotation part
+            a0, a1 = (iz, 0.0) if axis == 0 else (0.0, iz)
+            a2 = -(qx if axis == 0 else qy) * iz * iz
+            r = ((qx if axis == 0 else qy) * iz - xy_ref[m, axis]) / sigma
+            J[0], J[1], J[2] = a0 / sigma, a1 / sigma, a2 / sigma
+            J[3] = (qy * a2 - qz * a1) / sigma
+            J[4] = (qz * a0 - qx * a2) / sigma
+            J[5] = (qx * a1 - qy * a0) / sigma
+            _accumulate(Hu, b, J, r, _huber(r) * weight)
+    for i in range(6):
+        for j in range(6):
+            Hm[i, j] += Hu[min(i, j), max(i, j)]
+
+
+@njit
+def _se3_exp_left(xi: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """``se3_exp(xi) @ T`` for a (6,) twist and a (4, 4) transform: the same formulas as
+    :func:`nidtools.geometry.se3_exp` (Rodrigues; its V matrix), compiled for the loop."""
+    phi0, phi1, phi2 = xi[3], xi[4], xi[5]
+    theta = np.sqrt(phi0 * phi0 + phi1 * phi1 + phi2 * phi2)
+    K = np.array([[0.0, -phi2, phi1], [phi2, 0.0, -phi0], [-phi1, phi0, 0.0]])
+    K2 = K @ K
+    eye = np.eye(3)
+    if theta < 1e-8:
+        R = eye + K + 0.5 * K2
+        V = eye + 0.5 * K
+    else:
+        R = eye + np.sin(theta) / theta * K + (1 - np.cos(theta)) / theta**2 * K2
+        V = eye + (1 - np.cos(theta)) / theta**2 * K + (theta - np.sin(theta)) / theta**3 * K2
+    E = np.eye(4)
+    E[:3, :3] = R
+    E[:3, 3] = V @ xi[:3]
+    return E @ T
+
+
+@njit
+def _solve(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, bool]:
+    """``A x = b`` by Gaussian elimination with partial pivoting (LAPACK's gesv
+    algorithm); ``(x, False)`` for a singular ``A``."""
+    n = b.shape[0]
+    M = A.copy()
+    x = b.copy()
+    for c in range(n):
+        piv = c
+        for r in range(c + 1, n):
+            if abs(M[r, c]) > abs(M[piv, c]):
+                piv = r
+        if M[piv, c] == 0.0:
+            return x, False
+        if piv != c:
+            for j in range(n):
+                M[c, j], M[piv, j] = M[piv, j], M[c, j]
+            x[c], x[piv] = x[piv], x[c]
+        for r in range(c + 1, n):
+            f = M[r, c] / M[c, c]
+            for j in range(c, n):
+                M[r, j] -= f * M[c, j]
+            x[r] -= f * x[c]
+    for c in range(n - 1, -1, -1):
+        acc = x[c]
+        for j in range(c + 1, n):
+            acc -= M[c, j] * x[j]
+        x[c] = acc / M[c, c]
+    return x, True
+
+
+@njit
+def _align_level(
+    p: np.ndarray,
+    i_cur: np.ndarray,
+    T: np.ndarray,
+    ref: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    dynamic: np.ndarray,
+    intrinsics: tuple[float, float, float, float],
+    iterations: int,
+    terms: tuple[float, float, float, float],
+    anchor_points: np.ndarray,
+    anchor_xy: np.ndarray,
+    anchor_terms: tuple[float, float],
+) -> tuple[np.ndarray, int, np.ndarray, bool, float, float]:
+    """Gauss-Newton steps at one pyramid level (see :func:`align`).
+
+    ``ref``: the reference level's (depth, normal, vertex, gray, grad_x, grad_y);
+    ``terms``: (gate_m, sigma_geo_m, sigma_photo, photo_weight); anchors: (M, 3)
+    points and (M, 2) observations (M = 0 for none), ``anchor_terms`` their (sigma,
+    weight). Stops early on too few points, a singular or diverging step, or
+    convergence.
+
+    Returns:
+        ``(T, steps, H, stepped, inlier_share, support)``: the estimate, the steps
+        tried, the last accepted step's (6, 6) system, whether any step was accepted,
+        and the last accepted step's match shares (see :class:`AlignResult`).
+    """
+    depth, normal, vertex, gray, grad_x, grad_y = ref
+    gate_m, sigma_geo_m, sigma_photo, photo_weight = terms
+    n = p.shape[0]
+    steps = 0
+    hessian = np.zeros((6, 6))
+    stepped = False
+    inlier_share = support = 0.0
+    damping = 1e-6 * np.eye(6)
+    for _ in range(iterations):
+        steps += 1
+        Hm, b, inside, matched, edge = _normal_equations(
+            p, i_cur, T, depth, normal, vertex, gray, grad_x, grad_y, dynamic, intrinsics,
+            gate_m, sigma_geo_m, sigma_photo, photo_weight,
+        )  # fmt: skip
+        if inside < 30:
+            break
+        if anchor_points.shape[0] > 0:
+            _add_anchor_terms(T, anchor_points, anchor_xy, *anchor_terms, Hm, b)
+        xi, ok = _solve(Hm + damping, b)
+        if not ok:
+            break
+        xi = -xi
+        if not np.all(np.isfinite(xi)) or np.sqrt(np.sum(xi * xi)) > 0.5:
+            break  # diverging: keep the last good estimate
+        T = _se3_exp_left(xi, T)
+        hessian, stepped = Hm, True
+        inlier_share = matched / max(n, 1)
+        comparable = n - edge
+        support = matched / comparable if comparable >= 0.1 * n else inlier_share
+        if np.sqrt(np.sum(xi[:3] ** 2)) < 1e-5 and np.sqrt(np.sum(xi[3:] ** 2)) < 1e-5:
+            break
+    return T, steps, hessian, stepped, inlier_share, support
+
+
+_NO_ANCHORS = (np.zeros((0, 3)), np.zeros((0, 2)), (1.0, 0.0))
 
 
 def align(
@@ -433,6 +560,13 @@ def align(
     total = 0
     inlier_share = support = 0.0
     hessian = None
+    anchor_args = _NO_ANCHORS
+    if anchors is not None:
+        anchor_args = (
+            np.ascontiguousarray(anchors.points_cur, dtype=np.float64),
+            np.ascontiguousarray(anchors.xy_ref, dtype=np.float64),
+            (float(anchors.sigma), float(anchors.weight)),
+        )
     for li in range(n_levels - 1, -1, -1):  # coarse to fine
         r_lvl, c_lvl = ref[li], cur[li]
         valid = c_lvl.depth_m > 0
@@ -442,44 +576,29 @@ def align(
         p = c_lvl.vertex[vs, us].astype(np.float64)
         i_cur = c_lvl.gray[vs, us]
         dynamic = _NO_MOVERS if r_lvl.dynamic is None else r_lvl.dynamic
-        intrinsics = (r_lvl.fx, r_lvl.fy, r_lvl.cx, r_lvl.cy)
-        for _ in range(iters[n_levels - 1 - li]):
-            total += 1
-            Hm, b, inside, matched, edge = _normal_equations(
-                p,
-                i_cur,
-                T,
-                r_lvl.depth_m,
-                r_lvl.normal,
-                r_lvl.vertex,
-                r_lvl.gray,
-                r_lvl.grad_x,
-                r_lvl.grad_y,
-                dynamic,
-                intrinsics,
-                gates[n_levels - 1 - li],
-                cfg.sigma_geo_m,
-                cfg.sigma_photo,
-                cfg.photo_weight,
-            )
-            if inside < 30:
-                break
-            if anchors is not None:
-                extra = _anchor_system(T, anchors)
-                if extra is not None:
-                    Hm, b = Hm + extra[0], b + extra[1]
-            try:
-                xi = -np.linalg.solve(Hm + 1e-6 * np.eye(6), b)
-            except np.linalg.LinAlgError:
-                break
-            if not np.all(np.isfinite(xi)) or np.linalg.norm(xi) > 0.5:
-                break  # diverging: keep the last good estimate
-            T = se3_exp(xi) @ T
+        ref_arrays = (
+            r_lvl.depth_m, r_lvl.normal, r_lvl.vertex, r_lvl.gray, r_lvl.grad_x, r_lvl.grad_y
+        )  # fmt: skip
+        terms = (
+            float(gates[n_levels - 1 - li]),
+            float(cfg.sigma_geo_m),
+            float(cfg.sigma_photo),
+            float(cfg.photo_weight),
+        )
+        T, steps, H_lvl, stepped, share, sup = _align_level(
+            p,
+            i_cur,
+            T,
+            ref_arrays,
+            dynamic,
+            (float(r_lvl.fx), float(r_lvl.fy), float(r_lvl.cx), float(r_lvl.cy)),
+            int(iters[n_levels - 1 - li]),
+            terms,
+            *anchor_args,
+        )
+        total += steps
+        if stepped:
+            inlier_share, support = share, sup
             if li == 0:
-                hessian = Hm
-            inlier_share = matched / max(len(p), 1)
-            comparable = len(p) - edge
-            support = matched / comparable if comparable >= 0.1 * len(p) else inlier_share
-            if np.linalg.norm(xi[:3]) < 1e-5 and np.linalg.norm(xi[3:]) < 1e-5:
-                break
+                hessian = H_lvl
     return AlignResult(orthonormalize_pose(T), inlier_share, total, hessian, support)

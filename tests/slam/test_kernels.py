@@ -240,3 +240,46 @@ def test_grid_corners_and_their_scatter_match_the_tensor_versions():
     for k in range(8):
         want.index_add_(0, idx[:, k], g_out * w[:, k : k + 1])
     torch.testing.assert_close(grid.table.grad, want, rtol=1e-5, atol=1e-6)
+
+
+def _anchor_system_ref(T, points, xy, sigma, weight):
+    q = points @ T[:3, :3].T + T[:3, 3]
+    front = q[:, 2] > 1e-3
+    q, obs = q[front], xy[front]
+    iz = 1.0 / q[:, 2]
+    r = np.concatenate([q[:, 0] * iz - obs[:, 0], q[:, 1] * iz - obs[:, 1]]) / sigma
+    zero = np.zeros_like(iz)
+    a = np.concatenate(
+        [
+            np.stack([iz, zero, -q[:, 0] * iz**2], axis=1),
+            np.stack([zero, iz, -q[:, 1] * iz**2], axis=1),
+        ]
+    )
+    J = np.concatenate([a, np.cross(np.concatenate([q, q]), a)], axis=1) / sigma
+    w = np.where(np.abs(r) <= 1.345, 1.0, 1.345 / np.maximum(np.abs(r), 1e-12)) * weight
+    return (J * w[:, None]).T @ J, (J * w[:, None]).T @ r
+
+
+def test_anchor_terms_twist_exponential_and_solve_match_numpy():
+    from nidtools.geometry import se3_exp
+
+    rng = np.random.default_rng(4)
+    points = rng.uniform([-1, -1, 0.5], [1, 1, 3], (200, 3))
+    T = se3_exp(np.array([0.05, -0.02, 0.03, 0.1, -0.05, 0.02]))
+    xy = (points @ T[:3, :3].T + T[:3, 3])[:, :2] / (points @ T[:3, :3].T + T[:3, 3])[:, 2:]
+    xy += rng.normal(0, 0.01, xy.shape)  # some beyond the Huber knee
+    points[:5, 2] = -1.0  # behind the camera: left out
+    Hm, b = np.zeros((6, 6)), np.zeros(6)
+    odometry._add_anchor_terms(T, points, xy, 0.005, 4.0, Hm, b)
+    want_H, want_b = _anchor_system_ref(T, points, xy, 0.005, 4.0)
+    np.testing.assert_allclose(Hm, want_H, rtol=1e-10, atol=1e-8 * np.abs(want_H).max())
+    np.testing.assert_allclose(b, want_b, rtol=1e-10, atol=1e-8 * np.abs(want_b).max())
+    few = np.zeros((6, 6))
+    odometry._add_anchor_terms(T, points[:7], xy[:7], 0.005, 4.0, few, np.zeros(6))
+    assert not few.any()  # 2 in front of the camera: no terms
+    for xi in (np.array([0.1, 0.2, -0.3, 0.4, -0.2, 0.3]), np.array([1e-3, 0, 0, 1e-10, 0, 0])):
+        np.testing.assert_allclose(odometry._se3_exp_left(xi, T), se3_exp(xi) @ T, atol=1e-14)
+    A = want_H + np.eye(6)
+    x, ok = odometry._solve(A, want_b)
+    assert ok and np.allclose(x, np.linalg.solve(A, want_b), rtol=1e-10)
+    assert not odometry._solve(np.zeros((6, 6)), want_b)[1]
