@@ -45,6 +45,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -169,7 +170,9 @@ def motion_outside_share(masks_h5: Path, dilate_px: int = 7) -> float:
 
 
 def run_nid(frames: Path, gt: Path, out: Path, sets: list[str]) -> dict:
+    t0 = time.perf_counter()
     nid("slam", frames, "-o", out, "--overwrite", "--save-masks", *sets)
+    command_s = time.perf_counter() - t0
     records = read_records(out / LOG_FILENAME)
     run = last_run(records)  # the call's closing record
     assert run is not None, f"nid slam wrote no closing run record in {out}"
@@ -185,6 +188,7 @@ def run_nid(frames: Path, gt: Path, out: Path, sets: list[str]) -> dict:
         "tracked": tracked,
         "seconds": seconds,
         "s_per_frame": seconds / total,
+        "command_s": command_s,
         "first_map_s": recs[0].get("t_map_s") or 0.0,
         "first_frame_s": run["first_frame_s"],
         "peak_mb": run["peak_rss_mb"] + run["mapping_peak_rss_mb"],
@@ -205,6 +209,7 @@ def run_open3d(data: Path, gt: Path, out: Path, reuse: bool) -> dict:
         fig["cached_utc"] = _utc(cached.stat().st_mtime)
         return fig
     out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
     res = subprocess.run(
         [
             sys.executable,
@@ -219,8 +224,10 @@ def run_open3d(data: Path, gt: Path, out: Path, reuse: bool) -> dict:
     )
     if res.returncode != 0:
         sys.exit(f"Open3D failed on {data}:\n{res.stderr}")
+    command_s = time.perf_counter() - t0
     fig = json.loads(res.stdout.strip().splitlines()[-1])
     fig["s_per_frame"] = fig["seconds"] / fig["frames"]
+    fig["command_s"] = command_s
     fig["ate_cm"] = ate_cm(out / "traj.txt", gt, out / "metrics.json")
     cached.write_text(json.dumps(fig))
     return fig
@@ -335,22 +342,30 @@ def print_row(fig: dict, header: bool) -> None:
             f"{'sequence':<22}{'frames':>7}{'path m':>8} | {'nid ATE':>8}{'O3D ATE':>9}"
             f"{'ratio':>7} | {'nid s/f':>8}{'O3D s/f':>8}{'ratio':>7} | {'track':>6}{'graph':>6}"
             f"{'map':>6}{'init s':>7}{'1st s':>6}{'kf':>4}{'lost':>5}{'rec':>4}{'mot%':>6}"
-            f"{'peak MB':>8}"
+            f"{'peak MB':>8}{'cmd':>6}"
         )
     n, o = fig["nid"], fig["open3d"]
     o_ate = f"{o['ate_cm']:>9.2f}" if o else f"{'-':>9}"
     o_spf = f"{o['s_per_frame']:>8.3f}" if o else f"{'-':>8}"
     r_ate = f"{n['ate_cm'] / o['ate_cm']:>7.2f}" if o else f"{'-':>7}"
     r_spf = f"{n['s_per_frame'] / o['s_per_frame']:>7.2f}" if o else f"{'-':>7}"
+    r_cmd = (
+        f"{n['command_s'] / o['command_s']:>6.2f}"
+        if o and "command_s" in n and o.get("command_s")
+        else f"{'-':>6}"
+    )
     print(
         f"{fig['name']:<22}{n['frames']:>7}{fig['path_m']:>8.2f} | {n['ate_cm']:>8.2f}{o_ate}"
         f"{r_ate} | {n['s_per_frame']:>8.3f}{o_spf}{r_spf} | {n['track_s']:>6.3f}"
         f"{n['graph_s']:>6.3f}{n['map_s']:>6.3f}{n['first_map_s']:>7.2f}"
         f"{n['first_frame_s']:>6.1f}{n['keyframes']:>4}{n['lost']:>5}{n['recovered']:>4}"
-        f"{n['motion_outside_pct']:>6.2f}{n['peak_mb']:>8.0f}",
+        f"{n['motion_outside_pct']:>6.2f}{n['peak_mb']:>8.0f}{r_cmd}",
         flush=True,
     )
 
+
+TIME_RATIO = 0.8
+"""Issue 25's bar: nid's SLAM loop at most 0.8x Open3D's time per frame, same run."""
 
 MOTION_OUTSIDE_PCT = 2.0
 """The crowds issue's bar: motion masks flag under 2% of a frame away from the segmenter's."""
@@ -366,6 +381,12 @@ def check_bars(rows: list[dict], enforce: bool) -> None:
             bars.check(
                 f"{r['name']} ATE nid / Open3D", r["nid"]["ate_cm"] / r["open3d"]["ate_cm"], 1.0
             )
+            if not r["open3d"].get("cached_utc"):  # times of one run only
+                bars.check(
+                    f"{r['name']} s/f nid / Open3D",
+                    r["nid"]["s_per_frame"] / r["open3d"]["s_per_frame"],
+                    TIME_RATIO,
+                )
         if r["kind"] == "crowd":
             bars.check(
                 f"{r['name']} motion-only %", r["nid"]["motion_outside_pct"], MOTION_OUTSIDE_PCT
@@ -399,7 +420,8 @@ def print_footer(rows: list[dict]) -> None:
         " init = the first frame's map building, 1st s = seconds from the start to the first"
         " frame tracked and mapped; lost / rec = frames nid found lost / recovered;"
         " mot% = share of a frame only the motion masks flagged, over 7 px from the"
-        " segmenter's mask; peak MB = nid's tracking + mapping processes"
+        " segmenter's mask; peak MB = nid's tracking + mapping processes; cmd = nid / Open3D"
+        " for the whole commands, Python's imports and start-up included"
     )
 
 

@@ -9,6 +9,20 @@
   files in and out; :mod:`~nidtools.slam.checkpoint`: ``ckpt.pt``.
 """
 
-from nidtools.slam.pipeline import SlamSummary, run_slam
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from nidtools.slam.pipeline import SlamSummary, run_slam
 
 __all__ = ["SlamSummary", "run_slam"]
+
+
+def __getattr__(name: str) -> Any:
+    # Lazy, so that a light submodule (``mapping_process``) imports without torch.
+    if name in __all__:
+        from nidtools.slam import pipeline
+
+        return getattr(pipeline, name)
+    raise AttributeError(f"module 'nidtools.slam' has no attribute {name!r}")

@@ -28,6 +28,7 @@ import functools
 import logging
 import multiprocessing as mp
 import queue
+import resource  # imported up front: at the end, memory may have run out
 import signal
 import time
 import traceback
@@ -43,6 +44,7 @@ import torch
 from nidtools.camera import PinholeCamera
 from nidtools.config import SlamConfig
 from nidtools.errors import NidError
+from nidtools.slam import mapping_process
 from nidtools.slam.mapper import Mapper, MapRoundStats, MapSource, area_cdf
 from nidtools.slam.maps import SceneMap, build_map, restore_map
 from nidtools.threads import limit_threads
@@ -471,8 +473,6 @@ def _serve(
             replies.put(("ok", seq, _REQUESTS[method](server, *args, **kwargs)))
         except BaseException as exc:  # reported to the parent, which raises it
             replies.put(("error", seq, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
-    import resource
-
     replies.put(("exit", -1, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024))
 
 
@@ -496,23 +496,10 @@ class RemoteMap:
         max_pending: int = 2,
         stop_requested: Callable[[], bool] | None = None,
     ):
-        ctx = mp.get_context("spawn")  # no fork of a process with OpenMP threads
-        self._requests = ctx.Queue()
-        self._replies = ctx.Queue()
-        self._process = ctx.Process(
-            target=_serve,
-            args=(
-                self._requests,
-                self._replies,
-                camera.to_dict(),
-                cfg,
-                threads,
-                torch.are_deterministic_algorithms_enabled(),
-            ),
-            name="nid-map",
-            daemon=True,
-        )
-        self._process.start()
+        # Started early by the command (it imports while this process does), or now.
+        self._process, self._requests, self._replies = mapping_process.take()
+        deterministic = torch.are_deterministic_algorithms_enabled()
+        self._requests.put((camera.to_dict(), cfg, threads, deterministic))
         self._waiting: deque[tuple[int, Reply, Callable | None]] = deque()
         self._rounds: deque[Reply] = deque()
         self._seq = 0
