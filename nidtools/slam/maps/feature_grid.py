@@ -86,8 +86,8 @@ class FeatureGrid(torch.nn.Module):
         scale = 1.0 / self.voxel_m
         if not points.requires_grad and points.dtype == torch.float32:
             origin = np.asarray(self.origin, dtype=np.float32)
-            idx, w = _corners(points.detach().numpy(), origin, np.float32(scale), self.dims)
-            return torch.from_numpy(idx), torch.from_numpy(w)
+            rows, weights = _corners(points.detach().numpy(), origin, np.float32(scale), self.dims)
+            return torch.from_numpy(rows), torch.from_numpy(weights)
         x = (points - torch.as_tensor(self.origin, dtype=points.dtype)) * scale
         hi = torch.tensor(self.dims, dtype=points.dtype)
         x = torch.minimum(torch.clamp(x, min=0.0), hi)
