@@ -64,6 +64,62 @@ class Edge:
         return se3_log(invert_pose(self.T_i_j) @ invert_pose(T_world_i) @ T_world_j)
 
 
+def _twists(T: np.ndarray) -> np.ndarray:
+    """(E, 6) :func:`~nidtools.geometry.se3_log` of (E, 4, 4) transforms, batched: the
+    same formulas; the few rotations near pi (where the axis comes from the symmetric
+    part) go through ``se3_log`` itself."""
+    R = T[:, :3, :3]
+    cos = np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)
+    theta = np.arccos(cos)
+    w = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], 1)
+    small = theta < 1e-6
+    scale = np.where(small, 0.5, theta / (2 * np.sin(np.where(small, 1.0, theta))))
+    phi = scale[:, None] * w
+    th = np.linalg.norm(phi, axis=1)
+    K = np.zeros((len(T), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -phi[:, 2], phi[:, 1], -phi[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = phi[:, 2], -phi[:, 1], phi[:, 0]
+    tiny = th < 1e-8
+    half = np.where(tiny, 1.0, th / 2)
+    c = np.where(tiny, 0.0, (1 - half / np.tan(half)) / np.where(tiny, 1.0, th) ** 2)
+    V_inv = np.eye(3) - 0.5 * K + c[:, None, None] * (K @ K)
+    out = np.concatenate([(V_inv @ T[:, :3, 3:])[..., 0], phi], axis=1)
+    for e in np.flatnonzero(np.pi - theta < 1e-4):
+        out[e] = se3_log(T[e])
+    return out
+
+
+def _adjoints(T: np.ndarray) -> np.ndarray:
+    """(E, 6, 6) :func:`adjoint` of (E, 4, 4) transforms."""
+    R, t = T[:, :3, :3], T[:, :3, 3]
+    S = np.zeros((len(T), 3, 3))
+    S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -t[:, 2], t[:, 1], -t[:, 0]
+    S[:, 1, 0], S[:, 2, 0], S[:, 2, 1] = t[:, 2], -t[:, 1], t[:, 0]
+    A = np.zeros((len(T), 6, 6))
+    A[:, :3, :3] = R
+    A[:, :3, 3:] = S @ R
+    A[:, 3:, 3:] = R
+    return A
+
+
+class _Edges:
+    """The used edges as arrays: endpoints, inverse measurements, informations."""
+
+    def __init__(self, edges: list[Edge], node: dict[int, int]):
+        self.i = np.array([node[e.i] for e in edges], dtype=np.int64)
+        self.j = np.array([node[e.j] for e in edges], dtype=np.int64)
+        self.inv_T_i_j = invert_pose(np.stack([e.T_i_j for e in edges]).astype(np.float64))
+        self.information = np.stack([e.information for e in edges]).astype(np.float64)
+
+    def errors(self, poses: np.ndarray) -> np.ndarray:
+        """(E, 6) :meth:`Edge.error` of every edge at (N, 4, 4) poses."""
+        return _twists(self.inv_T_i_j @ invert_pose(poses[self.i]) @ poses[self.j])
+
+    def cost(self, poses: np.ndarray) -> float:
+        r = self.errors(poses)
+        return float(np.einsum("ea,eab,eb->", r, self.information, r))
+
+
 def edge_cost(edges: list[Edge], poses: dict[int, np.ndarray]) -> float:
     """``sum e^T Omega e`` over the edges whose nodes are in ``poses``."""
     total = 0.0
@@ -92,11 +148,15 @@ def optimize(
     Returns:
         node id -> optimised (4, 4) pose (fixed nodes unchanged). Stops early when a
         step is below ``tolerance`` (twist norm) or would raise the cost.
+
+    The edges' errors, Jacobians and blocks are computed for all edges at once (numpy
+    batches; per edge in Python they took 50 ms a keyframe on fr1/rpy from 600).
     """
     free = [k for k in sorted(poses) if k not in fixed]
     if not free or not fixed:
         return dict(poses)
-    col = {k: n for n, k in enumerate(free)}
+    ids = sorted(poses)
+    node = {k: n for n, k in enumerate(ids)}
     used = [
         e
         for e in edges
@@ -106,38 +166,46 @@ def optimize(
         and np.isfinite(e.T_i_j).all()
         and np.isfinite(e.information).all()
     ]
-    cur = {k: np.asarray(T, dtype=np.float64).copy() for k, T in poses.items()}
-    cost = edge_cost(used, cur)
-    n = 6 * len(free)
+    if not used:
+        return {k: np.asarray(T, dtype=np.float64).copy() for k, T in poses.items()}
+    graph = _Edges(used, node)
+    # Free node -> its column block; fixed nodes -> -1 (no block).
+    col = np.full(len(ids), -1, dtype=np.int64)
+    for c, k in enumerate(free):
+        col[node[k]] = c
+    ci, cj = col[graph.i], col[graph.j]
+    cur = np.stack([np.asarray(poses[k], dtype=np.float64) for k in ids])
+    cost = graph.cost(cur)
+    F = len(free)
     for _ in range(iterations):
-        H = np.zeros((n, n))
-        b = np.zeros(n)
-        for e in used:
-            r = e.error(cur[e.i], cur[e.j])
-            Jj = adjoint(invert_pose(cur[e.j]))
-            blocks = []
-            if e.i in col:
-                blocks.append((col[e.i], -Jj))
-            if e.j in col:
-                blocks.append((col[e.j], Jj))
-            for a, Ja in blocks:
-                sa = slice(6 * a, 6 * a + 6)
-                b[sa] += Ja.T @ e.information @ r
-                for c, Jc in blocks:
-                    H[sa, 6 * c : 6 * c + 6] += Ja.T @ e.information @ Jc
+        r = graph.errors(cur)
+        Jj = _adjoints(invert_pose(cur[graph.j]))  # d e / d delta_j; -Jj for delta_i
+        JtO = np.swapaxes(Jj, 1, 2) @ graph.information
+        M = JtO @ Jj  # (E, 6, 6): Jj^T Omega Jj
+        g = (JtO @ r[:, :, None])[..., 0]  # (E, 6): Jj^T Omega e
+        blocks = np.zeros((F, F, 6, 6))
+        b = np.zeros((F, 6))
+        for a, c, sign in ((ci, ci, 1.0), (cj, cj, 1.0), (ci, cj, -1.0), (cj, ci, -1.0)):
+            keep = (a >= 0) & (c >= 0)
+            np.add.at(blocks, (a[keep], c[keep]), sign * M[keep])
+        keep_i, keep_j = ci >= 0, cj >= 0
+        np.add.at(b, ci[keep_i], -g[keep_i])
+        np.add.at(b, cj[keep_j], g[keep_j])
+        H = blocks.transpose(0, 2, 1, 3).reshape(6 * F, 6 * F)
         # A tiny damping keeps nodes that only fixed ones constrain well posed.
-        H[np.diag_indices(n)] += 1e-9 * (np.abs(np.diag(H)).max() + 1.0)
+        H[np.diag_indices(6 * F)] += 1e-9 * (np.abs(np.diag(H)).max() + 1.0)
         try:
-            delta = -np.linalg.solve(H, b)
+            delta = -np.linalg.solve(H, b.reshape(-1))
         except np.linalg.LinAlgError:
             break
-        trial = dict(cur)
-        for k, c in col.items():
-            trial[k] = orthonormalize_pose(se3_exp(delta[6 * c : 6 * c + 6]) @ cur[k])
-        new_cost = edge_cost(used, trial)
+        trial = cur.copy()
+        for c, k in enumerate(free):
+            n = node[k]
+            trial[n] = orthonormalize_pose(se3_exp(delta[6 * c : 6 * c + 6]) @ cur[n])
+        new_cost = graph.cost(trial)
         if not np.isfinite(new_cost) or new_cost > cost:
             break
         cur, cost = trial, new_cost
         if np.abs(delta).max() < tolerance:
             break
-    return cur
+    return {k: cur[node[k]] for k in ids}

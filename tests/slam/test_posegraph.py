@@ -101,3 +101,14 @@ def test_edges_to_nodes_outside_the_graph_are_ignored():
     b = optimize(start, [*odometry, *skips, stray], fixed={0})
     for k in a:
         np.testing.assert_array_equal(a[k], b[k])
+
+
+def test_batched_twists_and_adjoints_match_the_single_ones():
+    from nidtools.slam.posegraph import _adjoints, _twists
+
+    rng = np.random.default_rng(2)
+    xis = [rng.normal(0, s, 6) for s in (1e-9, 1e-4, 0.1, 1.0) for _ in range(5)]
+    near_pi = np.array([0.1, 0.2, 0.3, np.pi - 1e-5, 0.0, 0.0])  # the symmetric-part branch
+    T = np.stack([se3_exp(x) for x in [*xis, near_pi]])
+    np.testing.assert_allclose(_twists(T), np.stack([se3_log(t) for t in T]), atol=1e-12)
+    np.testing.assert_allclose(_adjoints(T), np.stack([adjoint(t) for t in T]), atol=1e-15)
