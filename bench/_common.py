@@ -29,11 +29,21 @@ BONN = SHARED / "data" / "bonn"
 FR1_RPY_200 = TUM / "rgbd_dataset_freiburg1_rpy_first200"
 
 
+_RUN_CLI = (
+    "import runpy, sys; "
+    # An editable install's finder would map nidtools.cli to this checkout's cli/ even
+    # when another checkout's nidtools is measured (the working directory's): drop it.
+    "sys.meta_path[:] = [f for f in sys.meta_path"
+    " if 'editable' not in str(getattr(f, '__module__', ''))]; "
+    "runpy.run_module('nidtools.cli.main', run_name='__main__', alter_sys=True)"
+)
+
+
 def nid(*args, code: Path | None = None) -> str:
     """Run ``nid ARGS`` in a fresh Python process, of the checkout ``code`` (default: the
     one this process measures); exit with its stderr if it fails."""
     res = subprocess.run(
-        [sys.executable, "-m", "nidtools.cli.main", *map(str, args)],
+        [sys.executable, "-c", _RUN_CLI, *map(str, args)],
         cwd=code or CODE,
         capture_output=True,
         text=True,
