@@ -373,8 +373,10 @@ MOTION_OUTSIDE_PCT = 2.0
 
 def check_bars(rows: list[dict], enforce: bool) -> None:
     """The README's claims, checked on this run: nid's ATE at most Open3D's on every
-    sequence both ran, and on the crowds the motion masks' share outside the segmenter's
-    mask under :data:`MOTION_OUTSIDE_PCT`. Exits 1 when one is missed and ``enforce``."""
+    sequence both ran, its time per frame at most :data:`TIME_RATIO` of Open3D's where
+    both ran in this run, and on the crowds the motion masks' share outside the
+    segmenter's mask under :data:`MOTION_OUTSIDE_PCT`. Exits 1 when one is missed and
+    ``enforce``."""
     bars = Bars()
     for r in rows:
         if r["open3d"]:
