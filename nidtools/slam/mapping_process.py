@@ -15,46 +15,39 @@ This module imports only the standard library.
 from __future__ import annotations
 
 import multiprocessing as mp
-import queue
 import signal
 from multiprocessing.process import BaseProcess
 from typing import Any
 
 Started = tuple[BaseProcess, Any, Any]
-"""A mapping process and its request and reply queues."""
+"""A mapping process and its request and reply queues (``map_server.Started``)."""
 
 _early: Started | None = None
 
 
-def start() -> Started:
-    """Spawn a mapping process (importing, then waiting for its first message)."""
-    ctx = mp.get_context("spawn")  # no fork of a process with OpenMP threads
-    requests, replies = ctx.Queue(), ctx.Queue()
-    process = ctx.Process(target=_main, args=(requests, replies), name="nid-map", daemon=True)
-    process.start()
-    return process, requests, replies
-
-
 def start_early() -> None:
-    """Start the mapping process now, for the next :func:`take` (a second call keeps
-    the first one's)."""
+    """Start a mapping process now, for the next :func:`take` (a second call keeps the
+    first one's)."""
     global _early
     if _early is None:
-        _early = start()
+        ctx = mp.get_context("spawn")  # no fork of a process with OpenMP threads
+        requests, replies = ctx.Queue(), ctx.Queue()
+        process = ctx.Process(target=_main, args=(requests, replies), name="nid-map", daemon=True)
+        process.start()
+        _early = (process, requests, replies)
 
 
-def take() -> Started:
-    """The process :func:`start_early` started, or a new one."""
+def take() -> Started | None:
+    """The process :func:`start_early` started (once), or None."""
     global _early
     started, _early = _early, None
-    return started if started is not None else start()
+    return started
 
 
 def discard() -> None:
     """Stop a process started early that no run took (a run on one thread, a bad
     argument found after the start)."""
-    global _early
-    started, _early = _early, None
+    started = take()
     if started is not None:
         process, requests, _ = started
         requests.put(None)
@@ -64,20 +57,11 @@ def discard() -> None:
 
 
 def _main(requests: Any, replies: Any) -> None:
-    """The spawned process: import, wait for (camera, config, threads, deterministic)
-    or ``None``, then serve (:func:`nidtools.slam.map_server._serve`)."""
+    """The spawned process: import the mapping server, then serve as told
+    (:func:`nidtools.slam.map_server.serve_when_told`)."""
     # Ctrl-C reaches the whole process group: the parent decides (its own handler).
     # SIGTERM still ends the process here, as multiprocessing's exit handler needs.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    from nidtools.slam.map_server import _serve
+    from nidtools.slam.map_server import serve_when_told
 
-    parent = mp.parent_process()
-    while True:
-        try:
-            first = requests.get(timeout=1.0)
-            break
-        except queue.Empty:
-            if parent is not None and not parent.is_alive():
-                return
-    if first is not None:
-        _serve(requests, replies, *first)
+    serve_when_told(requests, replies)

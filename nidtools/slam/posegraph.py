@@ -185,9 +185,9 @@ def optimize(
         g = (JtO @ r[:, :, None])[..., 0]  # (E, 6): Jj^T Omega e
         blocks = np.zeros((F, F, 6, 6))
         b = np.zeros((F, 6))
-        for a, c, sign in ((ci, ci, 1.0), (cj, cj, 1.0), (ci, cj, -1.0), (cj, ci, -1.0)):
-            keep = (a >= 0) & (c >= 0)
-            np.add.at(blocks, (a[keep], c[keep]), sign * M[keep])
+        for rows, cols, sign in ((ci, ci, 1.0), (cj, cj, 1.0), (ci, cj, -1.0), (cj, ci, -1.0)):
+            keep = (rows >= 0) & (cols >= 0)
+            np.add.at(blocks, (rows[keep], cols[keep]), sign * M[keep])
         keep_i, keep_j = ci >= 0, cj >= 0
         np.add.at(b, ci[keep_i], -g[keep_i])
         np.add.at(b, cj[keep_j], g[keep_j])

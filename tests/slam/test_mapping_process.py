@@ -25,9 +25,9 @@ def test_a_process_started_early_is_taken_by_the_map_and_serves():
     early = mapping_process._early
     assert early is not None and early[0].is_alive()
     cam = PinholeCamera(32, 24, 30.0, 30.0, 15.5, 11.5)
-    remote = RemoteMap(cam, SlamConfig())
+    remote = RemoteMap(cam, SlamConfig(), process=mapping_process.take())
     try:
-        assert remote._process is early[0] and mapping_process._early is None
+        assert remote._process is early[0] and mapping_process.take() is None
         remote.create(np.zeros(3), np.ones(3)).result()
         assert "coarse" in remote.state().result()["map_geometry"]
     finally:
