@@ -190,19 +190,10 @@ def _huber(r: float, k: float = 1.345) -> float:
 
 
 @njit
-def _accumulate(Hm: np.ndarray, b: np.ndarray, J: np.ndarray, r: float, w: float) -> None:
-    """Add one weighted residual to the upper triangle of ``Hm`` and to ``b``."""
-    for i in range(6):
-        wj = w * J[i]
-        b[i] += wj * r
-        for j in range(i, 6):
-            Hm[i, j] += wj * J[j]
-
-
-@njit
-def _accumulate_packed(acc: np.ndarray, J: np.ndarray, r: float, w: float) -> None:
-    """:func:`_accumulate` into one (27,) array: H's upper triangle row by row, then b
-    (a flat accumulator stays in cache lines the loop owns; 16% faster per step)."""
+def _accumulate(acc: np.ndarray, J: np.ndarray, r: float, w: float) -> None:
+    """Add one weighted residual to ``acc`` (27,): the upper triangle of H row by row,
+    then b (a flat accumulator the loop keeps in its own cache lines; 0.94-0.98x the
+    tracking time of a (6, 6) and a (6,) array on three segments, README "Benchmarks")."""
     k = 0
     for i in range(6):
         wj = w * J[i]
@@ -210,6 +201,52 @@ def _accumulate_packed(acc: np.ndarray, J: np.ndarray, r: float, w: float) -> No
         for j in range(i, 6):
             acc[k] += wj * J[j]
             k += 1
+
+
+@njit
+def _unpack(acc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The symmetric (6, 6) H and the (6,) b of an :func:`_accumulate` array."""
+    Hm = np.empty((6, 6))
+    k = 0
+    for i in range(6):
+        for j in range(i, 6):
+            Hm[i, j] = Hm[j, i] = acc[k]
+            k += 1
+    return Hm, acc[21:].copy()
+
+
+@njit
+def _moved(T: np.ndarray, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """The point (x, y, z) moved by the (4, 4) transform ``T``."""
+    return (
+        T[0, 0] * x + T[0, 1] * y + T[0, 2] * z + T[0, 3],
+        T[1, 0] * x + T[1, 1] * y + T[1, 2] * z + T[1, 3],
+        T[2, 0] * x + T[2, 1] * y + T[2, 2] * z + T[2, 3],
+    )
+
+
+@njit
+def _set_jacobian(
+    J: np.ndarray, a: tuple[float, float, float], q: tuple[float, float, float], scale: float
+) -> None:
+    """``J = [a, q x a] * scale``: the (6,) Jacobian, for the left perturbation (rho, phi),
+    of a residual whose gradient with respect to the moved point ``q`` is ``a``."""
+    ax, ay, az = a
+    qx, qy, qz = q
+    J[0], J[1], J[2] = ax * scale, ay * scale, az * scale
+    J[3] = (qy * az - qz * ay) * scale
+    J[4] = (qz * ax - qx * az) * scale
+    J[5] = (qx * ay - qy * ax) * scale
+
+
+@njit
+def _bilinear(img: np.ndarray, u0: int, v0: int, w: tuple[float, float, float, float]) -> float:
+    """``img`` at a point of the pixel square (u0, v0)-(u0 + 1, v0 + 1), with the corner
+    weights ``w`` (top left, top right, bottom left, bottom right)."""
+    return (
+        w[0] * img[v0, u0] + w[1] * img[v0, u0 + 1] + w[2] * img[v0 + 1, u0]
+        + w[3] * img[v0 + 1, u0 + 1]
+    )  # fmt: skip
 
 
 @njit
@@ -254,10 +291,8 @@ def _normal_equations(
     J = np.empty(6)
     inside = matched = edge = 0
     for k in range(p.shape[0]):
-        px, py, pz = p[k, 0], p[k, 1], p[k, 2]
-        qx = T[0, 0] * px + T[0, 1] * py + T[0, 2] * pz + T[0, 3]
-        qy = T[1, 0] * px + T[1, 1] * py + T[1, 2] * pz + T[1, 3]
-        qz = T[2, 0] * px + T[2, 1] * py + T[2, 2] * pz + T[2, 3]
+        q = _moved(T, p[k, 0], p[k, 1], p[k, 2])
+        qx, qy, qz = q
         if qz <= 1e-3:
             continue
         iz = 1.0 / qz
@@ -280,11 +315,8 @@ def _normal_equations(
                 + ny * (qy - vertex[vn, un, 1])
                 + nz * (qz - vertex[vn, un, 2])
             ) * isg
-            J[0], J[1], J[2] = nx * isg, ny * isg, nz * isg
-            J[3] = (qy * nz - qz * ny) * isg
-            J[4] = (qz * nx - qx * nz) * isg
-            J[5] = (qx * ny - qy * nx) * isg
-            _accumulate_packed(acc, J, r, _huber(r))
+            _set_jacobian(J, (nx, ny, nz), q, isg)
+            _accumulate(acc, J, r, _huber(r))
         # Photometric term: bilinear intensity and gradient (none on the reference's movers).
         if masked and dynamic[vn, un]:
             continue
@@ -292,39 +324,17 @@ def _normal_equations(
         fu, fv = u - u0, v - v0
         w00, w01 = (1 - fu) * (1 - fv), fu * (1 - fv)
         w10, w11 = (1 - fu) * fv, fu * fv
-        i_ref = (
-            w00 * gray[v0, u0]
-            + w01 * gray[v0, u0 + 1]
-            + w10 * gray[v0 + 1, u0]
-            + w11 * gray[v0 + 1, u0 + 1]
-        )
-        gx = (
-            w00 * grad_x[v0, u0]
-            + w01 * grad_x[v0, u0 + 1]
-            + w10 * grad_x[v0 + 1, u0]
-            + w11 * grad_x[v0 + 1, u0 + 1]
-        )
-        gy = (
-            w00 * grad_y[v0, u0]
-            + w01 * grad_y[v0, u0 + 1]
-            + w10 * grad_y[v0 + 1, u0]
-            + w11 * grad_y[v0 + 1, u0 + 1]
-        )
+        corners = (w00, w01, w10, w11)
+        i_ref = _bilinear(gray, u0, v0, corners)
+        gx = _bilinear(grad_x, u0, v0, corners)
+        gy = _bilinear(grad_y, u0, v0, corners)
         ax, ay = gx * fx * iz, gy * fy * iz
         az = -(gx * fx * qx + gy * fy * qy) * (iz * iz)
         r = (i_ref - i_cur[k]) * isp
-        J[0], J[1], J[2] = ax * isp, ay * isp, az * isp
-        J[3] = (qy * az - qz * ay) * isp
-        J[4] = (qz * ax - qx * az) * isp
-        J[5] = (qx * ay - qy * ax) * isp
-        _accumulate_packed(acc, J, r, _huber(r) * photo_weight)
-    Hm = np.empty((6, 6))
-    k = 0
-    for i in range(6):
-        for j in range(i, 6):
-            Hm[i, j] = Hm[j, i] = acc[k]
-            k += 1
-    return Hm, acc[21:].copy(), inside, matched, edge
+        _set_jacobian(J, (ax, ay, az), q, isp)
+        _accumulate(acc, J, r, _huber(r) * photo_weight)
+    Hm, b = _unpack(acc)
+    return Hm, b, inside, matched, edge
 
 
 @dataclass
@@ -399,20 +409,18 @@ def _add_anchor_terms(
 ) -> None:  # fmt: skip
     """Add the anchors' reprojection residuals at ``T`` (see :class:`Anchors`) to the
     normal equations (``Hm`` (6, 6), ``b`` (6,)); nothing if fewer than 3 lie in front."""
+    moved = np.empty((points.shape[0], 3))
     front = 0
     for m in range(points.shape[0]):
-        px, py, pz = points[m, 0], points[m, 1], points[m, 2]
-        if T[2, 0] * px + T[2, 1] * py + T[2, 2] * pz + T[2, 3] > 1e-3:
-            front += 1
+        moved[m, 0], moved[m, 1], moved[m, 2] = _moved(T, points[m, 0], points[m, 1], points[m, 2])
+        front += moved[m, 2] > 1e-3
     if front < 3:
         return
     J = np.empty(6)
-    Hu = np.zeros((6, 6))
+    acc = np.zeros(27)  # H's terms from zero, b's added to the dense terms' b in order
+    acc[21:] = b
     for m in range(points.shape[0]):
-        px, py, pz = points[m, 0], points[m, 1], points[m, 2]
-        qx = T[0, 0] * px + T[0, 1] * py + T[0, 2] * pz + T[0, 3]
-        qy = T[1, 0] * px + T[1, 1] * py + T[1, 2] * pz + T[1, 3]
-        qz = T[2, 0] * px + T[2, 1] * py + T[2, 2] * pz + T[2, 3]
+        qx, qy, qz = moved[m, 0], moved[m, 1], moved[m, 2]
         if qz <= 1e-3:
             continue
         iz = 1.0 / qz
@@ -424,10 +432,9 @@ def _add_anchor_terms(
             J[3] = (qy * a2 - qz * a1) / sigma
             J[4] = (qz * a0 - qx * a2) / sigma
             J[5] = (qx * a1 - qy * a0) / sigma
-            _accumulate(Hu, b, J, r, _huber(r) * weight)
-    for i in range(6):
-        for j in range(6):
-            Hm[i, j] += Hu[min(i, j), max(i, j)]
+            _accumulate(acc, J, r, _huber(r) * weight)
+    H_anchors, b[:] = _unpack(acc)
+    Hm += H_anchors
 
 
 @njit
