@@ -102,50 +102,42 @@ def slam(
     the frames carry a ground truth, OUT/groundtruth.txt (so that `nid evaluate
     traj.txt --gt groundtruth.txt` works in OUT).
     """
-    from nidtools.slam import mapping_process
-    from nidtools.threads import available_cpus
+    # Imported here, not at the top, so that `nid --help` stays fast.
+    from nidtools.slam import run_slam
 
-    if (threads or available_cpus()) >= 2:  # mapping gets a process: start it importing now
-        mapping_process.start_early()
-    try:
-        # Imported here, not at the top, so that `nid --help` stays fast.
-        from nidtools.slam import run_slam
+    if record is not None:
+        from nidtools.artifacts.base import check_writable
+        from nidtools.viz import require_rerun
 
-        if record is not None:
-            from nidtools.artifacts.base import check_writable
-            from nidtools.viz import require_rerun
+        require_rerun()  # before any work: one line that says what to install
+        check_writable(record)
 
-            require_rerun()  # before any work: one line that says what to install
-            check_writable(record)
+    from nidtools.slam.observers import FrameObserver
+    from nidtools.slam.pipeline import plan_run
 
-        from nidtools.slam.observers import FrameObserver
-        from nidtools.slam.pipeline import plan_run
+    plan = plan_run(frames, out_dir, resume, configs)
+    config = resolve_config(
+        plan.presets,
+        {"slam.threads": threads, "slam.pace": pace},
+        overrides,
+        base=plan.base_config,
+    )
+    observers: list[FrameObserver] = []
+    if record is not None:
+        from nidtools.viz import RecordingObserver
 
-        plan = plan_run(frames, out_dir, resume, configs)
-        config = resolve_config(
-            plan.presets,
-            {"slam.threads": threads, "slam.pace": pace},
-            overrides,
-            base=plan.base_config,
-        )
-        observers: list[FrameObserver] = []
-        if record is not None:
-            from nidtools.viz import RecordingObserver
-
-            observers.append(RecordingObserver(record, config.viz))
-        summary = run_slam(
-            plan.frames_path,
-            plan.out_dir,
-            config,
-            resume=resume,
-            overwrite=overwrite,
-            deterministic=deterministic,
-            progress=not quiet,
-            end=end,
-            save_inpainted=save_inpainted,
-            save_masks=save_masks,
-            observers=observers,
-        )
-    finally:
-        mapping_process.discard()  # started early, taken by no run (one thread, an error)
+        observers.append(RecordingObserver(record, config.viz))
+    summary = run_slam(
+        plan.frames_path,
+        plan.out_dir,
+        config,
+        resume=resume,
+        overwrite=overwrite,
+        deterministic=deterministic,
+        progress=not quiet,
+        end=end,
+        save_inpainted=save_inpainted,
+        save_masks=save_masks,
+        observers=observers,
+    )
     report(summary.lines(), quiet)

@@ -20,7 +20,8 @@ __all__ = ["SlamSummary", "run_slam"]
 
 
 def __getattr__(name: str) -> Any:
-    # Lazy, so that a light submodule (``mapping_process``) imports without torch.
+    # Lazy, so that the mapping process (it imports map_server) does not import the
+    # pipeline: its start, measured on fr1/rpy from 600, shrank from 4.3-4.8 to 2.8-3.0 s.
     if name in __all__:
         from nidtools.slam import pipeline
 

@@ -475,36 +475,6 @@ def _serve(
     replies.put(("exit", -1, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024))
 
 
-Started = tuple[Any, Any, Any]
-"""A mapping process waiting for its first message, and its request and reply queues."""
-
-
-def serve_when_told(requests: mp.Queue, replies: mp.Queue) -> None:
-    """A mapping process started before its caller knew what to map: wait for
-    (camera, config, threads, deterministic), or ``None``, then :func:`_serve`."""
-    parent = mp.parent_process()
-    while True:
-        try:
-            first = requests.get(timeout=1.0)
-            break
-        except queue.Empty:
-            if parent is not None and not parent.is_alive():
-                return
-    if first is not None:
-        _serve(requests, replies, *first)
-
-
-def spawn() -> Started:
-    """A new mapping process (:func:`serve_when_told`) and its queues."""
-    ctx = mp.get_context("spawn")  # no fork of a process with OpenMP threads
-    requests, replies = ctx.Queue(), ctx.Queue()
-    process = ctx.Process(
-        target=serve_when_told, args=(requests, replies), name="nid-map", daemon=True
-    )
-    process.start()
-    return process, requests, replies
-
-
 class RemoteMap:
     """:class:`MapServer` in a spawned process (a :class:`MapClient`); requests and
     replies go through queues (their feeder threads send big arrays without blocking the
@@ -524,12 +494,24 @@ class RemoteMap:
         threads: int = 1,
         max_pending: int = 2,
         stop_requested: Callable[[], bool] | None = None,
-        process: Started | None = None,
     ):
-        # Started early by the command (it imports while this process does), or now.
-        self._process, self._requests, self._replies = process or spawn()
-        deterministic = torch.are_deterministic_algorithms_enabled()
-        self._requests.put((camera.to_dict(), cfg, threads, deterministic))
+        ctx = mp.get_context("spawn")  # no fork of a process with OpenMP threads
+        self._requests = ctx.Queue()
+        self._replies = ctx.Queue()
+        self._process = ctx.Process(
+            target=_serve,
+            args=(
+                self._requests,
+                self._replies,
+                camera.to_dict(),
+                cfg,
+                threads,
+                torch.are_deterministic_algorithms_enabled(),
+            ),
+            name="nid-map",
+            daemon=True,
+        )
+        self._process.start()
         self._waiting: deque[tuple[int, Reply, Callable | None]] = deque()
         self._rounds: deque[Reply] = deque()
         self._seq = 0

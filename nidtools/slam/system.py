@@ -40,7 +40,6 @@ from nidtools.artifacts.frames import PreprocessedFrame
 from nidtools.camera import PinholeCamera
 from nidtools.config import SlamConfig
 from nidtools.errors import ConfigError
-from nidtools.slam import mapping_process as early_mapping
 from nidtools.slam.checkpoint import SystemState
 from nidtools.slam.frame_result import FrameResult
 from nidtools.slam.frontends import TrackResult, build_frontend
@@ -99,13 +98,7 @@ class SlamSystem:
         self.generator = torch.Generator().manual_seed(cfg.seed)
         feedback = cfg.tracking.neural_iters > 0 or cfg.mapping.refine_poses
         self.map: MapClient = (
-            RemoteMap(
-                camera,
-                cfg,
-                mapping_threads,
-                stop_requested=stop_requested,
-                process=early_mapping.take(),  # started early by `nid slam`, if so
-            )
+            RemoteMap(camera, cfg, mapping_threads, stop_requested=stop_requested)
             if mapping_process and not feedback
             else LocalMap(camera, cfg)
         )
