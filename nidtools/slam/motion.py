@@ -54,6 +54,13 @@ def predict_depth(
     """(h, w) float32 depth of the nearest static surface the ``views`` saw, seen from
     ``T_world_cam`` by ``camera``; 0 where none. ``views``: (depth (h, w), T_world_view)
     pairs at ``camera``'s resolution, dynamic pixels 0."""
+    return _predict(views, T_world_cam, camera)[0]
+
+
+def _predict(
+    views: list[tuple[np.ndarray, np.ndarray]], T_world_cam: np.ndarray, camera: PinholeCamera
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`predict_depth`, and the same depth with inf where there is none."""
     h, w = camera.height, camera.width
     pred = np.full((h, w), np.inf, dtype=np.float32)
     T_cam_world = invert_pose(T_world_cam)
@@ -63,11 +70,24 @@ def predict_depth(
     # Forward warping leaves one-pixel holes where the view magnifies (the camera moved
     # closer); each takes the nearest surface around it (a 3x3 min filter), which can
     # only lower the prediction, so it never adds a flag.
-    holes = ~np.isfinite(pred)
-    eroded = cv2.erode(pred, _KERNEL, borderType=cv2.BORDER_REPLICATE)
-    pred = np.where(holes, eroded, pred)
-    pred[~np.isfinite(pred)] = 0
-    return pred
+    return _fill_holes(pred, cv2.erode(pred, _KERNEL, borderType=cv2.BORDER_REPLICATE))
+
+
+@njit
+def _fill_holes(pred: np.ndarray, eroded: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The z-buffer ``pred`` (h, w, float32, inf where nothing landed) with its holes
+    taken from ``eroded`` (its 3x3 min): once with 0 where still none, once with inf."""
+    h, w = pred.shape
+    zero = np.empty((h, w), np.float32)
+    inf = np.empty((h, w), np.float32)
+    for v in range(h):
+        for u in range(w):
+            z = pred[v, u]
+            if not z < np.inf:  # a hole (inf; nan never lands)
+                z = eroded[v, u]
+            inf[v, u] = z
+            zero[v, u] = z if z < np.inf else np.float32(0.0)
+    return zero, inf
 
 
 @njit
@@ -126,34 +146,82 @@ def motion_mask(
     s = max(int(cfg.stride), 1)
     small = _subsampled(camera, s)
     d = depth_m[::s, ::s]
-    pred = predict_depth([(vd[::s, ::s], T) for vd, T in views], T_world_cam, small)
+    pred, pred_inf = _predict([(vd[::s, ::s], T) for vd, T in views], T_world_cam, small)
     # In fast rotation a rigid warp is off by several pixels (the sensors' rolling
     # shutters and the depth/colour/pose timing), and every depth edge then seems to
     # slide over its neighbours. Seeds must stand in front of the nearest prediction
     # within that distance, not only of the one at their pixel; the opening below
     # already removes one-pixel slivers, so the first pixel of slack needs no window.
     r = max(int(slack_px / s) - 1, 0)
-    near = _window_min(pred, r) if r > 0 else pred
-    tau = np.maximum(cfg.sigmas * np.sqrt(2.0) * depth_sigma_m(near), cfg.min_margin_m)
-    front = (d > 0) & (near > 0) & (d < near - tau)
-    front = cv2.morphologyEx(front.astype(np.uint8), cv2.MORPH_OPEN, _KERNEL).astype(bool)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(front.astype(np.uint8), connectivity=8)
-    min_px = cfg.min_region_share * d.size
-    keep = np.zeros(n, dtype=bool)
-    keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= min_px
-    mask = keep[labels]
+    if r > 0:
+        kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * r + 1, 2 * r + 1))
+        near = cv2.erode(pred_inf, kernel, borderType=cv2.BORDER_REPLICATE)
+    else:
+        near = pred_inf
+    front, weak = _in_front(
+        d, pred, near, float(cfg.sigmas) * np.sqrt(2.0), cfg.min_margin_m, cfg.weak_ratio
+    )
+    front = cv2.morphologyEx(front, cv2.MORPH_OPEN, _KERNEL)
+    if not front.any():
+        mask = np.zeros(d.shape, dtype=bool)
+    else:
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(front, connectivity=8)
+        min_px = cfg.min_region_share * d.size
+        keep = np.zeros(n, dtype=bool)
+        keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= min_px
+        mask = keep[labels]
     if mask.any():
         # Hysteresis: seeds grow only over pixels that are also in front (of the same
         # nearest prediction), by a smaller margin, or that no keyframe predicts; a static
         # surface around a false seed matches its prediction, so it cannot spread over it.
-        weak = (d > 0) & ((pred <= 0) | (d < near - cfg.weak_ratio * tau))
         mask = _grow_to_depth_edges(mask, d, weak, cfg.grow_steps, cfg.edge_ratio)
     if s == 1:
         return mask
-    full = np.repeat(np.repeat(mask, s, axis=0), s, axis=1)[:H, :W]
     out = np.zeros((H, W), dtype=bool)
-    out[: full.shape[0], : full.shape[1]] = full
+    for a in range(s):  # each small pixel covers s x s pixels (the last ones cut)
+        for b in range(s):
+            rows, cols = out[a::s, b::s].shape
+            out[a::s, b::s] = mask[:rows, :cols]
     return out
+
+
+@njit
+def _in_front(
+    d: np.ndarray,
+    pred: np.ndarray,
+    near: np.ndarray,
+    k: float,
+    min_margin_m: float,
+    weak_ratio: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The seeds and the pixels they may grow over (see :func:`motion_mask`).
+
+    ``d``: (h, w) measured depth; ``pred``: the prediction at each pixel (0: none);
+    ``near``: the nearest prediction within the warp's slack (inf: none); ``k`` the
+    noise multiple. A pixel is a seed (uint8 1) when nearer than ``near`` by
+    ``tau = max(k sigma(near), min_margin_m)``, and may be grown over (bool) when
+    nearer by ``weak_ratio * tau`` or unpredicted. The arithmetic is numpy's on these
+    dtypes: sigma in float32, tau and the comparisons in float64.
+    """
+    h, w = d.shape
+    front = np.zeros((h, w), np.uint8)
+    weak = np.zeros((h, w), np.bool_)
+    a, b, c = np.float32(0.0012), np.float32(0.0019), np.float32(0.4)
+    for v in range(h):
+        for u in range(w):
+            dv = d[v, u]
+            if not dv > 0:
+                continue
+            if not pred[v, u] > 0:
+                weak[v, u] = True  # no keyframe predicts it
+                continue
+            z = near[v, u]
+            e = z - c
+            sigma = a + b * (e * e)
+            tau = max(k * np.float64(sigma), min_margin_m)
+            front[v, u] = np.float64(dv) < np.float64(z) - tau
+            weak[v, u] = np.float64(dv) < np.float64(z) - weak_ratio * tau
+    return front, weak
 
 
 def warp_slack_px(T_prev_cur: np.ndarray, camera: PinholeCamera, cfg: MotionConfig) -> float:
@@ -163,14 +231,6 @@ def warp_slack_px(T_prev_cur: np.ndarray, camera: PinholeCamera, cfg: MotionConf
     motion (15 deg/s) about 1 px, where the test stays per pixel."""
     angle_rad = float(np.radians(rotation_angle_deg(T_prev_cur[None, :3, :3])[0]))
     return angle_rad * cfg.slide_frames * camera.fx
-
-
-def _window_min(pred: np.ndarray, r: int) -> np.ndarray:
-    """Nearest predicted depth within ``r`` pixels (a square window); 0 where ``pred`` is."""
-    p = np.where(pred > 0, pred, np.inf).astype(np.float32)
-    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * r + 1, 2 * r + 1))
-    m = cv2.erode(p, kernel, borderType=cv2.BORDER_REPLICATE)
-    return np.where(pred > 0, m, 0).astype(np.float32)
 
 
 def _subsampled(camera: PinholeCamera, s: int) -> PinholeCamera:

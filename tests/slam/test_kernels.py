@@ -2,8 +2,8 @@
 
 Each reference is the whole-array numpy code the loop replaced (issue 25), kept here as
 the oracle: a pyramid level's normals and halving, a Gauss-Newton step's normal
-equations, and the motion masks' z-buffer, on a rendered room with holes, movers and
-depth edges.
+equations, and the motion masks' z-buffer and seeds, on a rendered room with holes,
+movers and depth edges.
 """
 
 import numpy as np
@@ -139,6 +139,40 @@ def _predict_depth_ref(views, T_world_cam, camera):
     return pred.reshape(h, w)
 
 
+def _motion_mask_ref(depth_m, T_world_cam, views, camera, cfg, slack_px):
+    """The motion mask as whole-array numpy passes (before its seeds were one loop)."""
+    import cv2
+
+    kernel3 = np.ones((3, 3), np.uint8)
+    H, W = depth_m.shape
+    s = cfg.stride
+    small = motion._subsampled(camera, s)
+    d = depth_m[::s, ::s]
+    pred = _predict_depth_ref([(vd[::s, ::s], T) for vd, T in views], T_world_cam, small)
+    eroded = cv2.erode(pred, kernel3, borderType=cv2.BORDER_REPLICATE)
+    pred = np.where(~np.isfinite(pred), eroded, pred)
+    pred[~np.isfinite(pred)] = 0
+    r = max(int(slack_px / s) - 1, 0)
+    near = pred
+    if r > 0:
+        p = np.where(pred > 0, pred, np.inf).astype(np.float32)
+        box = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * r + 1, 2 * r + 1))
+        near = np.where(pred > 0, cv2.erode(p, box, borderType=cv2.BORDER_REPLICATE), 0)
+        near = near.astype(np.float32)
+    tau = np.maximum(cfg.sigmas * np.sqrt(2.0) * motion.depth_sigma_m(near), cfg.min_margin_m)
+    front = (d > 0) & (near > 0) & (d < near - tau)
+    front = cv2.morphologyEx(front.astype(np.uint8), cv2.MORPH_OPEN, kernel3).astype(bool)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(front.astype(np.uint8), connectivity=8)
+    keep = np.zeros(n, dtype=bool)
+    keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= cfg.min_region_share * d.size
+    mask = keep[labels]
+    if mask.any():
+        weak = (d > 0) & ((pred <= 0) | (d < near - cfg.weak_ratio * tau))
+        mask = motion._grow_to_depth_edges(mask, d, weak, cfg.grow_steps, cfg.edge_ratio)
+    full = np.repeat(np.repeat(mask, s, axis=0), s, axis=1)[:H, :W]
+    return full
+
+
 # -------------------------------------------------------------------- tests
 def test_normals_and_halving_match_the_numpy_reference(views):
     _, depth, _ = views[0]
@@ -188,6 +222,28 @@ def test_the_z_buffer_matches_the_numpy_reference(views):
         motion._splat_nearest(got, depth, T_cam_view, (small.fx, small.fy, small.cx, small.cy))
     want = _predict_depth_ref(pairs, T_world_cam, small)
     assert np.isfinite(want).mean() > 0.5
+    np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("slack_px", [0.0, 9.0])
+@pytest.mark.parametrize("odd", [False, True])
+def test_the_motion_mask_matches_the_numpy_reference(views, slack_px, odd):
+    """Seeds, their tolerance window, hole filling and the upsampling (odd sizes cut the
+    last small pixel's copies) as the numpy passes computed them, bit for bit."""
+    from nidtools.config import MotionConfig
+
+    (_, d0, T0), (_, d1, T1) = views
+    depth = d1.copy()
+    depth[40:75, 60:95] -= 0.6  # a mover in front of the room
+    depth[20:24, 20:24] -= 0.6  # one too small to keep
+    camera = CAM
+    if odd:
+        depth, d0 = depth[:119, :159], d0[:119, :159]
+        camera = PinholeCamera(159, 119, CAM.fx, CAM.fy, CAM.cx, CAM.cy)
+    cfg = MotionConfig()
+    got = motion.motion_mask(depth, T1, [(d0, T0)], camera, cfg, slack_px)
+    want = _motion_mask_ref(depth, T1, [(d0, T0)], camera, cfg, slack_px)
+    assert 0.02 < want.mean() < 0.3  # the mover (its edge eaten by the slack window)
     np.testing.assert_array_equal(got, want)
 
 
