@@ -337,6 +337,35 @@ def _normal_equations(
     return Hm, b, inside, matched, edge
 
 
+@njit
+def _sample_points(
+    depth: np.ndarray, vertex: np.ndarray, gray: np.ndarray, max_points: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The points a level aligns: every ``step``-th pixel with depth in row-major order,
+    ``step = ceil(valid / max_points)`` (a regular subsample of at most ``max_points``).
+
+    Returns their (N, 3) float64 vertices (camera frame, metres) and (N,) intensities."""
+    H, W = depth.shape
+    n = 0
+    for v in range(H):
+        for u in range(W):
+            n += depth[v, u] > 0
+    step = max(1, -(-n // max_points))
+    m = -(-n // step)
+    p = np.empty((m, 3))
+    i_cur = np.empty(m, np.float32)
+    k = j = 0
+    for v in range(H):
+        for u in range(W):
+            if depth[v, u] > 0:
+                if k % step == 0:
+                    p[j, 0], p[j, 1], p[j, 2] = vertex[v, u, 0], vertex[v, u, 1], vertex[v, u, 2]
+                    i_cur[j] = gray[v, u]
+                    j += 1
+                k += 1
+    return p, i_cur
+
+
 @dataclass
 class AlignResult:
     T_ref_cur: np.ndarray
@@ -593,12 +622,7 @@ def align(
         )
     for li in range(n_levels - 1, -1, -1):  # coarse to fine
         r_lvl, c_lvl = ref[li], cur[li]
-        valid = c_lvl.depth_m > 0
-        vs, us = np.nonzero(valid)
-        step = max(1, int(np.ceil(len(vs) / cfg.max_points)))
-        vs, us = vs[::step], us[::step]
-        p = c_lvl.vertex[vs, us].astype(np.float64)
-        i_cur = c_lvl.gray[vs, us]
+        p, i_cur = _sample_points(c_lvl.depth_m, c_lvl.vertex, c_lvl.gray, cfg.max_points)
         dynamic = _NO_MOVERS if r_lvl.dynamic is None else r_lvl.dynamic
         ref_arrays = (
             r_lvl.depth_m, r_lvl.normal, r_lvl.vertex, r_lvl.gray, r_lvl.grad_x, r_lvl.grad_y

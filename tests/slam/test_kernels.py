@@ -211,6 +211,21 @@ def test_the_normal_equations_match_the_numpy_reference(views, movers):
     np.testing.assert_allclose(got[1], want[1], rtol=1e-9, atol=1e-6 * np.abs(want[1]).max())
 
 
+@pytest.mark.parametrize("max_points", [1, 997, 10**6])
+def test_the_sampled_points_match_the_numpy_selection(views, max_points):
+    _, depth, _ = views[0]
+    level = odometry.build_pyramid(views[0][0], depth, CAM, 1, 0)[0]
+    vs, us = np.nonzero(level.depth_m > 0)
+    step = max(1, int(np.ceil(len(vs) / max_points)))
+    vs, us = vs[::step], us[::step]
+    p, i_cur = odometry._sample_points(level.depth_m, level.vertex, level.gray, max_points)
+    assert p.dtype == np.float64 and len(p) == len(vs) <= max_points
+    np.testing.assert_array_equal(p, level.vertex[vs, us].astype(np.float64))
+    np.testing.assert_array_equal(i_cur, level.gray[vs, us])
+    empty = odometry._sample_points(np.zeros_like(level.depth_m), level.vertex, level.gray, 5)
+    assert empty[0].shape == (0, 3) and empty[1].shape == (0,)
+
+
 def test_the_z_buffer_matches_the_numpy_reference(views):
     (_, d0, T0), (_, d1, T1) = views
     pairs = [(d0[::2, ::2], T0), (d1[::2, ::2], T1)]  # strided views, as motion masks pass
