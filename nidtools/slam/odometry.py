@@ -124,12 +124,23 @@ def _downsample_depth(depth: np.ndarray) -> np.ndarray:
 
 
 def make_level(
-    depth_m: np.ndarray, gray: np.ndarray, fx: float, fy: float, cx: float, cy: float
+    depth_m: np.ndarray,
+    gray: np.ndarray,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    grads: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Level:
-    """A pyramid level from depth (0 = invalid) and gray intensity at the same size."""
-    gx = cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3, scale=1 / 8)
-    gy = cv2.Sobel(gray, cv2.CV_32F, 0, 1, ksize=3, scale=1 / 8)
+    """A pyramid level from depth (0 = invalid) and gray intensity at the same size
+    (``grads``: its (grad_x, grad_y) when already at hand)."""
+    if grads is None:
+        grads = (
+            cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3, scale=1 / 8),
+            cv2.Sobel(gray, cv2.CV_32F, 0, 1, ksize=3, scale=1 / 8),
+        )
     vertex = _vertex_map(depth_m, fx, fy, cx, cy)
+    gx, gy = grads
     return Level(depth_m, gray, gx, gy, vertex, _normal_map(vertex, depth_m), fx, fy, cx, cy)
 
 
@@ -140,6 +151,7 @@ def build_pyramid(
     levels: int,
     first_level: int = 1,
     dynamic: np.ndarray | None = None,
+    same_color: list[Level] | None = None,
 ) -> list[Level]:
     """Pyramid, finest first, starting at ``first_level`` halvings of the full image.
 
@@ -148,8 +160,14 @@ def build_pyramid(
             excluded pixels, e.g. dynamic ones, to 0 before).
         levels: number of levels returned.
         dynamic: (H, W) bool mask of moving objects, or None.
+        same_color: a pyramid of the same levels of this ``color_rgb`` (the frame under
+            another mask): its intensities and gradients are taken, not recomputed.
     """
-    gray: np.ndarray = cv2.cvtColor(color_rgb, cv2.COLOR_RGB2GRAY).astype(np.float32) / 255.0
+    if same_color is not None and len(same_color) != levels:
+        raise ValueError(f"same_color has {len(same_color)} levels, not {levels}")
+    gray: np.ndarray | None = None
+    if same_color is None:
+        gray = cv2.cvtColor(color_rgb, cv2.COLOR_RGB2GRAY).astype(np.float32) / 255.0
     depth: np.ndarray = depth_m.astype(np.float32)
     fx, fy, cx, cy = camera.fx, camera.fy, camera.cx, camera.cy
     dyn: np.ndarray | None = (
@@ -158,7 +176,12 @@ def build_pyramid(
     out = []
     for k in range(first_level + levels):
         if k >= first_level:
-            level = make_level(depth, gray, fx, fy, cx, cy)
+            if same_color is None:
+                assert gray is not None
+                level = make_level(depth, gray, fx, fy, cx, cy)
+            else:
+                old = same_color[k - first_level]
+                level = make_level(depth, old.gray, fx, fy, cx, cy, (old.grad_x, old.grad_y))
             level.dynamic = None if dyn is None else dyn.astype(bool)
             out.append(level)
         if k == first_level + levels - 1:
@@ -172,7 +195,8 @@ def build_pyramid(
                 | dyn[0 : 2 * h2 : 2, 1 : 2 * w2 : 2]
                 | dyn[1 : 2 * h2 : 2, 1 : 2 * w2 : 2]
             )
-        gray = cv2.resize(gray, (depth.shape[1], depth.shape[0]), interpolation=cv2.INTER_AREA)
+        if gray is not None:
+            gray = cv2.resize(gray, (depth.shape[1], depth.shape[0]), interpolation=cv2.INTER_AREA)
         fx, fy = fx / 2, fy / 2
         cx, cy = (cx + 0.5) / 2 - 0.5, (cy + 0.5) / 2 - 0.5
     return out

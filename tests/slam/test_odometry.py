@@ -84,3 +84,26 @@ def test_support_leaves_out_depth_edges_only(renderer, first_level):
     c1, d1 = _view(renderer, T0 @ se3_exp(np.array([0.0, 0.0, 0.0, 0.0, 0.35, 0.0])))
     cur = build_pyramid(c1, d1, CAM, 3, first_level=first_level)
     assert align(pyr, cur, np.eye(4), probe).support < 0.7
+
+
+@pytest.mark.parametrize("first_level", [0, 1])
+def test_a_pyramid_under_a_larger_mask_reuses_the_intensities_exactly(renderer, first_level):
+    """A view rebuilt for a larger mask (motion masks) takes the earlier view's
+    intensities and gradients: the same arrays a fresh build makes, depth redone."""
+    T0 = camera_path(SynthConfig(seed=1), np.array([0.7]))[0]
+    c, d = _view(renderer, T0)
+    d = d.astype(np.float32)
+    mask = np.zeros(d.shape, bool)
+    mask[30:70, 40:90] = True
+    first = build_pyramid(c, d, CAM, 3, first_level)
+    masked = np.where(mask, np.float32(0), d)
+    fresh = build_pyramid(c, masked, CAM, 3, first_level, mask)
+    reused = build_pyramid(c, masked, CAM, 3, first_level, mask, same_color=first)
+    for a, b, old in zip(fresh, reused, first, strict=True):
+        assert b.gray is old.gray and b.grad_x is old.grad_x  # not recomputed
+        for name in ("depth_m", "gray", "grad_x", "grad_y", "vertex", "normal", "dynamic"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+        assert (a.fx, a.fy, a.cx, a.cy) == (b.fx, b.fy, b.cx, b.cy)
+    assert not np.array_equal(fresh[0].depth_m, first[0].depth_m)
+    with pytest.raises(ValueError, match="levels"):
+        build_pyramid(c, masked, CAM, 2, first_level, mask, same_color=first)

@@ -45,10 +45,20 @@ class DenseFrontend:
 
     # ------------------------------------------------------------------ views
     def pyramid(
-        self, color_rgb: np.ndarray, depth_m: np.ndarray, dynamic: np.ndarray | None = None
+        self,
+        color_rgb: np.ndarray,
+        depth_m: np.ndarray,
+        dynamic: np.ndarray | None = None,
+        same_color: list[Level] | None = None,
     ) -> list[Level]:
         return build_pyramid(
-            color_rgb, depth_m, self.camera, self.cfg.pyramid_levels, self.cfg.first_level, dynamic
+            color_rgb,
+            depth_m,
+            self.camera,
+            self.cfg.pyramid_levels,
+            self.cfg.first_level,
+            dynamic,
+            same_color,
         )
 
     def view(
@@ -58,7 +68,9 @@ class DenseFrontend:
         dynamic: np.ndarray,
         previous: FrameView | None = None,
     ) -> FrameView:
-        return FrameView({"pyramid": self.pyramid(color_rgb, depth_m, dynamic)})
+        # A larger mask changes depth only: the previous view's intensities still hold.
+        same = None if previous is None else previous.parts["pyramid"]
+        return FrameView({"pyramid": self.pyramid(color_rgb, depth_m, dynamic, same)})
 
     def add_keyframe(self, k: int, kf: Keyframe, view: FrameView | None = None) -> None:
         self.keyframes[k] = kf
