@@ -10,7 +10,9 @@ reference keyframe, the motion masks and the retrack they cause, the lost check 
 recovery), and the keyframe decision with its pose-graph step. It runs here in this
 process on one thread, with mapping switched off (``slam.mapping.iters=0``: tracking never
 reads the map, so the poses are those of a full run), so nothing else shares the core.
-Inpainting (which feeds mapping, not the pose) is timed apart.
+Inpainting (which feeds mapping, not the pose) is timed apart. A throwaway run on the
+first three frames goes first, untimed: it compiles the compiled loops where this
+checkout has not yet (once per machine and edit, a few seconds; its time is printed).
 
 Each part is the time spent in its function (``FrameInputs.of``, the front-end's ``view``
 and ``track``, ``motion_mask``, the lost check, the graph step), summed over the frames
@@ -65,6 +67,14 @@ def measure(frames_path: Path, n_frames: int) -> dict:
     with FramesReader(frames_path) as reader:
         frames = [reader[i] for i in range(min(n_frames, len(reader)))]
         cam = reader.camera.undistorted() if reader.camera.is_distorted else reader.camera
+    # The compiled loops are compiled on a machine's first run (and after an edit):
+    # a throwaway system on the first frames does that here, outside the timing.
+    t0 = time.perf_counter()
+    warm = system_module.SlamSystem(cam, cfg.slam)
+    for f in frames[:3]:
+        warm.process(f)
+    warm.close()
+    warm_s = time.perf_counter() - t0
     seconds: dict[str, float] = defaultdict(float)
     system = system_module.SlamSystem(cam, cfg.slam)
     system.process(frames[0])  # the first frame builds the map: not tracking
@@ -100,6 +110,7 @@ def measure(frames_path: Path, n_frames: int) -> dict:
         "inpaint_ms": 1000 * inpaint / n,
         "keyframes": len(system.keyframes),
         "lost": sum(bool(r.lost) for r in results),
+        "warm_up_s": warm_s,
     }
 
 
@@ -134,6 +145,7 @@ def main() -> None:
                 print(f"  {part:<18} {ms:7.1f} ms  {100 * ms / fig['tracking_ms']:5.1f}%")
             print(f"  {'tracking':<18} {fig['tracking_ms']:7.1f} ms per frame")
             print(f"  {'(inpainting)':<18} {fig['inpaint_ms']:7.1f} ms per frame, apart")
+            print(f"  {'(warm-up)':<18} {fig['warm_up_s']:7.1f} s, 3 frames untimed (compiles)")
             name = path.parent.parent.name if path.parent.name == "pre" else path.parent.name
             bars.check(f"tracking ms per frame, {name}", fig["tracking_ms"], TARGET_MS)
     bars.finish(args.check)

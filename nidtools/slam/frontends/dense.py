@@ -25,8 +25,11 @@ from nidtools.slam.frontends.base import EdgeMeasurement, FrameView, Overlap, Tr
 from nidtools.slam.keyframes import Keyframe
 from nidtools.slam.odometry import AlignConfig, AlignResult, Anchors, Level, align, build_pyramid
 
-PYRAMID_CACHE = 6
-"""Keyframe pyramids kept for re-use (about 4 MB each at 640x480)."""
+PYRAMID_CACHE = 12
+"""Keyframe pyramids kept for re-use (4.0 MB each at 640x480). A new keyframe is aligned
+to its loop candidates, older keyframes that see it, not only the last few: with 6 kept,
+52 pyramids were rebuilt on fr1/rpy from 600 (18 keyframes) and 99 on the crowd from 600
+(37 keyframes), 3-4 ms each; with 12, 5 and 47 (with 24, 5 and 33)."""
 
 
 class DenseFrontend:
