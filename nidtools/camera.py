@@ -14,6 +14,40 @@ import numpy as np
 
 from nidtools.config import DatasetConfig
 from nidtools.errors import ConfigError
+from nidtools.jit import njit
+
+
+@njit
+def _seen_in_depth(
+    p: np.ndarray,
+    intrinsics: tuple[float, float, float, float],
+    size: tuple[int, int],
+    near_m: float,
+    far_m: float,
+    depth_m: np.ndarray,
+    stride: int,
+    margin_m: float,
+) -> np.ndarray:
+    """:meth:`PinholeCamera.sees` for (N, 3) camera-frame points and a measured depth,
+    with numpy's arithmetic on the same dtypes (the depth and margin in float32)."""
+    fx, fy, cx, cy = intrinsics
+    width, height = size
+    h, w = depth_m.shape
+    margin32 = np.float32(margin_m)
+    out = np.zeros(p.shape[0], np.bool_)
+    for i in range(p.shape[0]):
+        z = p[i, 2]
+        if not (z > near_m and z < far_m):
+            continue
+        u = fx * p[i, 0] / z + cx
+        v = fy * p[i, 1] / z + cy
+        if not (u >= -0.5 and u < width - 0.5 and v >= -0.5 and v < height - 0.5):
+            continue
+        ui = min(max(int(np.rint(u / stride)), 0), w - 1)
+        vi = min(max(int(np.rint(v / stride)), 0), h - 1)
+        measured = np.float32(depth_m[vi, ui])
+        out[i] = measured > 0 and z <= np.float64(measured + margin32)
+    return out
 
 
 @dataclass(frozen=True)
@@ -102,14 +136,14 @@ class PinholeCamera:
             ok = self._in_image(p.reshape(-1, 3), near_m, far_m)[2]
             return ok.reshape(p.shape[:2])
         p = (pts - T[:3, 3]) @ T[:3, :3]
-        u, v, ok = self._in_image(p, near_m, far_m)
-        if depth_m is not None:
-            h, w = depth_m.shape
-            ui = np.clip(np.rint(u / depth_stride).astype(np.int64), 0, w - 1)
-            vi = np.clip(np.rint(v / depth_stride).astype(np.int64), 0, h - 1)
-            measured = depth_m[vi, ui].astype(np.float32)
-            ok &= (measured > 0) & (p[:, 2] <= measured + margin_m)
-        return ok
+        if depth_m is not None:  # the hot path (keyframe overlaps): one compiled pass
+            intrinsics = (float(self.fx), float(self.fy), float(self.cx), float(self.cy))
+            far = np.inf if far_m is None else float(far_m)
+            return _seen_in_depth(
+                np.ascontiguousarray(p), intrinsics, (self.width, self.height), float(near_m),
+                far, np.asarray(depth_m, dtype=np.float32), int(depth_stride), float(margin_m),
+            )  # fmt: skip
+        return self._in_image(p, near_m, far_m)[2]
 
     def _in_image(
         self, points_cam: np.ndarray, near_m: float, far_m: float | None

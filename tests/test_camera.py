@@ -45,3 +45,34 @@ def test_many_poses_at_once_equal_one_at_a_time():
 
 def test_the_kinect_focal_rule_scales_with_width():
     assert kinect_focal_px(640) == 525.0 and kinect_focal_px(320) == 262.5
+
+
+def _sees_ref(camera, pts, T, depth_m, depth_stride, margin_m, far_m):
+    """The rule as whole-array numpy passes (before the depth test was one loop)."""
+    p = (pts - T[:3, 3]) @ T[:3, :3]
+    u, v, ok = camera.project(p, min_depth_m=0.05)
+    if far_m is not None:
+        ok &= p[:, 2] < far_m
+    ok &= (u >= -0.5) & (u < camera.width - 0.5) & (v >= -0.5) & (v < camera.height - 0.5)
+    h, w = depth_m.shape
+    ui = np.clip(np.rint(u / depth_stride).astype(np.int64), 0, w - 1)
+    vi = np.clip(np.rint(v / depth_stride).astype(np.int64), 0, h - 1)
+    measured = depth_m[vi, ui].astype(np.float32)
+    return ok & (measured > 0) & (p[:, 2] <= measured + margin_m)
+
+
+@pytest.mark.parametrize(("stride", "dtype"), [(1, np.float32), (4, np.float16)])
+@pytest.mark.parametrize("far_m", [None, 3.0])
+def test_the_depth_test_matches_the_numpy_reference(stride, dtype, far_m):
+    from nidtools.geometry import se3_exp
+
+    rng = np.random.default_rng(stride)
+    for _ in range(20):
+        T = se3_exp(rng.normal(size=6) * 0.3)
+        pts = rng.normal(size=(2000, 3)) * 2 + np.array([0.0, 0.0, 2.0])
+        depth = (rng.random((48 // stride, 64 // stride)) * 4).astype(dtype)
+        depth[rng.random(depth.shape) < 0.2] = 0
+        got = CAM.sees(pts, T, depth, depth_stride=stride, margin_m=0.1, far_m=far_m)
+        want = _sees_ref(CAM, pts, T, depth, stride, 0.1, far_m)
+        assert 10 < want.sum() < 1000  # some seen, most not
+        np.testing.assert_array_equal(got, want)
