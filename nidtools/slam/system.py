@@ -183,7 +183,7 @@ class SlamSystem:
         if np.count_nonzero(inp.depth) < MIN_VALID_SHARE * inp.depth.size:
             result.skipped = "no valid static depth"
             return result
-        inp.view = self.frontend.view(frame.color_rgb, inp.depth, inp.mask)
+        inp.new_view(self.frontend, frame.color_rgb)
         first = not self.has_map
         trusted = True
         if first:

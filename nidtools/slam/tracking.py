@@ -68,7 +68,21 @@ class FrameInputs:
     depth: np.ndarray
     """``measured`` with ``mask``'s pixels 0: what tracking and mapping use."""
     view: FrameView | None = None
-    """The front-end's view of the frame under ``mask``."""
+    """The front-end's view of the frame (under ``view_mask``)."""
+    view_mask: np.ndarray | None = None
+    """The mask ``view`` was made under: ``mask`` itself, or an earlier one."""
+
+    def new_view(self, frontend: Frontend, color_rgb: np.ndarray) -> None:
+        """``view`` made for the current ``mask`` (from the earlier view, if any)."""
+        self.view = frontend.view(color_rgb, self.depth, self.mask, self.view)
+        self.view_mask = self.mask
+
+    @property
+    def view_current(self) -> bool:
+        """Whether ``view`` is the view under ``mask``."""
+        return self.view_mask is not None and (
+            self.view_mask is self.mask or np.array_equal(self.view_mask, self.mask)
+        )
 
     @classmethod
     def of(cls, frame: PreprocessedFrame, use_masks: bool) -> FrameInputs:
@@ -160,7 +174,7 @@ class FrameTracker:
             if pre.any():
                 inp.mask = inp.mask | pre
                 inp.depth = np.where(pre, np.float32(0), inp.depth)
-                inp.view = self.frontend.view(frame.color_rgb, inp.depth, inp.mask, inp.view)
+                inp.new_view(self.frontend, frame.color_rgb)
             result.seconds["motion"] = time.perf_counter() - t0
         track = self._track(frame, inp, k, self.motion.predict())
         current = True
@@ -238,7 +252,7 @@ class FrameTracker:
         """Use ``mask`` (a superset of the segmenter's) from now on, with a new view."""
         inp.mask = mask
         inp.depth = np.where(mask, np.float32(0), inp.segmenter_depth)
-        inp.view = self.frontend.view(frame.color_rgb, inp.depth, mask, inp.view)
+        inp.new_view(self.frontend, frame.color_rgb)
 
     def _motion_and_retrack(
         self, frame: PreprocessedFrame, inp: FrameInputs, track: TrackResult, k: int, views, slack
@@ -263,10 +277,12 @@ class FrameTracker:
             track = self._track(frame, inp, k, self.motion.predict())
         # The final mask is what the check at the tracked pose found (the prediction's
         # finds are dropped); the view is not rebuilt for it: only a keyframe needs it.
-        current = not motion.any()
+        # It is current only if made under that very mask: a view made under the
+        # prediction's finds, cached as a keyframe's, would disagree with the keyframe's
+        # own depth and mask (until the cache dropped it and it was made from those).
         inp.mask = inp.segmenter | motion
         inp.depth = np.where(inp.mask, np.float32(0), inp.segmenter_depth)
-        return track, motion, current
+        return track, motion, inp.view_current
 
     def _recover(
         self, frame: PreprocessedFrame, inp: FrameInputs, failed: int
