@@ -27,6 +27,7 @@ from nidtools.artifacts.frames import PreprocessedFrame
 from nidtools.camera import PinholeCamera
 from nidtools.config import SlamConfig
 from nidtools.geometry import invert_pose, orthonormalize_pose
+from nidtools.jit import njit
 from nidtools.slam.checkpoint import TrackerState
 from nidtools.slam.frame_result import FrameResult
 from nidtools.slam.frontends import FrameView, Frontend, MotionModel, TrackResult
@@ -40,9 +41,39 @@ from nidtools.slam.neural_tracking import refine_pose
 
 def measured_depth(frame: PreprocessedFrame) -> np.ndarray:
     """(H, W) float32 revised depth, every pixel, with non-finite and negative values 0."""
-    depth = np.nan_to_num(frame.depth_m, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
-    depth[depth < 0] = 0
-    return depth
+    return _measured_and_masked(_kernel_dtype(frame.depth_m), _NO_MASK)[0]
+
+
+_NO_MASK = np.zeros((0, 0), dtype=bool)
+
+
+def _kernel_dtype(depth_m: np.ndarray) -> np.ndarray:
+    """``depth_m`` as float32 or float64 (the compiled loop's; other dtypes convert
+    exactly to float64)."""
+    if depth_m.dtype in (np.float32, np.float64):
+        return depth_m
+    return depth_m.astype(np.float64)
+
+
+@njit
+def _measured_and_masked(depth_m: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The (H, W) float32 measured depth (non-finite values 0, then negative ones: a
+    float64 too large for float32 stays inf, as numpy's cast makes it) and the same with
+    ``mask``'s pixels 0 (``mask`` (H, W) bool, or (0, 0) for none: then the same array)."""
+    H, W = depth_m.shape
+    measured = np.empty((H, W), np.float32)
+    masked = mask.shape[0] > 0
+    depth = np.empty((H, W), np.float32) if masked else measured
+    for v in range(H):
+        for u in range(W):
+            x = depth_m[v, u]
+            y = np.float32(x) if np.isfinite(x) else np.float32(0.0)
+            if y < 0:
+                y = np.float32(0.0)
+            measured[v, u] = y
+            if masked:
+                depth[v, u] = np.float32(0.0) if mask[v, u] else y
+    return measured, depth
 
 
 def segmenter_mask(frame: PreprocessedFrame, use_masks: bool) -> np.ndarray:
@@ -86,9 +117,8 @@ class FrameInputs:
 
     @classmethod
     def of(cls, frame: PreprocessedFrame, use_masks: bool) -> FrameInputs:
-        measured = measured_depth(frame)
         mask = segmenter_mask(frame, use_masks)
-        depth = np.where(mask, np.float32(0), measured)
+        measured, depth = _measured_and_masked(_kernel_dtype(frame.depth_m), mask)
         return cls(measured, mask, depth, mask, depth)
 
 

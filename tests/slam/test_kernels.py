@@ -354,3 +354,24 @@ def test_anchor_terms_twist_exponential_and_solve_match_numpy():
     x, ok = odometry._solve(A, want_b)
     assert ok and np.allclose(x, np.linalg.solve(A, want_b), rtol=1e-10)
     assert not odometry._solve(np.zeros((6, 6)), want_b)[1]
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64, np.float16])
+def test_the_measured_depth_matches_the_numpy_reference(dtype):
+    """Non-finite then negative values 0, the segmenter's pixels 0 in the masked copy."""
+    from nidtools.slam import tracking
+
+    rng = np.random.default_rng(1)
+    depth = (rng.normal(size=(48, 64)) * 3).astype(dtype)
+    depth[0, :4] = [np.nan, np.inf, -np.inf, -0.0]
+    if dtype == np.float64:
+        depth[0, 4] = 1e300  # too large for float32: inf after the cast, as numpy's
+    mask = rng.random(depth.shape) < 0.3
+    with np.errstate(over="ignore"):
+        want = np.nan_to_num(depth, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
+    want[want < 0] = 0
+    measured, masked = tracking._measured_and_masked(tracking._kernel_dtype(depth), mask)
+    assert measured.dtype == masked.dtype == np.float32
+    np.testing.assert_array_equal(measured, want)
+    np.testing.assert_array_equal(np.signbit(measured), np.signbit(want))  # -0.0 kept
+    np.testing.assert_array_equal(masked, np.where(mask, np.float32(0), want))
