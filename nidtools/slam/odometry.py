@@ -213,30 +213,46 @@ def _huber(r: float, k: float = 1.345) -> float:
     return 1.0 if a <= k else k / a
 
 
-@njit
-def _accumulate(acc: np.ndarray, J: np.ndarray, r: float, w: float) -> None:
-    """Add one weighted residual to ``acc`` (27,): the upper triangle of H row by row,
-    then b (a flat accumulator the loop keeps in its own cache lines; 0.94-0.98x the
-    tracking time of a (6, 6) and a (6,) array on three segments, README "Benchmarks")."""
-    k = 0
-    for i in range(6):
-        wj = w * J[i]
-        acc[21 + i] += wj * r
-        for j in range(i, 6):
-            acc[k] += wj * J[j]
-            k += 1
+Accumulator = tuple[float, ...]
+"""27 floats: the upper triangle of a (6, 6) H row by row, then the (6,) b."""
+
+_ZERO_ACC: Accumulator = (0.0,) * 27
 
 
 @njit
-def _unpack(acc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The symmetric (6, 6) H and the (6,) b of an :func:`_accumulate` array."""
+def _accumulate(a: Accumulator, J: tuple, r: float, w: float) -> Accumulator:
+    """``a`` plus one weighted residual ``r`` with the (6,) Jacobian ``J``: ``w J J^T``
+    and ``w J r``, each entry ``a_k + (w J_i) J_j`` as a loop over a flat array adds it.
+    A tuple, not an array: the compiled loop keeps it in registers rather than storing
+    and reloading all 27 entries for every residual (0.94x the alignment kernel's time,
+    bit-identical)."""
+    j0, j1, j2, j3, j4, j5 = J
+    w0, w1, w2, w3, w4, w5 = w * j0, w * j1, w * j2, w * j3, w * j4, w * j5
+    return (  # H row by row (its upper triangle), then b
+        a[0] + w0 * j0, a[1] + w0 * j1, a[2] + w0 * j2, a[3] + w0 * j3, a[4] + w0 * j4,
+        a[5] + w0 * j5,
+        a[6] + w1 * j1, a[7] + w1 * j2, a[8] + w1 * j3, a[9] + w1 * j4, a[10] + w1 * j5,
+        a[11] + w2 * j2, a[12] + w2 * j3, a[13] + w2 * j4, a[14] + w2 * j5,
+        a[15] + w3 * j3, a[16] + w3 * j4, a[17] + w3 * j5,
+        a[18] + w4 * j4, a[19] + w4 * j5,
+        a[20] + w5 * j5,
+        a[21] + w0 * r, a[22] + w1 * r, a[23] + w2 * r, a[24] + w3 * r, a[25] + w4 * r,
+        a[26] + w5 * r,
+    )  # fmt: skip
+
+
+@njit
+def _unpack(acc: Accumulator) -> tuple[np.ndarray, np.ndarray]:
+    """The symmetric (6, 6) H and the (6,) b of an :func:`_accumulate` tuple."""
     Hm = np.empty((6, 6))
+    b = np.empty(6)
     k = 0
     for i in range(6):
         for j in range(i, 6):
             Hm[i, j] = Hm[j, i] = acc[k]
             k += 1
-    return Hm, acc[21:].copy()
+        b[i] = acc[21 + i]
+    return Hm, b
 
 
 @njit
@@ -250,17 +266,15 @@ def _moved(T: np.ndarray, x: float, y: float, z: float) -> tuple[float, float, f
 
 
 @njit
-def _set_jacobian(
-    J: np.ndarray, a: tuple[float, float, float], q: tuple[float, float, float], scale: float
-) -> None:
-    """``J = [a, q x a] * scale``: the (6,) Jacobian, for the left perturbation (rho, phi),
-    of a residual whose gradient with respect to the moved point ``q`` is ``a``."""
+def _jacobian(a: tuple[float, float, float], q: tuple[float, float, float], scale: float) -> tuple:
+    """``[a, q x a] * scale``: the (6,) Jacobian, for the left perturbation (rho, phi), of
+    a residual whose gradient with respect to the moved point ``q`` is ``a``."""
     ax, ay, az = a
     qx, qy, qz = q
-    J[0], J[1], J[2] = ax * scale, ay * scale, az * scale
-    J[3] = (qy * az - qz * ay) * scale
-    J[4] = (qz * ax - qx * az) * scale
-    J[5] = (qx * ay - qy * ax) * scale
+    return (
+        ax * scale, ay * scale, az * scale,
+        (qy * az - qz * ay) * scale, (qz * ax - qx * az) * scale, (qx * ay - qy * ax) * scale,
+    )  # fmt: skip
 
 
 @njit
@@ -311,8 +325,7 @@ def _normal_equations(
     isg, isp = 1.0 / sigma_geo_m, 1.0 / sigma_photo  # multiplications in the loop
     Hr, Wr = depth.shape
     masked = dynamic.shape[0] > 0
-    acc = np.zeros(27)  # the upper triangle of H (21), then b (6)
-    J = np.empty(6)
+    acc = _ZERO_ACC
     inside = matched = edge = 0
     for k in range(p.shape[0]):
         q = _moved(T, p[k, 0], p[k, 1], p[k, 2])
@@ -339,8 +352,7 @@ def _normal_equations(
                 + ny * (qy - vertex[vn, un, 1])
                 + nz * (qz - vertex[vn, un, 2])
             ) * isg
-            _set_jacobian(J, (nx, ny, nz), q, isg)
-            _accumulate(acc, J, r, _huber(r))
+            acc = _accumulate(acc, _jacobian((nx, ny, nz), q, isg), r, _huber(r))
         # Photometric term: bilinear intensity and gradient (none on the reference's movers).
         if masked and dynamic[vn, un]:
             continue
@@ -355,8 +367,7 @@ def _normal_equations(
         ax, ay = gx * fx * iz, gy * fy * iz
         az = -(gx * fx * qx + gy * fy * qy) * (iz * iz)
         r = (i_ref - i_cur[k]) * isp
-        _set_jacobian(J, (ax, ay, az), q, isp)
-        _accumulate(acc, J, r, _huber(r) * photo_weight)
+        acc = _accumulate(acc, _jacobian((ax, ay, az), q, isp), r, _huber(r) * photo_weight)
     Hm, b = _unpack(acc)
     return Hm, b, inside, matched, edge
 
@@ -469,9 +480,8 @@ def _add_anchor_terms(
         front += moved[m, 2] > 1e-3
     if front < 3:
         return
-    J = np.empty(6)
-    acc = np.zeros(27)  # H's terms from zero, b's added to the dense terms' b in order
-    acc[21:] = b
+    # H's terms from zero, b's added to the dense terms' b in order.
+    acc = _ZERO_ACC[:21] + (b[0], b[1], b[2], b[3], b[4], b[5])
     for m in range(points.shape[0]):
         qx, qy, qz = moved[m, 0], moved[m, 1], moved[m, 2]
         if qz <= 1e-3:
@@ -481,11 +491,11 @@ def _add_anchor_terms(
             a0, a1 = (iz, 0.0) if axis == 0 else (0.0, iz)
             a2 = -(qx if axis == 0 else qy) * iz * iz
             r = ((qx if axis == 0 else qy) * iz - xy_ref[m, axis]) / sigma
-            J[0], J[1], J[2] = a0 / sigma, a1 / sigma, a2 / sigma
-            J[3] = (qy * a2 - qz * a1) / sigma
-            J[4] = (qz * a0 - qx * a2) / sigma
-            J[5] = (qx * a1 - qy * a0) / sigma
-            _accumulate(acc, J, r, _huber(r) * weight)
+            J = (
+                a0 / sigma, a1 / sigma, a2 / sigma, (qy * a2 - qz * a1) / sigma,
+                (qz * a0 - qx * a2) / sigma, (qx * a1 - qy * a0) / sigma,
+            )  # fmt: skip
+            acc = _accumulate(acc, J, r, _huber(r) * weight)
     H_anchors, b[:] = _unpack(acc)
     Hm += H_anchors
 
