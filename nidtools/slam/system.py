@@ -183,10 +183,10 @@ class SlamSystem:
         if np.count_nonzero(inp.depth) < MIN_VALID_SHARE * inp.depth.size:
             result.skipped = "no valid static depth"
             return result
-        inp.new_view(self.frontend, frame.color_rgb)
         first = not self.has_map
         trusted = True
         if first:
+            inp.new_view(self.frontend, frame.color_rgb)  # (tracking makes the others')
             T = self._start_map(frame, inp, result)
         else:
             tracked = self.tracker.track_frame(frame, inp, result)

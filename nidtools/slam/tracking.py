@@ -204,8 +204,9 @@ class FrameTracker:
             if pre.any():
                 inp.mask = inp.mask | pre
                 inp.depth = np.where(pre, np.float32(0), inp.depth)
-                inp.new_view(self.frontend, frame.color_rgb)
             result.seconds["motion"] = time.perf_counter() - t0
+        if not inp.view_current:  # made here, once the first mask is known
+            inp.new_view(self.frontend, frame.color_rgb)
         track = self._track(frame, inp, k, self.motion.predict())
         current = True
         if self.motion_on:
