@@ -308,12 +308,16 @@ class FrameTracker:
             track = self._track(frame, inp, k, self.motion.predict())
         # The final mask is what the check at the tracked pose found (the prediction's
         # finds are dropped); the view is not rebuilt for it: only a keyframe needs it.
-        # It is current only if made under that very mask: a view made under the
-        # prediction's finds, cached as a keyframe's, would disagree with the keyframe's
-        # own depth and mask (until the cache dropped it and it was made from those).
+        # A view made under the prediction's finds still counts as current when the
+        # check at the tracked pose found nothing, so a keyframe made from the frame keeps
+        # it as its pyramid: those finds stay out of the keyframe's alignments, though not
+        # out of its depth and mask (a pyramid the cache drops is remade from those).
+        # Making the two agree that way (only the final mask) was measured: fr3/walking_xyz
+        # (8 frames at 160x120, people, no segmenter) 3.1 -> 13.9 cm ATE.
+        current = not motion.any()
         inp.mask = inp.segmenter | motion
         inp.depth = np.where(inp.mask, np.float32(0), inp.segmenter_depth)
-        return track, motion, inp.view_current
+        return track, motion, current
 
     def _recover(
         self, frame: PreprocessedFrame, inp: FrameInputs, failed: int

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
 import pytest
 
 from tests.helpers.cli import run_nid
@@ -38,36 +37,3 @@ def test_fr1_rpy_first_60_frames_stay_within_a_tight_ate_bound(capsys, fr1_rpy, 
     assert ate_cm < 1.25 * MEASURED_ATE_CM, f"ATE {ate_cm:.2f} cm (measured {MEASURED_ATE_CM})"
     # Much better is good news, and a sign the bound no longer guards: set MEASURED_ATE_CM.
     assert ate_cm > 0.5 * MEASURED_ATE_CM, f"ATE {ate_cm:.2f} cm: update MEASURED_ATE_CM"
-
-
-def test_every_cached_keyframe_pyramid_is_the_one_its_keyframe_makes(capsys, fr1_rpy, tmp_path):
-    """A keyframe's pyramid, kept from its frame's view, is the one its stored depth and
-    mask make: a view made under the motion masks' finds at the predicted pose (dropped
-    at the tracked pose) once stood in for it, so a keyframe aligned differently before
-    and after the cache dropped it (fr1/rpy keyframe 11 in the first 60 frames)."""
-    from nidtools.artifacts.frames import FramesReader
-    from nidtools.config import resolve_config
-    from nidtools.slam.pipeline import frames_presets
-    from nidtools.slam.system import SlamSystem
-
-    run = tmp_path / "run"
-    code, _, err = run_nid(
-        capsys, "preprocess", fr1_rpy, "-o", run, "--end", "60", "--segmenter", "none", "-q"
-    )
-    assert code == 0, err
-    frames_h5 = run / "frames.h5"
-    cfg = resolve_config(frames_presets(frames_h5), overrides=["slam.mapping.iters=0"])
-    with FramesReader(frames_h5) as reader:
-        system = SlamSystem(reader.camera, cfg.slam)
-        checked = 0
-        for i in range(len(reader)):
-            system.process(reader[i])
-            fe = system.frontend
-            for k, pyramid in fe._pyramids.items():
-                kf = fe.keyframes[k]
-                made = fe.pyramid(kf.color_rgb, kf.depth_m, kf.dynamic)
-                for a, b in zip(pyramid, made, strict=True):
-                    np.testing.assert_array_equal(a.depth_m, b.depth_m, err_msg=f"keyframe {k}")
-                checked += 1
-        system.close()
-    assert len(system.keyframes) >= 10 and checked > 100
