@@ -43,9 +43,14 @@ from nidtools.jit import njit
 _KERNEL = np.ones((3, 3), np.uint8)
 
 
+SIGMA_MODEL = (0.0012, 0.0019, 0.4)
+"""``(a, b, z0)`` of the axial noise model ``sigma(z) = a + b (z - z0)^2`` (metres)."""
+
+
 def depth_sigma_m(z_m: np.ndarray) -> np.ndarray:
     """Axial noise (1 sigma, metres) of a Kinect-like sensor at depth ``z_m``."""
-    return 0.0012 + 0.0019 * (z_m - 0.4) ** 2
+    a, b, z0 = SIGMA_MODEL
+    return a + b * (z_m - z0) ** 2
 
 
 def predict_depth(
@@ -54,13 +59,15 @@ def predict_depth(
     """(h, w) float32 depth of the nearest static surface the ``views`` saw, seen from
     ``T_world_cam`` by ``camera``; 0 where none. ``views``: (depth (h, w), T_world_view)
     pairs at ``camera``'s resolution, dynamic pixels 0."""
-    return _predict(views, T_world_cam, camera)[0]
+    pred = _predict(views, T_world_cam, camera)
+    pred[np.isinf(pred)] = 0
+    return pred
 
 
 def _predict(
     views: list[tuple[np.ndarray, np.ndarray]], T_world_cam: np.ndarray, camera: PinholeCamera
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`predict_depth`, and the same depth with inf where there is none."""
+) -> np.ndarray:
+    """:func:`predict_depth` with inf, not 0, where there is none."""
     h, w = camera.height, camera.width
     pred = np.full((h, w), np.inf, dtype=np.float32)
     T_cam_world = invert_pose(T_world_cam)
@@ -74,20 +81,15 @@ def _predict(
 
 
 @njit
-def _fill_holes(pred: np.ndarray, eroded: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _fill_holes(pred: np.ndarray, eroded: np.ndarray) -> np.ndarray:
     """The z-buffer ``pred`` (h, w, float32, inf where nothing landed) with its holes
-    taken from ``eroded`` (its 3x3 min): once with 0 where still none, once with inf."""
+    taken from ``eroded`` (its 3x3 min), in place; inf where still none."""
     h, w = pred.shape
-    zero = np.empty((h, w), np.float32)
-    inf = np.empty((h, w), np.float32)
     for v in range(h):
         for u in range(w):
-            z = pred[v, u]
-            if not z < np.inf:  # a hole (inf; nan never lands)
-                z = eroded[v, u]
-            inf[v, u] = z
-            zero[v, u] = z if z < np.inf else np.float32(0.0)
-    return zero, inf
+            if not pred[v, u] < np.inf:  # a hole (inf; nan never lands)
+                pred[v, u] = eroded[v, u]
+    return pred
 
 
 @njit
@@ -146,7 +148,7 @@ def motion_mask(
     s = max(int(cfg.stride), 1)
     small = _subsampled(camera, s)
     d = depth_m[::s, ::s]
-    pred, pred_inf = _predict([(vd[::s, ::s], T) for vd, T in views], T_world_cam, small)
+    pred = _predict([(vd[::s, ::s], T) for vd, T in views], T_world_cam, small)
     # In fast rotation a rigid warp is off by several pixels (the sensors' rolling
     # shutters and the depth/colour/pose timing), and every depth edge then seems to
     # slide over its neighbours. Seeds must stand in front of the nearest prediction
@@ -155,9 +157,9 @@ def motion_mask(
     r = max(int(slack_px / s) - 1, 0)
     if r > 0:
         kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * r + 1, 2 * r + 1))
-        near = cv2.erode(pred_inf, kernel, borderType=cv2.BORDER_REPLICATE)
+        near = cv2.erode(pred, kernel, borderType=cv2.BORDER_REPLICATE)
     else:
-        near = pred_inf
+        near = pred
     front, weak = _in_front(
         d, pred, near, float(cfg.sigmas) * np.sqrt(2.0), cfg.min_margin_m, cfg.weak_ratio
     )
@@ -196,7 +198,7 @@ def _in_front(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The seeds and the pixels they may grow over (see :func:`motion_mask`).
 
-    ``d``: (h, w) measured depth; ``pred``: the prediction at each pixel (0: none);
+    ``d``: (h, w) measured depth; ``pred``: the prediction at each pixel (inf: none);
     ``near``: the nearest prediction within the warp's slack (inf: none); ``k`` the
     noise multiple. A pixel is a seed (uint8 1) when nearer than ``near`` by
     ``tau = max(k sigma(near), min_margin_m)``, and may be grown over (bool) when
@@ -206,13 +208,14 @@ def _in_front(
     h, w = d.shape
     front = np.zeros((h, w), np.uint8)
     weak = np.zeros((h, w), np.bool_)
-    a, b, c = np.float32(0.0012), np.float32(0.0019), np.float32(0.4)
+    # depth_sigma_m's model, on float32 as numpy computes it for a float32 array
+    a, b, c = np.float32(SIGMA_MODEL[0]), np.float32(SIGMA_MODEL[1]), np.float32(SIGMA_MODEL[2])
     for v in range(h):
         for u in range(w):
             dv = d[v, u]
             if not dv > 0:
                 continue
-            if not pred[v, u] > 0:
+            if not pred[v, u] < np.inf:
                 weak[v, u] = True  # no keyframe predicts it
                 continue
             z = near[v, u]

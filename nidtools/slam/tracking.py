@@ -109,11 +109,9 @@ class FrameInputs:
         self.view_mask = self.mask
 
     @property
-    def view_current(self) -> bool:
-        """Whether ``view`` is the view under ``mask``."""
-        return self.view_mask is not None and (
-            self.view_mask is self.mask or np.array_equal(self.view_mask, self.mask)
-        )
+    def view_fits_mask(self) -> bool:
+        """Whether ``view`` was made under ``mask`` (masks are replaced, never edited)."""
+        return self.view is not None and self.view_mask is self.mask
 
     @classmethod
     def of(cls, frame: PreprocessedFrame, use_masks: bool) -> FrameInputs:
@@ -205,7 +203,7 @@ class FrameTracker:
                 inp.mask = inp.mask | pre
                 inp.depth = np.where(pre, np.float32(0), inp.depth)
             result.seconds["motion"] = time.perf_counter() - t0
-        if not inp.view_current:  # made here, once the first mask is known
+        if not inp.view_fits_mask:  # made here, once the first mask is known
             inp.new_view(self.frontend, frame.color_rgb)
         track = self._track(frame, inp, k, self.motion.predict())
         current = True
