@@ -1033,7 +1033,9 @@ def run_slam(
         outputs.start(run.seq.camera, run.frame_out.T_out_world)
         try:
             stopped_after = run.frames(last, bar, outputs)
+            # The last checkpoint asks the mapping process for its map: it can fail
+            # there too (out of memory for the state it sends, once every frame is in).
+            return run.close(stopped_after, outputs, end)
         except MappingError as exc:
             bar.close()
             raise run.mapping_failed(exc, end) from None
-        return run.close(stopped_after, outputs, end)

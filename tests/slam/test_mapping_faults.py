@@ -144,3 +144,32 @@ def test_a_mapping_process_out_of_memory_ends_the_run(frames, tmp_path):
     line = _ends_with_one_line(proc, 1, "error: ")
     assert "memory" in line or "could not send its reply" in line, line
     _resumes(frames, out)
+
+
+def test_a_mapping_process_failing_at_the_last_checkpoint_still_keeps_one(
+    synth_frames, fast_config, tmp_path, monkeypatch
+):
+    # Tracking can finish every frame before the mapping process fails: then the last
+    # checkpoint's request for the map is what fails (out of memory for the state it
+    # sends, as the test above does on a loaded machine). What was tracked is kept.
+    import dataclasses
+
+    from nidtools.slam import run_slam
+    from nidtools.slam.checkpoint import load_checkpoint
+    from nidtools.slam.map_server import MappingError, RemoteMap, Reply
+
+    def state_fails(self):
+        return Reply.failed(MappingError("the mapping process could not send its reply"))
+
+    monkeypatch.setattr(RemoteMap, "state", state_fails)
+    config = dataclasses.replace(
+        fast_config, slam=dataclasses.replace(fast_config.slam, threads=2)
+    )
+    out = tmp_path / "run"
+    with pytest.raises(MappingError, match=r"could not send its reply; the 16 frames .*--resume"):
+        run_slam(synth_frames, out, config, progress=False)
+    assert len(load_checkpoint(out / "ckpt.pt")["state"]["poses"]) == 16
+    assert len(read_tum_trajectory(out / "traj.txt")) == 16
+    monkeypatch.undo()
+    run_slam(synth_frames, out, fast_config, resume=out / "ckpt.pt", progress=False)
+    assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
