@@ -162,9 +162,7 @@ def test_a_mapping_process_failing_at_the_last_checkpoint_still_keeps_one(
         return Reply.failed(MappingError("the mapping process could not send its reply"))
 
     monkeypatch.setattr(RemoteMap, "state", state_fails)
-    config = dataclasses.replace(
-        fast_config, slam=dataclasses.replace(fast_config.slam, threads=2)
-    )
+    config = dataclasses.replace(fast_config, slam=dataclasses.replace(fast_config.slam, threads=2))
     out = tmp_path / "run"
     with pytest.raises(MappingError, match=r"could not send its reply; the 16 frames .*--resume"):
         run_slam(synth_frames, out, config, progress=False)
