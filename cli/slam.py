@@ -102,6 +102,11 @@ def slam(
     the frames carry a ground truth, OUT/groundtruth.txt (so that `nid evaluate
     traj.txt --gt groundtruth.txt` works in OUT).
     """
+    # First, while this process is light: the mapping process's server imports torch
+    # on another core while this process does.
+    from nidtools.slam.map_process import start_early
+
+    start_early(threads)
     # Imported here, not at the top, so that `nid --help` stays fast.
     from nidtools.slam import run_slam
 

@@ -10,8 +10,9 @@ against 59.9 s on fr1/rpy-200), while two processes run side by side at full spe
 
 :class:`MapServer` owns the map (a :class:`SceneMap`, its :class:`Mapper`), its random
 generators and a copy of every keyframe's images. :class:`LocalMap` calls it directly
-(one thread, or map feedback into tracking); :class:`RemoteMap` runs it in a spawned
-process fed through queues. Requests run one at a time in the order they were sent,
+(one thread, or map feedback into tracking); :class:`RemoteMap` runs it in a process
+of its own (forked from a server that imported torch, :mod:`~nidtools.slam.map_process`)
+fed through queues. Requests run one at a time in the order they were sent,
 each on the poses sent with it, and the server's generators are its own, so the map
 is the same whatever the timing: the same run gives the same map and trajectory
 with either kind, and a resumed run continues exactly.
@@ -27,9 +28,12 @@ import ctypes
 import functools
 import logging
 import multiprocessing as mp
+import multiprocessing.connection
+import os
 import queue
 import resource  # imported up front: at the end, memory may have run out
 import signal
+import threading
 import time
 import traceback
 from collections import deque
@@ -44,6 +48,7 @@ import torch
 from nidtools.camera import PinholeCamera
 from nidtools.config import SlamConfig
 from nidtools.errors import NidError
+from nidtools.slam import map_process
 from nidtools.slam.mapper import Mapper, MapRoundStats, MapSource, area_cdf
 from nidtools.slam.maps import SceneMap, build_map, restore_map
 from nidtools.threads import limit_threads
@@ -187,14 +192,29 @@ def keep_freed_memory() -> bool:
 
 
 def _die_with_parent() -> None:
-    """Have Linux kill this process when its parent dies (``PR_SET_PDEATHSIG``), so a
-    killed ``nid slam`` leaves no mapping process behind; elsewhere the serve loop
-    notices within a second."""
+    """End this process at once when ``nid slam``'s process dies, so a killed run leaves
+    no mapping process behind.
+
+    A thread waits on the parent's sentinel (a pipe that closes when it dies) and kills
+    this process then: it may be blocked where the serve loop never looks again (reading
+    a request the parent died while sending; the queues' pipes stay open here, so no
+    end of file comes). Linux's ``PR_SET_PDEATHSIG`` is set too, but it follows the
+    process that forked this one: the forkserver (:mod:`~nidtools.slam.map_process`),
+    which itself lives as long as this process does.
+    """
     try:
         PR_SET_PDEATHSIG = 1
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
     except (OSError, AttributeError):
         pass
+    parent = mp.parent_process()
+    if parent is not None:
+
+        def watch(sentinel: int) -> None:
+            mp.connection.wait([sentinel])
+            os.kill(os.getpid(), signal.SIGKILL)
+
+        threading.Thread(target=watch, args=(parent.sentinel,), daemon=True).start()
 
 
 def warm_up() -> None:
@@ -476,7 +496,7 @@ def _serve(
 
 
 class RemoteMap:
-    """:class:`MapServer` in a spawned process (a :class:`MapClient`); requests and
+    """:class:`MapServer` in a process of its own (a :class:`MapClient`); requests and
     replies go through queues (their feeder threads send big arrays without blocking the
     caller).
 
@@ -495,7 +515,7 @@ class RemoteMap:
         max_pending: int = 2,
         stop_requested: Callable[[], bool] | None = None,
     ):
-        ctx = mp.get_context("spawn")  # no fork of a process with OpenMP threads
+        ctx = map_process.context()  # forked from a server with torch imported
         self._requests = ctx.Queue()
         self._replies = ctx.Queue()
         self._process = ctx.Process(

@@ -3,6 +3,7 @@ one line, keeps a checkpoint of what it tracked, and ``--resume`` finishes it.""
 
 from __future__ import annotations
 
+import os
 import resource
 import signal
 import subprocess
@@ -32,11 +33,12 @@ def _sets() -> list[str]:
     return [a for item in FAST for a in ("--set", item)]
 
 
-def _start(frames: Path, out: Path) -> subprocess.Popen:
+def _start(frames: Path, out: Path, session: bool = False) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "nidtools.cli.main", "slam", str(frames), "-o", str(out),
          "--threads", "2", "-q", *_sets()],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=session,
     )  # fmt: skip
 
 
@@ -47,13 +49,21 @@ def _cmdline(pid: str) -> bytes:
         return b""
 
 
+def _children(pid: int) -> list[str]:
+    return Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+
+
 def _mapping_child(proc: subprocess.Popen, out: Path) -> int:
     """The mapping process's pid, once a few frames are logged (the run is under way)."""
     deadline = time.time() + 120
     log = out / "log.jsonl"
     while time.time() < deadline:
-        kids = Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
-        # multiprocessing also starts a resource tracker: the mapping process is the other.
+        # The mapping process is forked by multiprocessing's forkserver, a child of the
+        # run (beside the resource tracker); where there is none, the run's other child.
+        kids = _children(proc.pid)
+        servers = [k for k in kids if b"forkserver" in _cmdline(k)]
+        if servers:
+            kids = _children(int(servers[0]))
         mapping = [k for k in kids if b"resource_tracker" not in _cmdline(k)]
         if mapping and log.exists() and len(log.read_text().splitlines()) >= 4:
             return int(mapping[0])
@@ -171,3 +181,38 @@ def test_a_mapping_process_failing_at_the_last_checkpoint_still_keeps_one(
     monkeypatch.undo()
     run_slam(synth_frames, out, fast_config, resume=out / "ckpt.pt", progress=False)
     assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_a_killed_run_leaves_no_process_behind(frames, tmp_path):
+    out = tmp_path / "run"
+    proc = _start(frames, out)
+    child = _mapping_child(proc, out)
+    helpers = [int(k) for k in _children(proc.pid)]  # the forkserver, the resource tracker
+    proc.kill()
+    proc.wait()
+    deadline = time.time() + 10
+    left = [child, *helpers]
+    while left and time.time() < deadline:
+        left = [pid for pid in left if _alive(pid)]
+        time.sleep(0.1)
+    assert not left, [_cmdline(str(pid)) for pid in left]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"  # a zombie is gone but for its parent's wait
+
+
+def test_sigterm_to_the_whole_process_group_checkpoints_and_ends_with_143(frames, tmp_path):
+    # As a scheduler stops a job: every process of the group gets the signal. The mapping
+    # process and its forkserver ignore it, so the run can still fetch the map to checkpoint.
+    out = tmp_path / "run"
+    proc = _start(frames, out, session=True)
+    _mapping_child(proc, out)
+    os.killpg(proc.pid, signal.SIGTERM)
+    line = _ends_with_one_line(proc, 143, "interrupted: stopped by SIGTERM after frame ")
+    assert "the checkpoint is written" in line
+    _resumes(frames, out)
