@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import signal
 
-import torch._dynamo  # noqa: F401  (the first optimiser step imports it: 1.3 s)
-
 import nidtools.slam.map_server  # noqa: F401  (the mapping process's code, torch with it)
 
 signal.signal(signal.SIGTERM, signal.SIG_IGN)

@@ -2,12 +2,13 @@
 
 A mapping process of its own (``slam.threads`` >= 2, :class:`~nidtools.slam.map_server.
 RemoteMap`) used to be spawned: a fresh interpreter that imported torch (2.5-3.2 s on the
-2-core development machine) and ``torch._dynamo`` (its first optimiser step does, 1.3 s)
-before it could map the first frame, while tracking waited for it. Now it is forked from
-a multiprocessing *forkserver* whose preload (:mod:`nidtools.slam._map_preload`) imports
-them; ``nid slam`` starts that server first thing (:func:`start_early`), so the imports
-run on another core while the command does its own, and the mapping process is ready
-within milliseconds of being asked for.
+2-core development machine) before it could map the first frame, while tracking waited
+for it. Now it is forked from a multiprocessing *forkserver* whose preload
+(:mod:`nidtools.slam._map_preload`) imports it; ``nid slam`` starts that server first
+thing (:func:`start_early`), so the import runs on another core while the command does
+its own, and the mapping process is ready within milliseconds of being asked for. (Its
+optimiser is not torch.optim's, whose first use imports ``torch._dynamo``, 1.3 s more:
+:mod:`nidtools.slam.adam`.)
 
 Why a forkserver, not a plain fork of the tracking process: the server is a process of
 one thread that has run no torch operation, so a fork of it inherits no OpenMP pool or

@@ -49,6 +49,7 @@ from nidtools.camera import PinholeCamera
 from nidtools.config import SlamConfig
 from nidtools.errors import NidError
 from nidtools.slam import map_process
+from nidtools.slam.adam import FusedAdam
 from nidtools.slam.mapper import Mapper, MapRoundStats, MapSource, area_cdf
 from nidtools.slam.maps import SceneMap, build_map, restore_map
 from nidtools.threads import limit_threads
@@ -218,10 +219,10 @@ def _die_with_parent() -> None:
 
 
 def warm_up() -> None:
-    """Pay torch's one-off costs before the first frame needs them: the first
-    optimiser imports ``torch._dynamo`` (1.3 s here) and the first kernels initialise."""
+    """Pay torch's one-off costs before the first frame needs them: the first backward
+    pass and optimiser step initialise their kernels."""
     p = torch.nn.Parameter(torch.zeros(8, 8))
-    opt = torch.optim.Adam([p], fused=True)
+    opt = FusedAdam([{"params": [p], "lr": 1e-3}])
     (p * 2).sum().backward()
     opt.step()
 

@@ -24,6 +24,7 @@ import torch
 from nidtools.camera import PinholeCamera
 from nidtools.config import MappingConfig, RenderConfig
 from nidtools.jit import njit
+from nidtools.slam.adam import FusedAdam
 from nidtools.slam.lie import se3_exp
 from nidtools.slam.maps import SceneMap
 from nidtools.slam.rays import pixel_rays
@@ -92,17 +93,17 @@ class Mapper:
         self.render_cfg = render_cfg
         self.optimizer = self._make_optimizer()
 
-    def _make_optimizer(self) -> torch.optim.Optimizer:
+    def _make_optimizer(self) -> FusedAdam:
         groups = self.nmap.param_groups()
         # Dense Adam on the grids: a lazy update of only the rows a step touched was
         # measured too (as torch's SparseAdam): 15% faster on TUM fr1/rpy's map, 10%
-        # slower on the synthetic room, where a step touches most rows.
-        return torch.optim.Adam(
+        # slower on the synthetic room, where a step touches most rows. torch's own
+        # fused Adam, without torch.optim's start (nidtools.slam.adam).
+        return FusedAdam(
             [
                 {"params": groups["features"], "lr": self.cfg.lr_grid},
                 {"params": groups["decoders"], "lr": self.cfg.lr_decoder},
-            ],
-            fused=True,
+            ]
         )
 
     def rebuild_optimizer(self) -> None:
@@ -189,7 +190,7 @@ class Mapper:
             extra = self.nmap.geometry_loss(out.occupancy, z, depth, cfg, rc)
             if extra is not None:  # what the map supervises on the samples themselves
                 loss = loss + extra
-            self.optimizer.zero_grad(set_to_none=True)
+            self.optimizer.zero_grad()
             if pose_opt is not None:
                 pose_opt.zero_grad(set_to_none=True)
             if not torch.isfinite(loss):
