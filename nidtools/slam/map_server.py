@@ -24,6 +24,7 @@ most that far ahead of the map and the queues stay small.
 
 from __future__ import annotations
 
+import copy
 import ctypes
 import functools
 import logging
@@ -140,11 +141,16 @@ class MapServer:
             self.mapper.rebuild_optimizer()
 
     def state(self) -> dict:
-        """The map, its optimiser and generators, as checkpoint entries."""
+        """The map, its optimiser and generators, as checkpoint entries: copies, which
+        later rounds leave as they are. (Sent through a queue, a tensor's storage is
+        shared, not copied; the live map's would change under a checkpoint written
+        while mapping goes on, as at ``slam.pace: realtime``: a torn file, CRC failed.)"""
         return {
-            "map": None if self.nmap is None else self.nmap.state_dict(),
+            "map": None if self.nmap is None else copy.deepcopy(self.nmap.state_dict()),
             "map_geometry": None if self.nmap is None else self.nmap.describe(),
-            "optimizer": None if self.mapper is None else self.mapper.optimizer_state(),
+            "optimizer": (
+                None if self.mapper is None else copy.deepcopy(self.mapper.optimizer_state())
+            ),
             "map_rng": self.rng.bit_generator.state,
             "map_generator": self.generator.get_state(),
         }

@@ -59,6 +59,7 @@ from nidtools.progress import Progress
 from nidtools.slam.checkpoint import (
     MAP_STATE_KEYS,
     RESUMABLE_VERSION,
+    SystemState,
     checkpoint_frames,
     decode_state,
     frames_fingerprint,
@@ -67,7 +68,7 @@ from nidtools.slam.checkpoint import (
     slam_config_differences,
 )
 from nidtools.slam.frame_result import FrameResult
-from nidtools.slam.map_server import MappingError, empty_map_state, keep_freed_memory
+from nidtools.slam.map_server import MappingError, Reply, empty_map_state, keep_freed_memory
 from nidtools.slam.maps import with_map_config
 from nidtools.slam.observers import FrameObserver
 from nidtools.slam.pace import SensorClock
@@ -816,16 +817,69 @@ class _SlamRun:
         self.ckpt_path = out / CKPT_FILENAME
         self.saved_map = resume
         """The newest checkpoint holding this run's map, if any."""
+        self._later: tuple[SystemState, Reply[dict], np.ndarray] | None = None
+        """A realtime checkpoint waiting for its map (:meth:`checkpoint_behind`)."""
+        self._writer: threading.Thread | None = None
+        self._writer_error: BaseException | None = None
 
     def checkpoint(self, map_state: dict | None = None) -> None:
-        s = self.seq
+        """Write ckpt.pt now (after any checkpoint still being written behind tracking)."""
+        self._join_writer()
+        self._later = None  # this one is newer
         state = self.system.state(map_state)
+        self._save(state, self.frame_out.T_out_world, has_map=map_state is None)
+
+    def _save(self, state: SystemState, T_out_world: np.ndarray, has_map: bool) -> None:
+        s = self.seq
         save_checkpoint(
-            self.ckpt_path, state, self.config, s.fingerprint, self.frame_out.T_out_world,
-            s.path, s.camera,
-        )  # fmt: skip
-        if map_state is None:
+            self.ckpt_path, state, self.config, s.fingerprint, T_out_world, s.path, s.camera
+        )
+        if has_map:
             self.saved_map = self.ckpt_path
+
+    def checkpoint_behind(self) -> None:
+        """``slam.pace: realtime``: a checkpoint that does not stop tracking. Waiting for
+        the map's state and writing it (0.3-0.45 s for fr1/rpy's map, measured) stopped the
+        camera's frames for as long: 14 frames dropped at once on fr1/rpy first 200, which
+        lost the track for good (ATE 180 cm; 1.9 cm with no checkpoint in the run). The
+        tracking side is taken now, the map's state when it arrives (:meth:`poll_behind`),
+        and the file is written by a thread; one is skipped while the one before is
+        still on its way."""
+        if self._later is not None or (self._writer is not None and self._writer.is_alive()):
+            return
+        self._raise_writer_error()
+        state, reply = self.system.state_later()
+        self._later = (state, reply, self.frame_out.T_out_world.copy())
+
+    def poll_behind(self) -> None:
+        """Start writing the waiting checkpoint once its map has arrived (a failed mapping
+        process raises here, as in any wait for it)."""
+        if self._later is None or not self._later[1].done:
+            self._raise_writer_error()
+            return
+        state, reply, T_out_world = self._later
+        self._later = None
+        state.map = reply.result()
+
+        def write() -> None:
+            try:
+                self._save(state, T_out_world, has_map=True)
+            except BaseException as exc:  # raised in the frame loop, at the next poll
+                self._writer_error = exc
+
+        self._writer = threading.Thread(target=write, name="nid-checkpoint")
+        self._writer.start()
+
+    def _join_writer(self) -> None:
+        if self._writer is not None:
+            self._writer.join()
+            self._writer = None
+        self._raise_writer_error()
+
+    def _raise_writer_error(self) -> None:
+        if self._writer_error is not None:
+            error, self._writer_error = self._writer_error, None
+            raise error
 
     def frames(self, end: int, bar: Progress, outputs: _FrameOutputs) -> int | None:
         """Frames ``start`` to ``end`` and, at the sequence's end, the final mapping pass;
@@ -857,7 +911,12 @@ class _SlamRun:
             if stats.tracked:
                 bar.set_postfix_str(f"fps={bar.n / max(bar.elapsed_s, 1e-9):.2f}")
             if nxt // every > i // every:  # a multiple of checkpoint_every passed
-                self.checkpoint()
+                if realtime:
+                    self.checkpoint_behind()
+                else:
+                    self.checkpoint()
+            if realtime:
+                self.poll_behind()
             stats.map_s += self.frame_log.write_finished()
             if self.stop.signum is not None:
                 stopped_after = i + 1  # a frame boundary: checkpoint and stop

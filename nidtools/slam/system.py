@@ -351,12 +351,30 @@ class SlamSystem:
                 :func:`empty_map_state`, from which :meth:`restore` rebuilds the map).
         """
         if map_state is None:  # the map covers every keyframe
-            grow = self.extent.take_pending()
-            if grow is not None:
-                self.map.grow(*grow)
+            self._grow_pending()
+        return self._state(map_state if map_state is not None else self.map.state().result())
+
+    def state_later(self) -> tuple[SystemState, Reply[dict]]:
+        """:meth:`state` without waiting for the map (``slam.pace: realtime``, whose
+        tracking must not stop for it): the tracking side as it is now, its ``map`` still
+        empty, and the reply that brings the map's entries once the rounds sent before
+        are done. Keyframes are copied (the pose graph moves their poses later); the rest
+        is replaced, not changed, by the live system."""
+        self._grow_pending()
+        reply = self.map.state()
+        state = self._state({})
+        state.keyframes = [dataclasses.replace(kf) for kf in state.keyframes]
+        return state, reply
+
+    def _grow_pending(self) -> None:
+        grow = self.extent.take_pending()
+        if grow is not None:
+            self.map.grow(*grow)
+
+    def _state(self, map_state: dict) -> SystemState:
         g = self.graph
         return SystemState(
-            map=map_state if map_state is not None else self.map.state().result(),
+            map=map_state,
             keyframes=list(g.keyframes),
             poses=g.poses,
             frame_refs=dict(g.frame_refs),

@@ -96,3 +96,53 @@ def test_realtime_that_keeps_up_tracks_every_frame_as_offline_does(
     offline = resolve_config(overrides=[*FAST, "slam.threads=2"])
     run_slam(synth_frames, tmp_path / "off", offline, progress=False)
     assert (tmp_path / "rt" / "traj.txt").read_text() == (tmp_path / "off" / "traj.txt").read_text()
+
+
+@pytest.mark.slow
+def test_realtime_checkpoints_are_written_behind_tracking_and_resume(
+    synth_frames, tmp_path, monkeypatch
+):
+    """A periodic checkpoint at the sensor's rate never waits for the map (that stopped
+    the camera's frames for 0.3-0.45 s on fr1/rpy): the map's state is taken when it
+    arrives and the file is written by a thread. What it wrote resumes."""
+    import shutil
+    import threading
+
+    from nidtools.slam.checkpoint import load_checkpoint
+    from nidtools.slam.system import SlamSystem
+
+    _with_clock_speed(monkeypatch, 0.5)
+    waits: list[int] = []
+    state = SlamSystem.state
+
+    def waiting_state(self, map_state=None):
+        waits.append(len(self.poses))
+        return state(self, map_state)
+
+    monkeypatch.setattr(SlamSystem, "state", waiting_state)
+    behind: list[int] = []
+    save = pipeline._SlamRun._save
+
+    def spy(self, st, T_out_world, has_map):
+        save(self, st, T_out_world, has_map)
+        if threading.current_thread().name == "nid-checkpoint":
+            behind.append(len(st.poses))
+            shutil.copy(self.ckpt_path, tmp_path / f"behind-{len(st.poses)}.pt")
+
+    monkeypatch.setattr(pipeline._SlamRun, "_save", spy)
+    cfg = resolve_config(
+        overrides=[*FAST, "slam.pace=realtime", "slam.threads=2", "slam.checkpoint_every=4"]
+    )
+    summary = run_slam(synth_frames, tmp_path / "rt", cfg, progress=False)
+    assert behind and all(n < 16 for n in behind)  # written mid-run, by the thread
+    assert waits == [summary.tracked]  # the only wait for the map: the last checkpoint
+    first = tmp_path / f"behind-{behind[0]}.pt"
+    assert len(load_checkpoint(first)["state"]["poses"]) == behind[0]
+    monkeypatch.undo()
+    out = tmp_path / "resumed"
+    out.mkdir()
+    shutil.copy(first, out / "ckpt.pt")
+    offline = resolve_config(overrides=[*FAST, "slam.threads=1"])
+    resumed = run_slam(synth_frames, out, offline, resume=out / "ckpt.pt", progress=False)
+    assert resumed.tracked == 16 - behind[0]
+    assert len(read_tum_trajectory(out / "traj.txt")) == 16
