@@ -103,10 +103,12 @@ def slam(
     traj.txt --gt groundtruth.txt` works in OUT).
     """
     # First, while this process is light: the mapping process's server imports torch
-    # on another core while this process does.
+    # on another core while this process does (not when one thread is asked for: mapping
+    # then runs here, and the import would only take the core of a job beside this one).
     from nidtools.slam.map_process import start_early
 
-    start_early(threads)
+    if 1 not in [threads, *(_threads_set(item) for item in overrides)]:
+        start_early(threads)
     # Imported here, not at the top, so that `nid --help` stays fast.
     from nidtools.slam import run_slam
 
@@ -146,3 +148,9 @@ def slam(
         observers=observers,
     )
     report(summary.lines(), quiet)
+
+
+def _threads_set(override: str) -> int | None:
+    """N of a ``--set slam.threads=N``, else None."""
+    key, _, value = override.partition("=")
+    return int(value) if key.strip() == "slam.threads" and value.strip().isdigit() else None

@@ -841,7 +841,7 @@ class _SlamRun:
         """``slam.pace: realtime``: a checkpoint that does not stop tracking. Waiting for
         the map's state and writing it (0.3-0.45 s for fr1/rpy's map, measured) stopped the
         camera's frames for as long: 14 frames dropped at once on fr1/rpy first 200, which
-        lost the track for good (ATE 180 cm; 1.9 cm with no checkpoint in the run). The
+        lost the track for good (ATE 180 cm; 1.81 cm with no checkpoint in the run). The
         tracking side is taken now, the map's state when it arrives (:meth:`poll_behind`),
         and the file is written by a thread; one is skipped while the one before is
         still on its way."""

@@ -86,3 +86,34 @@ def test_threads_must_not_be_negative(capsys, synth_frames, tmp_path):
     for command in (["slam", synth_frames], ["extract-mesh", tmp_path / "c.pt"]):
         code, _, err = run_nid(capsys, *command, "-o", tmp_path / "o.ply", "--threads", "-1")
         assert_one_line_error(code, err, "--threads")
+
+
+@pytest.mark.parametrize(
+    ("args", "server"),
+    [(["--set", "slam.threads=1"], False), (["--threads", "1"], False), (["--threads", "2"], True)],
+)
+def test_the_mapping_process_server_starts_only_where_a_mapping_process_follows(
+    synth_frames, tmp_path, args, server
+):
+    # The server imports torch in the background: beside a one-thread job, that import
+    # only took the core of the job beside it (two such jobs at once: 1.02x -> 1.40x).
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = (
+        "import sys\n"
+        "from multiprocessing import forkserver\n"
+        "from cli.main import main\n"
+        "try:\n"
+        "    main(sys.argv[1:])\n"
+        "finally:\n"
+        "    print(forkserver._forkserver._forkserver_pid is not None)\n"
+    )
+    argv = ["slam", str(synth_frames), "-o", str(tmp_path / "run"), "-q", "--end", "2", *args]
+    sets = [a for item in FAST for a in ("--set", item)]
+    res = subprocess.run(
+        [sys.executable, "-c", code, *argv, *sets],
+        cwd=Path(__file__).resolve().parents[2], capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert res.stdout.strip().splitlines()[-1] == str(server), res.stderr
