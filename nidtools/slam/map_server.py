@@ -606,18 +606,26 @@ class RemoteMap:
         if self.failed is not None:  # the error is the reply's, raised where it is read
             return Reply.failed(MappingError(self.failed))
         reply: Reply[Any] = Reply(self)
+        self._note_memory()
         self._seq += 1
         self._waiting.append((self._seq, reply, progress))
         self._requests.put((self._seq, method, args, progress is not None))
         return reply
 
-    def _watch(self, since: float) -> None:
-        """Checks while waiting (``since``: when this wait began): the process alive and
-        running, no stop request left unanswered too long."""
+    def _note_memory(self) -> dict[str, str]:
+        """The process's /proc status, its peak memory noted (gone once it has died, so
+        read at every request too: a process ready at once may be killed before any
+        wait has read it)."""
         status = _proc_status(self._process.pid) if self._process.pid else {}
         hwm = status.get("VmHWM", "0 kB").split()
         if hwm and hwm[0].isdigit():
             self._seen_rss_mb = max(self._seen_rss_mb, int(hwm[0]) / 1024)
+        return status
+
+    def _watch(self, since: float) -> None:
+        """Checks while waiting (``since``: when this wait began): the process alive and
+        running, no stop request left unanswered too long."""
+        status = self._note_memory()
         if not self._process.is_alive():
             self._fail(_describe_exit(self._process.exitcode, self._seen_rss_mb))
         waited = time.monotonic() - since

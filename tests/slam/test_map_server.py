@@ -102,7 +102,9 @@ def test_a_dead_mapping_process_is_an_error_not_a_hang(cfg):
         m.state().result()
         m._process.kill()
         m._process.join()
-        with pytest.raises(MappingError, match=r"killed \(SIGKILL\)"):
+        # The memory it was last seen at, though no wait read it while it ran (a
+        # process forked ready answers at once).
+        with pytest.raises(MappingError, match=r"killed \(SIGKILL\) at \d+ MB of memory"):
             m.state().result()
     finally:
         m.close()
