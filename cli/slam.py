@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from nidtools.config import resolve_config
+from nidtools.config import parse_override, resolve_config
 
 from .common import common_options, config_option, out_option, report, threads_option, with_logging
 
@@ -152,5 +152,5 @@ def slam(
 
 def _threads_set(override: str) -> int | None:
     """N of a ``--set slam.threads=N``, else None."""
-    key, _, value = override.partition("=")
-    return int(value) if key.strip() == "slam.threads" and value.strip().isdigit() else None
+    keys, value = parse_override(override)
+    return value if keys == ["slam", "threads"] and isinstance(value, int) else None
