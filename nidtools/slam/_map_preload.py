@@ -13,5 +13,12 @@ from __future__ import annotations
 import signal
 
 import nidtools.slam.map_server  # noqa: F401  (the mapping process's code, torch with it)
+from nidtools.jit import start_up
 
 signal.signal(signal.SIGTERM, signal.SIG_IGN)
+# numba's start-up (nidtools.jit), or the first round pays it: its keyframe's sampling
+# weights are the mapping process's first compiled loop. fr1/xyz: the first round
+# 1.33 -> 0.91-1.07 s; the tracking process may then wait up to 0.35 s more for the
+# server, which was ready before it (paid after the fork instead, the child is ready
+# 0.6 s later, and the first round starts later by about 0.15 s than this way).
+start_up()

@@ -46,6 +46,7 @@ from typing import Any, Generic, Protocol, TypeVar
 import numpy as np
 import torch
 
+from nidtools import jit
 from nidtools.camera import PinholeCamera
 from nidtools.config import SlamConfig
 from nidtools.errors import NidError
@@ -226,11 +227,13 @@ def _die_with_parent() -> None:
 
 def warm_up() -> None:
     """Pay torch's one-off costs before the first frame needs them: the first backward
-    pass and optimiser step initialise their kernels."""
+    pass and optimiser step initialise their kernels; and numba's start-up where the
+    forkserver has not paid it already (a spawned process: :mod:`~nidtools.slam.map_process`)."""
     p = torch.nn.Parameter(torch.zeros(8, 8))
     opt = FusedAdam([{"params": [p], "lr": 1e-3}])
     (p * 2).sum().backward()
     opt.step()
+    jit.start_up()
 
 
 class MappingError(NidError):

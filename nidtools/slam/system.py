@@ -47,7 +47,15 @@ from nidtools.slam.inpaint import inpaint
 from nidtools.slam.keyframe_graph import KeyframeGraph
 from nidtools.slam.keyframes import Keyframe, backproject
 from nidtools.slam.map_extent import MapExtent
-from nidtools.slam.map_server import LocalMap, MapClient, MappingError, Progress, RemoteMap, Reply
+from nidtools.slam.map_server import (
+    LocalMap,
+    MapClient,
+    MappingError,
+    Progress,
+    RemoteMap,
+    Reply,
+    RoundResult,
+)
 from nidtools.slam.maps import map_config
 from nidtools.slam.rounds import RoundPlanner
 from nidtools.slam.tracking import FrameInputs, FrameTracker, measured_depth, segmenter_mask
@@ -176,17 +184,17 @@ class SlamSystem:
         already, so a non-keyframe's mapping round is dropped rather than waited for."""
         t0 = time.perf_counter()
         self.next_frame = frame.index + 1
-        inp = FrameInputs.of(frame, self.cfg.use_masks)
+        first = not self.has_map
+        # The first frame's in numpy: its compiled loops start after its round is sent.
+        inp = FrameInputs.of(frame, self.cfg.use_masks, compiled=not first)
         result = FrameResult(
             frame.index, frame.timestamp_s, None, dynamic_share=float(inp.mask.mean())
         )
         if np.count_nonzero(inp.depth) < MIN_VALID_SHARE * inp.depth.size:
             result.skipped = "no valid static depth"
             return result
-        first = not self.has_map
         trusted = True
         if first:
-            inp.new_view(self.frontend, frame.color_rgb)  # (tracking makes the others')
             T = self._start_map(frame, inp, result)
         else:
             tracked = self.tracker.track_frame(frame, inp, result)
@@ -209,13 +217,14 @@ class SlamSystem:
         if trusted:
             stride = VIEW_DEPTH_STRIDE
             self.view_depths[frame.index] = inp.depth[::stride, ::stride].astype(np.float16)
-            self._inpaint(frame, inp, result, T, first)
-            if first or frame.index % max(self.cfg.mapping.every, 1) == 0:
+        if trusted and not first:  # (the first frame's round went with the new map)
+            self._inpaint(frame, inp, result, T)
+            if frame.index % max(self.cfg.mapping.every, 1) == 0:
                 if self._drops_round(result, late):
                     result.map_dropped = True
                     self.rounds_dropped += 1
                 else:
-                    self._send_round(frame, inp, result, T, first)
+                    self._send_round(frame, inp, result, T)
         return result
 
     def _drops_round(self, result: FrameResult, late: bool) -> bool:
@@ -226,24 +235,46 @@ class SlamSystem:
         return self.map.busy() if self.map.background else late
 
     def _start_map(self, frame: PreprocessedFrame, inp: FrameInputs, result: FrameResult):
-        """The first frame: the map's box, the first keyframe; returns its pose."""
+        """The first frame: the map's box, the first keyframe and the round that builds
+        the map from it, waited for; returns the frame's pose.
+
+        The front-end's view of the frame is made while the mapping process builds the
+        map: the view's compiled loops are the process's first, which pay numba's
+        start-up (:mod:`nidtools.jit`), and its inputs are made in numpy for that. With
+        numba's start-up in the mapping process's server too, alternating four times
+        with the code before: fr1/xyz (10 frames) first frame mapped 2.04-2.53 ->
+        1.61-2.08 s, the run 3.04-3.57 -> 2.69-3.33 s; the crowd on fr1/rpy to frame
+        60 1.39-1.67 against 2.10-2.41 s (the whole run 8.40-9.84 against 9.01-10.40)."""
         t0 = time.perf_counter()
         # The map's world is the ground truth's when the first frame has it.
         T = frame.T_world_cam.copy() if frame.T_world_cam is not None else np.eye(4)
         pts = None if self.extent.fixed else backproject(inp.depth, self.camera, T, step=8)
         self.map.create(*self.extent.start(pts))
         self.has_map = True
-        self._add_keyframe(frame, inp, T, result.dynamic_share, inp.view)
+        k = self._new_keyframe(frame, inp, T, result.dynamic_share)
         result.keyframe = True
+        reply = self._send_round(frame, inp, result, T, first=True)
+        inp.new_view(self.frontend, frame.color_rgb)  # (tracking makes the others')
+        self.frontend.add_keyframe(k, self.graph.keyframes[k], inp.view)
         result.seconds["track"] = time.perf_counter() - t0
+        try:
+            reply.result()
+        except MappingError as exc:  # the frame is done: the error is its round's
+            result.map_reply = Reply.failed(exc)
         return T
 
     def _add_keyframe(self, frame, inp: FrameInputs, T, dynamic_share: float, view) -> int:
-        """A new keyframe, given to the front-end (``view``: its view, or None to have
-        it made from the keyframe) and the map, the map's box grown to it."""
+        """A new keyframe (:meth:`_new_keyframe`), given to the front-end too (``view``:
+        its view, or None to have it made from the keyframe)."""
+        k = self._new_keyframe(frame, inp, T, dynamic_share)
+        self.frontend.add_keyframe(k, self.graph.keyframes[k], view)
+        return k
+
+    def _new_keyframe(self, frame, inp: FrameInputs, T, dynamic_share: float) -> int:
+        """A new keyframe in the graph, the tracking reference and the map, the map's box
+        grown to it (not yet the front-end's)."""
         k, pts = self.graph.add(frame, inp.depth, T, dynamic_share, inp.mask)
         kf = self.graph.keyframes[k]
-        self.frontend.add_keyframe(k, kf, view)
         self.tracker.ref_keyframe = k
         self.map.add_keyframe(k, kf.color_rgb, kf.depth_m)
         self.extent.cover(pts, frame.index)
@@ -277,10 +308,10 @@ class SlamSystem:
             result.seconds["graph"] = time.perf_counter() - t1
         return T
 
-    def _inpaint(self, frame, inp: FrameInputs, result: FrameResult, T, first: bool) -> None:
+    def _inpaint(self, frame, inp: FrameInputs, result: FrameResult, T) -> None:
         """Repair the frame's dynamic region from the keyframes (``result.inpainted``)."""
         ic = self.cfg.inpainting
-        if not ic.enabled or not inp.mask.any() or first:
+        if not ic.enabled or not inp.mask.any():
             return
         t1 = time.perf_counter()
         result.inpainted = inpaint(
@@ -295,23 +326,24 @@ class SlamSystem:
         )
         result.seconds["inpaint"] = time.perf_counter() - t1
 
-    def _send_round(self, frame, inp: FrameInputs, result: FrameResult, T, first: bool) -> None:
-        """Send the frame's mapping round (``result.map_reply``): the first one builds the
-        map from nothing and is waited for, with progress."""
+    def _send_round(
+        self, frame, inp: FrameInputs, result: FrameResult, T, first: bool = False
+    ) -> Reply[RoundResult]:
+        """Send the frame's mapping round; returns its reply (``result.map_reply`` too).
+        The first builds the map from nothing, with progress (its caller waits for it)."""
         rep = result.inpainted
         color = frame.color_rgb if rep is None else rep.color_rgb
         depth = inp.depth if rep is None else rep.depth_m
         req, result.selection = self.rounds.for_frame(color, depth, T, result.keyframe, first)
         try:
             reply = self.map.round(req, self.map_progress if first else None)
-            if first:
-                reply.result()
         except MappingError as exc:  # the frame is done: the error is its round's
             reply = Reply.failed(exc)
         if self.cfg.mapping.refine_poses:  # LocalMap: done already
             done = reply.result()
             self.graph.apply_pose_updates(done.refined, done.stats.pose_updates)
         result.map_reply = reply
+        return reply
 
     def _rebuild_map(self) -> None:
         """A map from the keyframes alone (a checkpoint written after the mapping process

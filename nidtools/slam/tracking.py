@@ -76,6 +76,16 @@ def _measured_and_masked(depth_m: np.ndarray, mask: np.ndarray) -> tuple[np.ndar
     return measured, depth
 
 
+def _measured_and_masked_numpy(
+    depth_m: np.ndarray, mask: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_measured_and_masked` in numpy's whole-array passes (``mask`` (H, W))."""
+    with np.errstate(over="ignore"):  # a float64 too large for float32: inf, as the loop's
+        measured = np.where(np.isfinite(depth_m), depth_m, 0).astype(np.float32)
+    measured[measured < 0] = 0
+    return measured, np.where(mask, np.float32(0), measured)
+
+
 def segmenter_mask(frame: PreprocessedFrame, use_masks: bool) -> np.ndarray:
     """(H, W) bool: the pixels the segmenter marked dynamic (none with ``use_masks`` off)."""
     if not use_masks or frame.mask is None:
@@ -114,9 +124,13 @@ class FrameInputs:
         return self.view is not None and self.view_mask is self.mask
 
     @classmethod
-    def of(cls, frame: PreprocessedFrame, use_masks: bool) -> FrameInputs:
+    def of(cls, frame: PreprocessedFrame, use_masks: bool, compiled: bool = True) -> FrameInputs:
+        """``compiled=False``: numpy's passes instead of the compiled loop (the same
+        arrays; a few ms more at 640x480), where a process's first compiled loop and
+        numba's start-up with it (:mod:`nidtools.jit`) would hold up what waits for it."""
         mask = segmenter_mask(frame, use_masks)
-        measured, depth = _measured_and_masked(_kernel_dtype(frame.depth_m), mask)
+        split = _measured_and_masked if compiled else _measured_and_masked_numpy
+        measured, depth = split(_kernel_dtype(frame.depth_m), mask)
         return cls(measured, mask, depth, mask, depth)
 
 

@@ -1,0 +1,87 @@
+"""How a run starts: the first frame's map round goes out before the tracking side's
+first compiled loops run, and the first frame's inputs equal every other frame's."""
+
+import numpy as np
+import pytest
+
+from nidtools.artifacts.frames import FramesReader
+from nidtools.config import resolve_config
+from nidtools.slam import tracking
+from nidtools.slam.system import SlamSystem
+from tests.helpers.slam_frames import FAST
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64, np.float16])
+def test_the_first_frames_numpy_inputs_equal_the_compiled_loops(dtype):
+    """The same arrays bit for bit (signed zeros, non-finite and negative values, a
+    float64 past float32's range) from either path of :meth:`FrameInputs.of`."""
+    rng = np.random.default_rng(2)
+    depth = (rng.normal(size=(48, 64)) * 3).astype(dtype)
+    depth[0, :4] = [np.nan, np.inf, -np.inf, -0.0]
+    if dtype == np.float64:
+        depth[0, 4] = 1e300
+    mask = rng.random(depth.shape) < 0.3
+    kernel_depth = tracking._kernel_dtype(depth)
+    want = tracking._measured_and_masked(kernel_depth, mask)
+    got = tracking._measured_and_masked_numpy(kernel_depth, mask)
+    for a, b in zip(got, want, strict=True):
+        assert a.dtype == b.dtype == np.float32
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(np.signbit(a), np.signbit(b))
+
+
+class _Recorder:
+    """Wraps an object, logging the calls of the named methods (and of ``result`` on
+    what ``round`` returns) in ``log``."""
+
+    def __init__(self, inner, names, log):
+        self._inner, self._names, self._log = inner, names, log
+
+    def __getattr__(self, name):
+        attr = getattr(self._inner, name)
+        if name not in self._names:
+            return attr
+
+        def call(*args, **kwargs):
+            self._log.append(name)
+            out = attr(*args, **kwargs)
+            if name == "round":
+                inner_result = out.result
+
+                def result():
+                    self._log.append("wait")
+                    return inner_result()
+
+                out.result = result
+            return out
+
+        return call
+
+
+def test_the_first_round_is_sent_before_the_view_and_waited_for_after_it(synth_frames, monkeypatch):
+    """The first frame's view (its pyramid: the process's first compiled loops, numba's
+    start-up with them) is made while the map is built from the frame, not before; the
+    frame still returns with its map built."""
+    cfg = resolve_config(overrides=FAST)
+    log: list[str] = []
+    with FramesReader(synth_frames) as reader:
+        system = SlamSystem(reader.camera, cfg.slam)
+        system.map = _Recorder(system.map, {"create", "add_keyframe", "round"}, log)
+        system.frontend = _Recorder(system.frontend, {"view", "add_keyframe"}, log)
+        compiled = []
+        of = tracking.FrameInputs.of.__func__
+        monkeypatch.setattr(
+            tracking.FrameInputs,
+            "of",
+            classmethod(
+                lambda cls, *a, **k: compiled.append(k.get("compiled", True)) or of(cls, *a, **k)
+            ),
+        )
+        first = system.process(reader[0])
+        second = system.process(reader[1])
+    assert log[: log.index("wait") + 1] == [
+        "create", "add_keyframe", "round", "view", "add_keyframe", "wait",
+    ]  # fmt: skip
+    assert first.map_reply.done and first.keyframe
+    assert compiled == [False, True]  # numpy's passes for the first frame only
+    assert second.T_world_cam is not None
