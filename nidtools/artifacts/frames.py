@@ -84,9 +84,10 @@ class PreprocessedFrame:
         timestamp_s: seconds.
         name: colour file stem of the source frame.
         color_rgb: (H, W, 3) uint8 RGB.
-        depth_raw_m: (H, W) float32 metres as read, 0 = invalid.
+        depth_raw_m: (H, W) float32 metres as read, 0 = invalid (None: not read, see
+            :meth:`FramesReader.read`).
         depth_m: (H, W) float32 revised depth, metres, 0 = invalid.
-        mask_raw: (H, W) bool, the segmenter's dynamic mask.
+        mask_raw: (H, W) bool, the segmenter's dynamic mask (None: not read).
         mask: (H, W) bool, the refined dynamic mask (True = dynamic).
         T_world_cam: (4, 4) float64 ground-truth camera-to-world, or None.
         detections: (K,) structured array of :data:`DETECTION_DTYPE`.
@@ -96,9 +97,9 @@ class PreprocessedFrame:
     timestamp_s: float
     name: str
     color_rgb: np.ndarray
-    depth_raw_m: np.ndarray
+    depth_raw_m: np.ndarray | None
     depth_m: np.ndarray
-    mask_raw: np.ndarray
+    mask_raw: np.ndarray | None
     mask: np.ndarray
     T_world_cam: np.ndarray | None
     detections: np.ndarray
@@ -243,6 +244,8 @@ class FramesWriter:
         H, W = self.camera.height, self.camera.width
         check_shape(frame.color_rgb, (H, W, 3), "color_rgb")
         check_shape(frame.depth_m, (H, W), "depth_m")
+        if frame.depth_raw_m is None or frame.mask_raw is None:
+            raise ArtifactError(f"frame {frame.index} has no raw depth or mask to write")
         check_shape(frame.depth_raw_m, (H, W), "depth_raw_m")
         check_shape(frame.mask, (H, W), "mask")
         check_shape(frame.mask_raw, (H, W), "mask_raw")
@@ -456,6 +459,12 @@ class FramesReader:
         return self._det if index is None else self._det[self._det_frames == index]
 
     def __getitem__(self, index: int) -> PreprocessedFrame:
+        return self.read(index)
+
+    def read(self, index: int, raw: bool = True) -> PreprocessedFrame:
+        """Frame ``index``. ``raw=False``: only what slam reads (:data:`HASHED`; the raw
+        depth and mask None), a third less to decompress (10.7 against 16.9 ms a
+        640x480 frame at compression 1, measured on fr1/rpy)."""
         n = len(self)
         if not -n <= index < n:
             raise IndexError(f"frame {index} out of range for {n} frames")
@@ -463,7 +472,7 @@ class FramesReader:
         h5 = self._h5
         pose = self.T_world_cam_gt[i]
         try:
-            images = {name: h5[name][i] for name in _PER_FRAME}
+            images = {name: h5[name][i] for name in (_PER_FRAME if raw else HASHED)}
             name = _attr_str(self._names[i])
         except (OSError, RuntimeError) as exc:  # HDF5's own words: "Can't synchronously read"
             first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
@@ -476,9 +485,9 @@ class FramesReader:
             timestamp_s=float(self.timestamps_s[i]),
             name=name,
             color_rgb=images["color"],
-            depth_raw_m=images["depth_raw"],
+            depth_raw_m=images["depth_raw"] if raw else None,
             depth_m=images["depth"],
-            mask_raw=images["mask_raw"].astype(bool),
+            mask_raw=images["mask_raw"].astype(bool) if raw else None,
             mask=images["mask"].astype(bool),
             T_world_cam=pose.copy() if np.isfinite(pose).all() else None,
             detections=self.detections(i),

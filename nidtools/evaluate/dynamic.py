@@ -40,6 +40,7 @@ def inpainting_metrics(
     fills, errors, sq = [], [], []
     with FramesReader(inpainted_h5) as r:
         for f in r:
+            assert f.mask_raw is not None  # read whole
             if not f.mask_raw.any():
                 continue
             filled = f.mask_raw & ~f.mask

@@ -891,7 +891,7 @@ class _SlamRun:
         stopped_after = None
         i = self.start
         while i < end:
-            frame = reader[i]
+            frame = reader.read(i, raw=False)  # what slam reads, no more
             res = system.process(frame, late=clock is not None and clock.latest() > i)
             stats.add(res, time.perf_counter() - self.t_start)
             self.frame_log.add(res)

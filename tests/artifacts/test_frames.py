@@ -123,6 +123,32 @@ def test_wrong_frame_shape_is_refused(tmp_path):
     assert not (tmp_path / "f.h5").exists()
 
 
+def test_slam_reads_what_the_content_hash_covers_and_no_more(tmp_path):
+    """``read(i, raw=False)``: the hashed images as ``reader[i]`` has them, the raw
+    depth and mask not read (None); such a frame cannot be written back."""
+    from nidtools.artifacts.frames import HASHED
+
+    path = tmp_path / "frames.h5"
+    _write(path)
+    assert HASHED == ("color", "depth", "mask")
+    with FramesReader(path) as r:
+        for i in range(len(r)):
+            whole, slim = r[i], r.read(i, raw=False)
+            assert slim.depth_raw_m is None and slim.mask_raw is None
+            for field in ("color_rgb", "depth_m", "mask"):
+                np.testing.assert_array_equal(getattr(slim, field), getattr(whole, field))
+            if whole.T_world_cam is None:
+                assert slim.T_world_cam is None
+            else:
+                np.testing.assert_array_equal(slim.T_world_cam, whole.T_world_cam)
+            assert (slim.index, slim.name, slim.timestamp_s) == (i, whole.name, whole.timestamp_s)
+    with (
+        pytest.raises(ArtifactError, match="no raw depth or mask"),
+        FramesWriter(tmp_path / "back.h5", CAM, {}) as w,
+    ):
+        w.append(slim)
+
+
 @pytest.mark.parametrize("compression", [0, 1])
 def test_every_frame_carries_the_hash_of_what_slam_reads(tmp_path, compression):
     from nidtools.artifacts.frames import content_hash
