@@ -51,7 +51,8 @@ key                        meaning
 ``view_depth_stride``      this (for extract-mesh's visibility culling)
 ``tracker``                ``ref_keyframe``, ``prev`` (last pose or None),
                            ``velocity`` (constant-velocity model, (4, 4)),
-                           ``prev_timestamp_s`` (of ``prev``; absent in older
+                           ``prev_timestamp_s`` (of ``prev``), ``velocity_gap_s``
+                           (the seconds ``velocity`` spans; both absent in older
                            checkpoints)
 ``last_keyframe_frame``    frame index of the newest keyframe (-1: none)
 ``next_frame``             where a resumed run starts
@@ -109,6 +110,9 @@ class TrackerState:
     prev_timestamp_s: float | None = None
     """Timestamp of the last tracked frame (the lost check's speed); None in
     checkpoints that predate it."""
+    velocity_gap_s: float | None = None
+    """Seconds ``velocity`` spans (the motion model's time scaling); None in checkpoints
+    that predate it."""
 
 
 @dataclass
@@ -166,6 +170,7 @@ def encode_state(s: SystemState) -> dict:
             "prev": None if s.tracker.prev is None else _t(s.tracker.prev),
             "velocity": _t(s.tracker.velocity),
             "prev_timestamp_s": s.tracker.prev_timestamp_s,
+            "velocity_gap_s": s.tracker.velocity_gap_s,
         },
         "last_keyframe_frame": s.last_keyframe_frame,
         "next_frame": s.next_frame,
@@ -211,6 +216,7 @@ def decode_state(state: dict) -> SystemState:
             None if tr["prev"] is None else tr["prev"].numpy(),
             tr["velocity"].numpy(),
             tr.get("prev_timestamp_s"),
+            tr.get("velocity_gap_s"),
         ),
         last_keyframe_frame=state["last_keyframe_frame"],
         next_frame=state["next_frame"],

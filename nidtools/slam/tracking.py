@@ -180,13 +180,16 @@ class FrameTracker:
     def state(self) -> TrackerState:
         """The reference keyframe and the motion model, for a checkpoint."""
         m = self.motion
-        return TrackerState(self.ref_keyframe, m.prev, m.velocity, m.prev_timestamp_s)
+        return TrackerState(
+            self.ref_keyframe, m.prev, m.velocity, m.prev_timestamp_s, m.velocity_gap_s
+        )
 
     def restore(self, state: TrackerState) -> None:
         self.ref_keyframe = state.ref_keyframe
         self.motion.prev = state.prev
         self.motion.velocity = state.velocity
         self.motion.prev_timestamp_s = state.prev_timestamp_s
+        self.motion.velocity_gap_s = state.velocity_gap_s
 
     @property
     def motion_on(self) -> bool:
@@ -200,6 +203,7 @@ class FrameTracker:
         """Masks, tracking, motion masks and the lost check of a frame after the first;
         ``result.lost`` (and ``result.recovered``) say whether the track is trusted."""
         t0 = time.perf_counter()
+        self.motion.at(frame.timestamp_s)
         if self.cfg.tracking.reference == "oldest":
             self._choose_reference(inp.depth)
         k = self.ref_keyframe
@@ -256,7 +260,7 @@ class FrameTracker:
         """Pixels a warp into the frame may be off, from the camera's rotation between
         the last two tracked frames (:func:`nidtools.slam.motion.warp_slack_px`); not
         from the frame's own estimate, whose error would widen its own tolerance."""
-        return warp_slack_px(self.motion.velocity, self.camera, self.cfg.motion)
+        return warp_slack_px(self.motion.step(), self.camera, self.cfg.motion)
 
     def _track(
         self, frame: PreprocessedFrame, inp: FrameInputs, k: int, T_world_guess: np.ndarray

@@ -20,7 +20,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from nidtools.geometry import invert_pose, orthonormalize_pose
+from nidtools.geometry import invert_pose, orthonormalize_pose, se3_exp, se3_log
 from nidtools.slam.keyframes import Keyframe
 
 
@@ -137,8 +137,19 @@ class Frontend(Protocol):
         ...
 
 
+RESCALE_OUTSIDE = (2 / 3, 3 / 2)
+"""The last motion is rescaled to the next frame's time gap only when the gaps' ratio
+lies outside this band: a frame or more dropped (``slam.pace: realtime``) or skipped, not
+the timestamps' jitter, so consecutive frames keep the plain constant-velocity guess."""
+
+
 class MotionModel:
-    """Constant velocity: the next pose is the last one moved as between the last two."""
+    """Constant velocity: the next pose is the last one moved as between the last two,
+    in time (ours): over a time gap unlike the last one (frames dropped in between), the
+    motion is scaled to it, ``exp(k log(T_prev_cur))`` with ``k`` the gaps' ratio.
+
+    Measured at ``slam.pace: realtime`` on fr1/rpy first 200 (where a fast turn with
+    frames dropped lost the track): see the README's realtime figures."""
 
     def __init__(self) -> None:
         self.prev: np.ndarray | None = None
@@ -146,15 +157,37 @@ class MotionModel:
         self.velocity = np.eye(4)
         """(4, 4) ``T_prev_cur`` of the last two accepted poses."""
         self.prev_timestamp_s: float | None = None
+        self.velocity_gap_s: float | None = None
+        """Seconds between the two poses ``velocity`` is of (None: unknown)."""
+        self.now_s: float | None = None
+        """Timestamp of the frame being tracked (:meth:`at`), which predictions are for."""
+
+    def at(self, timestamp_s: float) -> None:
+        """The frame being tracked is of ``timestamp_s``."""
+        self.now_s = timestamp_s
+
+    def step(self) -> np.ndarray:
+        """(4, 4) the motion expected from the last pose to the frame being tracked."""
+        gap, prev_t, now = self.velocity_gap_s, self.prev_timestamp_s, self.now_s
+        if gap is None or prev_t is None or now is None or gap <= 0:
+            return self.velocity
+        k = (now - prev_t) / gap
+        if RESCALE_OUTSIDE[0] <= k <= RESCALE_OUTSIDE[1] or k <= 0:
+            return self.velocity
+        return se3_exp(k * se3_log(self.velocity))
 
     def predict(self) -> np.ndarray:
-        """(4, 4) guess of the next pose (world frame)."""
+        """(4, 4) guess of the pose of the frame being tracked (world frame)."""
         assert self.prev is not None, "no pose tracked yet"
-        return orthonormalize_pose(self.prev @ self.velocity)
+        return orthonormalize_pose(self.prev @ self.step())
 
     def accept(self, T_world_cam: np.ndarray, timestamp_s: float | None = None) -> None:
         """Record a tracked pose."""
         if self.prev is not None:
             self.velocity = orthonormalize_pose(invert_pose(self.prev) @ T_world_cam)
+            prev_t = self.prev_timestamp_s
+            self.velocity_gap_s = (
+                None if timestamp_s is None or prev_t is None else timestamp_s - prev_t
+            )
         self.prev = T_world_cam.copy()
         self.prev_timestamp_s = timestamp_s
