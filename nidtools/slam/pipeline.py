@@ -25,7 +25,8 @@ mapping runs in a process of its own beside tracking (threads - 1 torch threads;
 :mod:`nidtools.slam.map_server` for why a process and not a thread), and this
 process tracks with one. With one, both run here, one after the other. The map
 and the trajectory are the same with one thread or two. No other thread is started
-(``inpainted.h5`` is deflated on the tracking thread).
+(``inpainted.h5`` is deflated on the tracking thread) but, at ``slam.pace: realtime``,
+the one that writes each periodic checkpoint behind tracking (:meth:`_SlamRun.checkpoint_behind`).
 """
 
 from __future__ import annotations

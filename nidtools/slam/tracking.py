@@ -258,8 +258,9 @@ class FrameTracker:
 
     def _warp_slack(self) -> float:
         """Pixels a warp into the frame may be off, from the camera's rotation between
-        the last two tracked frames (:func:`nidtools.slam.motion.warp_slack_px`); not
-        from the frame's own estimate, whose error would widen its own tolerance."""
+        the last two tracked frames, scaled to this frame's time gap as the prediction is
+        (:meth:`MotionModel.step`, :func:`nidtools.slam.motion.warp_slack_px`); not from
+        the frame's own estimate, whose error would widen its own tolerance."""
         return warp_slack_px(self.motion.step(), self.camera, self.cfg.motion)
 
     def _track(
