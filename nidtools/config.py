@@ -363,6 +363,16 @@ class TrackingConfig:
     pyramid_levels: AtLeastOne = 3
     first_level: Count = 1
     """Halvings of the image before the finest level used (1: 320x240 for a 640x480 camera)."""
+    wide_levels: Count = 1
+    """Coarser pyramid levels (each with the coarsest level's iterations and gate) added
+    for a frame that comes more than ``wide_after_s`` after the last tracked one: frames
+    were dropped (``slam.pace: realtime``) or the camera is slow, the motion model's
+    guess is further off, and a coarser level widens the alignment's basin. Frames as
+    they come at 30 Hz never use them, so offline runs are the same bit for bit.
+    Measured (ATE cm, 0 -> 1, the frames a realtime run tracked replayed, and every 3rd
+    frame): see the README's realtime figures."""
+    wide_after_s: Positive = 0.05
+    """Time gap past which a frame is aligned with ``wide_levels`` (1.5 frames at 30 Hz)."""
     iterations: list[Count] = field(default_factory=lambda: [12, 8, 6])
     """Gauss-Newton iterations per pyramid level, coarsest first."""
     photo_weight: NonNegative = 1.0

@@ -52,8 +52,8 @@ key                        meaning
 ``tracker``                ``ref_keyframe``, ``prev`` (last pose or None),
                            ``velocity`` (constant-velocity model, (4, 4)),
                            ``prev_timestamp_s`` (of ``prev``), ``velocity_gap_s``
-                           (the seconds ``velocity`` spans; both absent in older
-                           checkpoints)
+                           (the seconds ``velocity`` spans), ``lost_run`` (frames
+                           lost in a row; these three absent in older checkpoints)
 ``last_keyframe_frame``    frame index of the newest keyframe (-1: none)
 ``next_frame``             where a resumed run starts
 ``map_rounds``             mapping rounds sent so far
@@ -113,6 +113,9 @@ class TrackerState:
     velocity_gap_s: float | None = None
     """Seconds ``velocity`` spans (the motion model's time scaling); None in checkpoints
     that predate it."""
+    lost_run: int = 0
+    """Frames lost in a row up to ``prev`` (the motion model holds from the second); 0
+    in checkpoints that predate it."""
 
 
 @dataclass
@@ -171,6 +174,7 @@ def encode_state(s: SystemState) -> dict:
             "velocity": _t(s.tracker.velocity),
             "prev_timestamp_s": s.tracker.prev_timestamp_s,
             "velocity_gap_s": s.tracker.velocity_gap_s,
+            "lost_run": s.tracker.lost_run,
         },
         "last_keyframe_frame": s.last_keyframe_frame,
         "next_frame": s.next_frame,
@@ -217,6 +221,7 @@ def decode_state(state: dict) -> SystemState:
             tr["velocity"].numpy(),
             tr.get("prev_timestamp_s"),
             tr.get("velocity_gap_s"),
+            int(tr.get("lost_run", 0)),
         ),
         last_keyframe_frame=state["last_keyframe_frame"],
         next_frame=state["next_frame"],

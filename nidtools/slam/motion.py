@@ -251,6 +251,16 @@ def _subsampled(camera: PinholeCamera, s: int) -> PinholeCamera:
     )
 
 
+def load_growing(depth_m: np.ndarray, cfg: MotionConfig) -> None:
+    """Run :func:`motion_mask`'s compiled region growing once on a one-pixel seed of
+    ``depth_m`` (H, W), result dropped: it runs only once a mover is seen, and its first
+    call in a process loads its machine code (16 ms)."""
+    d = depth_m[:: max(int(cfg.stride), 1), :: max(int(cfg.stride), 1)]
+    seed = np.zeros(d.shape, dtype=bool)
+    seed[0, 0] = True
+    _grow_to_depth_edges(seed, d, np.zeros(d.shape, dtype=bool), 1, cfg.edge_ratio)
+
+
 def _grow_to_depth_edges(
     mask: np.ndarray, depth: np.ndarray, allowed: np.ndarray, steps: int, edge_ratio: float
 ) -> np.ndarray:

@@ -9,7 +9,7 @@ it is early (tracking faster than the camera), it waits for the next frame.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -57,3 +57,34 @@ class SensorClock:
             return end
         self.wait_for(done + 1)
         return min(max(self.latest(), done + 1), end - 1)
+
+
+class FrameChoice:
+    """``slam.pace: realtime`` with the frames to track fixed in advance, the others
+    dropped, whatever this machine's speed: the frames a realtime run tracked (its
+    ``log.jsonl``), or every n-th, replayed the same every time (``bench/bench_drops.py``
+    measures a tracking change on them). Used as the run's :class:`SensorClock`; every
+    frame counts as delivered, so a non-keyframe's round is dropped while mapping is busy.
+
+    Args:
+        taken: indices of the frames to track (any order; the first one the run starts
+            with is tracked whatever the list says).
+    """
+
+    def __init__(self, taken: Sequence[int]):
+        self.taken = np.unique(np.asarray(taken, dtype=np.int64))
+        self.last = -1
+        """The last frame of the recording (set when the run starts)."""
+
+    def __call__(self, timestamps_s: np.ndarray, start: int = 0) -> FrameChoice:
+        """The clock of a run over ``timestamps_s`` from ``start`` (SensorClock's call)."""
+        self.last = len(timestamps_s) - 1
+        return self
+
+    def latest(self) -> int:
+        return self.last
+
+    def next_frame(self, done: int, end: int) -> int:
+        """The next frame to track after frame ``done``, at most ``end``."""
+        later = self.taken[self.taken > done]
+        return min(int(later[0]), end) if later.size else end

@@ -72,7 +72,7 @@ from nidtools.slam.frame_result import FrameResult
 from nidtools.slam.map_server import MappingError, Reply, empty_map_state, keep_freed_memory
 from nidtools.slam.maps import with_map_config
 from nidtools.slam.observers import FrameObserver
-from nidtools.slam.pace import SensorClock
+from nidtools.slam.pace import FrameChoice, SensorClock
 from nidtools.slam.system import SlamSystem
 from nidtools.threads import limit_threads, resolve_threads
 from nidtools.trajectory import format_tum_line
@@ -822,6 +822,8 @@ class _SlamRun:
         """A realtime checkpoint waiting for its map (:meth:`checkpoint_behind`)."""
         self._writer: threading.Thread | None = None
         self._writer_error: BaseException | None = None
+        self.clock: Callable[[np.ndarray, int], SensorClock | FrameChoice] = SensorClock
+        """Makes ``slam.pace: realtime``'s clock (a :class:`FrameChoice` to replay)."""
 
     def checkpoint(self, map_state: dict | None = None) -> None:
         """Write ckpt.pt now (after any checkpoint still being written behind tracking)."""
@@ -888,7 +890,7 @@ class _SlamRun:
         system, stats, every = self.system, self.stats, max(self.config.slam.checkpoint_every, 1)
         reader = self.seq.reader
         realtime = self.config.slam.pace == "realtime"
-        clock: SensorClock | None = None
+        clock: SensorClock | FrameChoice | None = None
         stopped_after = None
         i = self.start
         while i < end:
@@ -902,7 +904,7 @@ class _SlamRun:
                     outputs.set_output_frame(self.frame_out.T_out_world)
             bar.update()
             if realtime and clock is None:  # the sensor starts once the first frame is done
-                clock = SensorClock(reader.timestamps_s, i)
+                clock = self.clock(reader.timestamps_s, i)
             nxt = i + 1 if clock is None else clock.next_frame(i, end)
             for k in range(i + 1, nxt):  # delivered while tracking was busy: dropped
                 dropped = FrameResult(k, float(reader.timestamps_s[k]), None, skipped=DROPPED)
@@ -1052,6 +1054,7 @@ def run_slam(
     save_inpainted: bool = False,
     save_masks: bool = False,
     observers: Sequence[FrameObserver] = (),
+    frame_choice: FrameChoice | None = None,
 ) -> SlamSummary:
     """Run tracking and mapping over a frames artifact.
 
@@ -1071,6 +1074,8 @@ def run_slam(
         observers: watch every tracked frame and commit their own files with the run's
             (:class:`~nidtools.slam.observers.FrameObserver`: ``nid slam --record``'s
             recording); their files are listed in the summary's ``written``.
+        frame_choice: with ``slam.pace: realtime``, the frames to track, fixed in
+            advance instead of by the sensor's clock (a replay, ``bench/bench_drops.py``).
 
     Raises:
         ArtifactError: unreadable or foreign frames file or checkpoint, a checkpoint
@@ -1091,6 +1096,8 @@ def run_slam(
             observers,
         )  # fmt: skip
         outputs.start(run.seq.camera, run.frame_out.T_out_world)
+        if frame_choice is not None:
+            run.clock = frame_choice
         try:
             stopped_after = run.frames(last, bar, outputs)
             # The last checkpoint asks the mapping process for its map: it can fail

@@ -5,7 +5,8 @@ The loop per frame (paper, Algorithm 1, with our tracking):
 1.-3. mask, track and check the frame (:mod:`nidtools.slam.tracking`: the segmenter's
    and the motion masks, the front-end's alignment to the reference keyframe, the lost
    check and recovery); a frame no hypothesis holds keeps the motion model's guess and
-   goes no further (no keyframe, no inpainting, no mapping);
+   goes no further (no keyframe, no inpainting, no mapping), and from the second such
+   frame in a row the model holds the camera still (:meth:`MotionModel.note_lost`);
 4. insert it as a keyframe when its dynamic share plus its overlap with the reference
    is low, when its static overlap falls below a floor (a crowd), or when too long
    passed; a new keyframe is joined to older keyframes that overlap it and all
@@ -210,6 +211,7 @@ class SlamSystem:
                 T = self.tracker.motion.predict()
                 self.graph.attach_world(frame.index, k, T)
         self.tracker.motion.accept(T, frame.timestamp_s)
+        self.tracker.motion.note_lost(not trusted)
         self._last_tracked = frame.index
         result.T_world_cam = T
         result.mask = inp.mask if inp.mask.any() else None
@@ -257,6 +259,7 @@ class SlamSystem:
         inp.new_view(self.frontend, frame.color_rgb)  # (tracking makes the others')
         self.frontend.add_keyframe(k, self.graph.keyframes[k], inp.view)
         result.seconds["track"] = time.perf_counter() - t0
+        self.tracker.warm_up(frame, inp, k)
         try:
             reply.result()
         except MappingError as exc:  # the frame is done: the error is its round's

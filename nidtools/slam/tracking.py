@@ -4,8 +4,9 @@ and recovery (steps 1-3 of :mod:`nidtools.slam.system`'s loop).
 1. the frame's dynamic pixels (the refined mask) and invalid depth are dropped, and
    the movers the motion masks find from the predicted pose (:mod:`nidtools.slam.motion`);
 2. the frame is tracked against its reference keyframe with the configured front-end
-   (:mod:`nidtools.slam.frontends`), optionally refined by neural steps against the
-   map; motion masks again from the tracked pose, and the frame tracked again without
+   (:mod:`nidtools.slam.frontends`; one coarser pyramid level first when frames were
+   dropped before it, ``slam.tracking.wide_levels``), optionally refined by neural steps
+   against the map; motion masks again from the tracked pose, and the frame tracked again without
    what they add;
 3. the estimate is checked (:mod:`nidtools.slam.lost`): a jump, too little static
    overlap, a disagreement with the features, or a view the map's budget could not
@@ -31,11 +32,12 @@ from nidtools.jit import njit
 from nidtools.slam.checkpoint import TrackerState
 from nidtools.slam.frame_result import FrameResult
 from nidtools.slam.frontends import FrameView, Frontend, MotionModel, TrackResult
+from nidtools.slam.inpaint import inpaint
 from nidtools.slam.keyframe_graph import KeyframeGraph
 from nidtools.slam.lost import lost_reason
 from nidtools.slam.map_extent import MapExtent
 from nidtools.slam.maps import SceneMap
-from nidtools.slam.motion import motion_mask, warp_slack_px
+from nidtools.slam.motion import load_growing, motion_mask, warp_slack_px
 from nidtools.slam.neural_tracking import refine_pose
 
 
@@ -181,7 +183,12 @@ class FrameTracker:
         """The reference keyframe and the motion model, for a checkpoint."""
         m = self.motion
         return TrackerState(
-            self.ref_keyframe, m.prev, m.velocity, m.prev_timestamp_s, m.velocity_gap_s
+            self.ref_keyframe,
+            m.prev,
+            m.velocity,
+            m.prev_timestamp_s,
+            m.velocity_gap_s,
+            m.lost_run,
         )
 
     def restore(self, state: TrackerState) -> None:
@@ -190,6 +197,7 @@ class FrameTracker:
         self.motion.velocity = state.velocity
         self.motion.prev_timestamp_s = state.prev_timestamp_s
         self.motion.velocity_gap_s = state.velocity_gap_s
+        self.motion.lost_run = state.lost_run
 
     @property
     def motion_on(self) -> bool:
@@ -207,6 +215,7 @@ class FrameTracker:
         if self.cfg.tracking.reference == "oldest":
             self._choose_reference(inp.depth)
         k = self.ref_keyframe
+        wide = self._wide(frame)
         views, slack = [], 0.0
         if self.motion_on:
             # Movers the segmenter missed, seen from the predicted pose, are kept out
@@ -223,21 +232,50 @@ class FrameTracker:
             result.seconds["motion"] = time.perf_counter() - t0
         if not inp.view_fits_mask:  # made here, once the first mask is known
             inp.new_view(self.frontend, frame.color_rgb)
-        track = self._track(frame, inp, k, self.motion.predict())
+        track = self._track(frame, inp, k, self.motion.predict(), wide)
         current = True
         if self.motion_on:
             t1 = time.perf_counter()
-            track, motion, current = self._motion_and_retrack(frame, inp, track, k, views, slack)
+            track, motion, current = self._motion_and_retrack(
+                frame, inp, track, k, views, slack, wide
+            )
             result.motion_share = float(motion.mean())
             result.seconds["motion"] += time.perf_counter() - t1
         result.lost = self._lost_reason(frame, inp, track)
         if result.lost:
             t1 = time.perf_counter()
-            found = self._recover(frame, inp, k)
+            found = self._recover(frame, inp, k, wide)
             if found is not None:
                 track, k, result.recovered = found
             result.seconds["recover"] = time.perf_counter() - t1
         return Tracked(track, k, current)
+
+    def warm_up(self, frame: PreprocessedFrame, inp: FrameInputs, k: int) -> None:
+        """Run the compiled loops the next frames run, on the first frame (keyframe
+        ``k``, tracked against itself) while the first map is built, and drop what they
+        give: a loop's first call in a process loads its machine code (numba's cache),
+        which the second frame paid, 60-90 ms, three frames dropped at the sensor's
+        rate (``slam.pace: realtime``). No state changes: no pose, no random draw."""
+        kf = self.graph.keyframes[k]
+        T = kf.T_world_cam
+        FrameInputs.of(frame, self.cfg.use_masks)
+        if self.motion_on:
+            motion_mask(inp.measured, T, self._motion_views(k), self.camera, self.cfg.motion, 0.0)
+            load_growing(inp.measured, self.cfg.motion)
+        assert inp.view is not None
+        track = self.frontend.track(inp.view, k, T, T)
+        self.frontend.overlap(inp.view, k, track.T_ref_cur)
+        self.graph.overlaps(inp.depth, T)
+        ic = self.cfg.inpainting
+        if ic.enabled and self.cfg.use_masks:  # (a pixel to fill, where none is masked yet)
+            mask = inp.mask
+            if not mask.any():
+                mask = np.zeros_like(mask)
+                mask.flat[0] = True
+            inpaint(
+                frame.color_rgb, inp.depth, mask, T, self.camera, self.graph.keyframes,
+                ic.max_keyframes, ic.occlusion_margin_m,
+            )  # fmt: skip
 
     # --------------------------------------------------------------- helpers
     def _choose_reference(self, depth: np.ndarray) -> None:
@@ -263,16 +301,29 @@ class FrameTracker:
         the frame's own estimate, whose error would widen its own tolerance."""
         return warp_slack_px(self.motion.step(), self.camera, self.cfg.motion)
 
+    def _wide(self, frame: PreprocessedFrame) -> bool:
+        """Whether the frame comes so long after the last tracked one that its alignment
+        takes the wider pyramid (``slam.tracking.wide_levels``)."""
+        prev_t = self.motion.prev_timestamp_s
+        gap_s = 0.0 if prev_t is None else frame.timestamp_s - prev_t
+        return self.cfg.tracking.wide_levels > 0 and gap_s > self.cfg.tracking.wide_after_s
+
     def _track(
-        self, frame: PreprocessedFrame, inp: FrameInputs, k: int, T_world_guess: np.ndarray
+        self,
+        frame: PreprocessedFrame,
+        inp: FrameInputs,
+        k: int,
+        T_world_guess: np.ndarray,
+        wide: bool = False,
     ) -> TrackResult:
         """The frame (under ``inp.mask``) tracked against keyframe ``k`` from a guess: the
-        front-end's estimate, then the neural steps against the map if configured."""
+        front-end's estimate, then the neural steps against the map if configured.
+        ``wide``: :meth:`_wide`."""
         assert inp.view is not None
         tc = self.cfg.tracking
         T_world_ref = self.graph.keyframes[k].T_world_cam
         if tc.prealign:
-            track = self.frontend.track(inp.view, k, T_world_ref, T_world_guess)
+            track = self.frontend.track(inp.view, k, T_world_ref, T_world_guess, wide)
         else:  # NICE-SLAM / NID-SLAM: the neural steps start from the motion model
             track = TrackResult(T_world_guess, invert_pose(T_world_ref) @ T_world_guess, 0.0)
         if tc.neural_iters > 0:
@@ -303,12 +354,20 @@ class FrameTracker:
         inp.new_view(self.frontend, frame.color_rgb)
 
     def _motion_and_retrack(
-        self, frame: PreprocessedFrame, inp: FrameInputs, track: TrackResult, k: int, views, slack
+        self,
+        frame: PreprocessedFrame,
+        inp: FrameInputs,
+        track: TrackResult,
+        k: int,
+        views,
+        slack,
+        wide: bool,
     ) -> tuple[TrackResult, np.ndarray, bool]:
         """Add the motion mask (:mod:`nidtools.slam.motion`) to the segmenter's and track
         the frame again without it, while that adds pixels (``slam.motion``).
 
-        ``views``: :meth:`_motion_views`; ``slack``: :meth:`_warp_slack`. Updates
+        ``views``: :meth:`_motion_views`; ``slack``: :meth:`_warp_slack`; ``wide``:
+        :meth:`_wide`. Updates
         ``inp`` to the final mask; returns (track, the motion-only mask, whether
         ``inp.view`` is the view under the final mask).
         """
@@ -322,7 +381,7 @@ class FrameTracker:
             if added < mc.retrack_share * motion.size or attempt == mc.max_retracks:
                 break
             self._mask_out(frame, inp, inp.segmenter | motion)
-            track = self._track(frame, inp, k, self.motion.predict())
+            track = self._track(frame, inp, k, self.motion.predict(), wide)
         # The final mask is what the check at the tracked pose found (the prediction's
         # finds are dropped); the view is not rebuilt for it: only a keyframe needs it.
         # A view made under the prediction's finds still counts as current when the
@@ -337,7 +396,7 @@ class FrameTracker:
         return track, motion, current
 
     def _recover(
-        self, frame: PreprocessedFrame, inp: FrameInputs, failed: int
+        self, frame: PreprocessedFrame, inp: FrameInputs, failed: int, wide: bool
     ) -> tuple[TrackResult, int, str] | None:
         """Track a lost frame again from other hypotheses: the keyframes that overlap its
         predicted view most (``tracking.lost.hypotheses``), from the motion guess (and,
@@ -353,7 +412,7 @@ class FrameTracker:
         tries.append((failed, self.motion.prev, "still"))
         best: tuple[TrackResult, int, str] | None = None
         for j, guess, name in tries:
-            track = self._track(frame, inp, j, guess)
+            track = self._track(frame, inp, j, guess, wide)
             if self._lost_reason(frame, inp, track):
                 continue
             if best is None or track.overlap > best[0].overlap:

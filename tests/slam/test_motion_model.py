@@ -42,3 +42,28 @@ def test_no_timestamps_or_no_gap_known_gives_the_plain_guess():
     m.accept(se3_exp(XI))
     m.at(5.0)
     np.testing.assert_allclose(m.predict(), se3_exp(XI) @ se3_exp(XI), atol=1e-12)
+
+
+def test_a_lost_frame_keeps_the_velocity_and_a_second_holds_the_camera_still():
+    """Lost frames take the guess as their pose; a velocity carried through many of them
+    would run the track away, so from the second in a row the model predicts no motion,
+    and a trusted frame brings the constant velocity back."""
+    m, T1 = _model()
+    m.at(10.0 + 2 * DT)
+    guess = m.predict()
+    m.accept(guess, 10.0 + 2 * DT)
+    m.note_lost(True)
+    m.at(10.0 + 3 * DT)
+    np.testing.assert_allclose(m.predict(), T1 @ se3_exp(2 * XI), atol=1e-9)  # kept
+    second = m.predict()
+    m.accept(second, 10.0 + 3 * DT)
+    m.note_lost(True)
+    for frames in (4, 9):
+        m.at(10.0 + frames * DT)
+        np.testing.assert_allclose(m.predict(), second, atol=1e-12)  # held
+    T_found = second @ se3_exp(XI)
+    m.accept(T_found, 10.0 + 4 * DT)
+    m.note_lost(False)
+    assert m.lost_run == 0
+    m.at(10.0 + 5 * DT)
+    np.testing.assert_allclose(m.predict(), T_found @ se3_exp(XI), atol=1e-9)

@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 
 from nidtools.camera import PinholeCamera
-from nidtools.config import SynthConfig, resolve_config
+from nidtools.config import SynthConfig, TrackingConfig, resolve_config
 from nidtools.geometry import invert_pose, se3_exp, so3_log
+from nidtools.slam.frontends.dense import DenseFrontend
+from nidtools.slam.keyframes import Keyframe
 from nidtools.slam.odometry import AlignConfig, align, build_pyramid
 from nidtools.synth.render import Renderer
 from nidtools.synth.scene import build_scene, camera_path
@@ -107,3 +109,49 @@ def test_a_pyramid_under_a_larger_mask_reuses_the_intensities_exactly(renderer, 
     assert not np.array_equal(fresh[0].depth_m, first[0].depth_m)
     with pytest.raises(ValueError, match="levels"):
         build_pyramid(c, masked, CAM, 2, first_level, mask, same_color=first)
+
+
+def _frontend_pair(renderer, yaw_deg: float):
+    """The dense front-end (160x120 from the finest level) with keyframe 0 at T0, and
+    the view of a frame turned ``yaw_deg`` about its y axis (2 cm forward)."""
+    cfg = TrackingConfig(first_level=0)
+    fe = DenseFrontend(CAM, cfg)
+    T0 = camera_path(SynthConfig(seed=1), np.array([0.5]))[0]
+    motion = np.array([0.0, 0.0, 0.02, 0.0, np.radians(yaw_deg), 0.0])
+    c0, d0 = _view(renderer, T0)
+    c1, d1 = _view(renderer, T0 @ se3_exp(motion))
+    none = np.zeros(d0.shape, dtype=bool)
+    fe.add_keyframe(0, Keyframe(0, 0.0, c0, d0, T0), fe.view(c0, d0, none))
+    return fe, T0, T0 @ se3_exp(motion), fe.view(c1, d1, none)
+
+
+def test_the_configured_levels_align_as_a_pyramid_of_only_them(renderer):
+    """Every pyramid carries the wide levels, but a frame that comes on time is aligned
+    on the configured ones alone, exactly as before they existed (offline runs stay the
+    same bit for bit)."""
+    fe, T0, T1, view = _frontend_pair(renderer, 5.0)
+    cfg = fe.cfg
+    assert len(view.parts["pyramid"]) == cfg.pyramid_levels + cfg.wide_levels == 4
+    got = fe.track(view, 0, T0, T0)
+    c0, d0 = _view(renderer, T0)
+    c1, d1 = _view(renderer, T1)
+    ref = build_pyramid(c0, d0, CAM, cfg.pyramid_levels, 0, np.zeros(d0.shape, bool))
+    cur = build_pyramid(c1, d1, CAM, cfg.pyramid_levels, 0, np.zeros(d1.shape, bool))
+    want = align(ref, cur, invert_pose(T0) @ T0, AlignConfig.from_tracking(cfg))
+    np.testing.assert_array_equal(got.T_world_cam, DenseFrontend._result(want, T0, T0).T_world_cam)
+
+
+@pytest.mark.parametrize("yaw_deg", [9.0, 12.0])
+def test_a_wide_alignment_catches_a_turn_the_configured_levels_miss(renderer, yaw_deg):
+    """A turn the guess misses by 9-12 deg (frames dropped in a fast turn): the three
+    configured levels settle 40-70 cm off, trading the turn for a translation (as the
+    realtime runs' wrong tracks did); with the coarser level first, within 2 mm."""
+    fe, T0, T1, view = _frontend_pair(renderer, yaw_deg)
+    for wide, worst_m in ((False, 0.3), (True, None)):
+        err = invert_pose(T1) @ fe.track(view, 0, T0, T0, wide=wide).T_world_cam
+        gap_m = float(np.linalg.norm(err[:3, 3]))
+        if worst_m is not None:
+            assert gap_m > worst_m
+        else:
+            assert gap_m < 0.002
+            assert np.rad2deg(np.linalg.norm(so3_log(err[:3, :3]))) < 0.1

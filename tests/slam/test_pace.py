@@ -12,7 +12,7 @@ import pytest
 import nidtools.slam.pipeline as pipeline
 from nidtools.config import resolve_config
 from nidtools.slam import run_slam
-from nidtools.slam.pace import SensorClock
+from nidtools.slam.pace import FrameChoice, SensorClock
 from nidtools.trajectory import read_tum_trajectory
 from tests.helpers.slam_frames import FAST
 
@@ -79,6 +79,30 @@ def test_realtime_drops_what_tracking_cannot_keep_up_with_and_logs_it(
         == summary.rounds_dropped
         == sum(bool(r.get("map_dropped")) for r in records)
     )
+
+
+def test_a_frame_choice_gives_the_next_chosen_frame_and_delivers_every_frame():
+    choice = FrameChoice([9, 3, 0, 4, 3])(np.arange(16) / 30, 0)
+    assert [choice.next_frame(done, 16) for done in (0, 3, 4, 8, 9)] == [3, 4, 9, 9, 16]
+    assert choice.next_frame(3, 4) == 4  # at most the end
+    assert choice.latest() == 15
+
+
+def test_a_fixed_frame_choice_drops_the_others_the_same_every_run(synth_frames, tmp_path):
+    """The frames to track fixed in advance (a realtime run's, replayed): the others are
+    logged dropped, and two runs give the same trajectory bit for bit."""
+    cfg = resolve_config(overrides=[*FAST, "slam.pace=realtime", "slam.threads=2"])
+    taken = [0, 1, 4, 5, 9, 12, 13, 15]
+    for name in ("a", "b"):
+        summary = run_slam(
+            synth_frames, tmp_path / name, cfg, progress=False, frame_choice=FrameChoice(taken)
+        )
+        assert summary.dropped == 16 - len(taken)
+    *records, _ = [
+        json.loads(line) for line in (tmp_path / "a" / "log.jsonl").read_text().splitlines()
+    ]
+    assert [r["frame"] for r in records if not r["skipped"]] == taken
+    assert (tmp_path / "a" / "traj.txt").read_text() == (tmp_path / "b" / "traj.txt").read_text()
 
 
 @pytest.mark.slow

@@ -122,9 +122,16 @@ class Frontend(Protocol):
         ...
 
     def track(
-        self, view: FrameView, k: int, T_world_ref: np.ndarray, T_world_guess: np.ndarray
+        self,
+        view: FrameView,
+        k: int,
+        T_world_ref: np.ndarray,
+        T_world_guess: np.ndarray,
+        wide: bool = False,
     ) -> TrackResult:
-        """Pose of a frame aligned to keyframe ``k`` (at ``T_world_ref``), from a guess."""
+        """Pose of a frame aligned to keyframe ``k`` (at ``T_world_ref``), from a guess;
+        ``wide``: the guess may be far off (frames were dropped before this one), so a
+        wider basin is worth its cost (``slam.tracking.wide_levels``)."""
         ...
 
     def overlap(self, view: FrameView, k: int, T_ref_cur: np.ndarray) -> Overlap:
@@ -161,6 +168,8 @@ class MotionModel:
         """Seconds between the two poses ``velocity`` is of (None: unknown)."""
         self.now_s: float | None = None
         """Timestamp of the frame being tracked (:meth:`at`), which predictions are for."""
+        self.lost_run = 0
+        """Frames lost in a row up to ``prev`` (:meth:`note_lost`)."""
 
     def at(self, timestamp_s: float) -> None:
         """The frame being tracked is of ``timestamp_s``."""
@@ -180,6 +189,20 @@ class MotionModel:
         """(4, 4) guess of the pose of the frame being tracked (world frame)."""
         assert self.prev is not None, "no pose tracked yet"
         return orthonormalize_pose(self.prev @ self.step())
+
+    def note_lost(self, lost: bool) -> None:
+        """After a pose is accepted: whether its frame was lost. From the second lost
+        frame in a row the model holds the camera still (ours; ORB-SLAM too drops its
+        velocity once lost). A lost frame's pose is the model's own guess, and a velocity
+        carried through many of them runs the track away (a realtime run on fr1/rpy with
+        pasted people: 235 cm after 90 lost frames), where a held pose stays near where
+        the camera was, and where it may come back to be found. One lost frame alone
+        keeps the velocity: a glitch in a turn (holding from the first cost the offline
+        crowd on fr1/rpy from 600 2.35 -> 3.57 cm ATE)."""
+        self.lost_run = self.lost_run + 1 if lost else 0
+        if self.lost_run >= 2:
+            self.velocity = np.eye(4)
+            self.velocity_gap_s = None
 
     def accept(self, T_world_cam: np.ndarray, timestamp_s: float | None = None) -> None:
         """Record a tracked pose."""

@@ -41,6 +41,9 @@ class DenseFrontend:
         self.camera = camera
         self.cfg = cfg
         self.align_cfg = AlignConfig.from_tracking(cfg)
+        self.levels = cfg.pyramid_levels
+        """Pyramid levels aligned, finest first; ``wide`` adds ``cfg.wide_levels``
+        coarser ones (every pyramid has them: levels are independent of coarser ones)."""
         probe = [0] * (len(cfg.iterations) - 1) + [1]
         self._probe_cfg = replace(self.align_cfg, iterations=tuple(probe))
         self.keyframes: dict[int, Keyframe] = {}
@@ -58,7 +61,7 @@ class DenseFrontend:
             color_rgb,
             depth_m,
             self.camera,
-            self.cfg.pyramid_levels,
+            self.levels + self.cfg.wide_levels,
             self.cfg.first_level,
             dynamic,
             same_color,
@@ -107,19 +110,25 @@ class DenseFrontend:
         k: int,
         T_ref_cur: np.ndarray,
         anchors: Anchors | None = None,
+        wide: bool = False,
     ) -> AlignResult:
-        return align(
-            self.keyframe_pyramid(k), view.parts["pyramid"], T_ref_cur, self.align_cfg, anchors
-        )
+        n = self.levels + (self.cfg.wide_levels if wide else 0)
+        ref, cur = self.keyframe_pyramid(k)[:n], view.parts["pyramid"][:n]
+        return align(ref, cur, T_ref_cur, self.align_cfg, anchors)
 
     def track(
-        self, view: FrameView, k: int, T_world_ref: np.ndarray, T_world_guess: np.ndarray
+        self,
+        view: FrameView,
+        k: int,
+        T_world_ref: np.ndarray,
+        T_world_guess: np.ndarray,
+        wide: bool = False,
     ) -> TrackResult:
         if not self.cfg.prealign:  # the neural steps alone move the pose (in the system)
             T_ref_cur = orthonormalize_pose(invert_pose(T_world_ref) @ T_world_guess)
             o = self.overlap(view, k, T_ref_cur)
             return TrackResult(T_world_guess, T_ref_cur, o.share, support=o.support)
-        res = self._align(view, k, invert_pose(T_world_ref) @ T_world_guess)
+        res = self._align(view, k, invert_pose(T_world_ref) @ T_world_guess, wide=wide)
         return self._result(res, T_world_ref, T_world_guess)
 
     @staticmethod
@@ -137,11 +146,17 @@ class DenseFrontend:
 
     def overlap(self, view: FrameView, k: int, T_ref_cur: np.ndarray) -> Overlap:
         # One alignment step at the pose measures it (the step itself is not kept).
-        res = align(self.keyframe_pyramid(k), view.parts["pyramid"], T_ref_cur, self._probe_cfg)
+        n = self.levels
+        ref, cur = self.keyframe_pyramid(k)[:n], view.parts["pyramid"][:n]
+        res = align(ref, cur, T_ref_cur, self._probe_cfg)
         return Overlap(res.inlier_share, res.support)
 
     def relative_pose(self, a: int, b: int, T_a_b_guess: np.ndarray) -> EdgeMeasurement | None:
-        res = align(self.keyframe_pyramid(a), self.keyframe_pyramid(b), T_a_b_guess, self.align_cfg)
+        # The configured levels only: with the wide ones too, the crowd on fr1/rpy (first
+        # 200, offline) went 3.31 -> 3.75 cm ATE.
+        n = self.levels
+        pa, pb = self.keyframe_pyramid(a)[:n], self.keyframe_pyramid(b)[:n]
+        res = align(pa, pb, T_a_b_guess, self.align_cfg)
         if res.hessian is None:
             return None
         if not (np.isfinite(res.T_ref_cur).all() and np.isfinite(res.hessian).all()):

@@ -62,7 +62,12 @@ class HybridFrontend(DenseFrontend):
         self._features.clear()
 
     def track(
-        self, view: FrameView, k: int, T_world_ref: np.ndarray, T_world_guess: np.ndarray
+        self,
+        view: FrameView,
+        k: int,
+        T_world_ref: np.ndarray,
+        T_world_guess: np.ndarray,
+        wide: bool = False,
     ) -> TrackResult:
         if not self.cfg.prealign:
             return super().track(view, k, T_world_ref, T_world_guess)
@@ -70,7 +75,7 @@ class HybridFrontend(DenseFrontend):
         pnp = solve_pnp(self._features[k], view.parts["features"], self.camera, fc)
         guess = invert_pose(T_world_ref) @ T_world_guess
         if pnp is None:
-            return super().track(view, k, T_world_ref, T_world_guess)
+            return super().track(view, k, T_world_ref, T_world_guess, wide)
         points, px = anchor_points(pnp)
         cam = self.camera
         xy = np.stack([(px[:, 0] - cam.cx) / cam.fx, (px[:, 1] - cam.cy) / cam.fy], axis=1)
@@ -84,7 +89,7 @@ class HybridFrontend(DenseFrontend):
             starts.append(("features", pnp.T_ref_cur))
         best: TrackResult | None = None
         for name, start in starts:
-            res = self._align(view, k, start, anchors if len(points) else None)
+            res = self._align(view, k, start, anchors if len(points) else None, wide)
             out = self._result(res, T_world_ref, T_world_guess, name)
             if best is None or out.overlap > best.overlap:
                 best = out
