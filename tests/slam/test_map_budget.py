@@ -20,8 +20,8 @@ from tests.helpers.slam_frames import FAST
 def _runaway(monkeypatch, step_m: float = 0.3) -> None:
     real = DenseFrontend.track
 
-    def off(self, view, k, T_world_ref, T_world_guess):
-        res = real(self, view, k, T_world_ref, T_world_guess)
+    def off(self, view, k, T_world_ref, T_world_guess, wide=False):
+        res = real(self, view, k, T_world_ref, T_world_guess, wide)
         res.T_ref_cur = res.T_ref_cur.copy()
         res.T_ref_cur[0, 3] += step_m
         res.T_world_cam = T_world_ref @ res.T_ref_cur

@@ -135,9 +135,10 @@ class DenseFrontend:
     def _result(
         res: AlignResult, T_world_ref: np.ndarray, T_world_guess: np.ndarray, start: str = "motion"
     ) -> TrackResult:
-        T = orthonormalize_pose(T_world_ref @ res.T_ref_cur)
-        hessian = res.hessian
-        if not np.all(np.isfinite(T)):
+        T, hessian = T_world_ref @ res.T_ref_cur, res.hessian
+        if np.all(np.isfinite(T)):  # (a non-finite one would fail the SVD)
+            T = orthonormalize_pose(T)
+        else:
             T, hessian = T_world_guess, None
         T_ref_cur = orthonormalize_pose(invert_pose(T_world_ref) @ T)
         return TrackResult(
