@@ -255,7 +255,8 @@ def load_growing(depth_m: np.ndarray, cfg: MotionConfig) -> None:
     """Run :func:`motion_mask`'s compiled region growing once on a one-pixel seed of
     ``depth_m`` (H, W), result dropped: it runs only once a mover is seen, and its first
     call in a process loads its machine code (16 ms)."""
-    d = depth_m[:: max(int(cfg.stride), 1), :: max(int(cfg.stride), 1)]
+    s = max(int(cfg.stride), 1)
+    d = depth_m[::s, ::s]
     seed = np.zeros(d.shape, dtype=bool)
     seed[0, 0] = True
     _grow_to_depth_edges(seed, d, np.zeros(d.shape, dtype=bool), 1, cfg.edge_ratio)

@@ -44,7 +44,7 @@ from nidtools.errors import ConfigError
 from nidtools.slam.checkpoint import SystemState
 from nidtools.slam.frame_result import FrameResult
 from nidtools.slam.frontends import TrackResult, build_frontend
-from nidtools.slam.inpaint import inpaint
+from nidtools.slam.inpaint import InpaintResult, inpaint
 from nidtools.slam.keyframe_graph import KeyframeGraph
 from nidtools.slam.keyframes import Keyframe, backproject
 from nidtools.slam.map_extent import MapExtent
@@ -260,6 +260,10 @@ class SlamSystem:
         self.frontend.add_keyframe(k, self.graph.keyframes[k], inp.view)
         result.seconds["track"] = time.perf_counter() - t0
         self.tracker.warm_up(frame, inp, k)
+        if self.cfg.inpainting.enabled and self.cfg.use_masks:  # its loops too, on a pixel
+            one = np.zeros_like(inp.mask)
+            one.flat[0] = True
+            self._inpainted(frame, inp.depth, inp.mask if inp.mask.any() else one, T)
         try:
             reply.result()
         except MappingError as exc:  # the frame is done: the error is its round's
@@ -317,17 +321,21 @@ class SlamSystem:
         if not ic.enabled or not inp.mask.any():
             return
         t1 = time.perf_counter()
-        result.inpainted = inpaint(
+        result.inpainted = self._inpainted(frame, inp.depth, inp.mask, T)
+        result.seconds["inpaint"] = time.perf_counter() - t1
+
+    def _inpainted(self, frame, depth_m: np.ndarray, mask: np.ndarray, T) -> InpaintResult:
+        ic = self.cfg.inpainting
+        return inpaint(
             frame.color_rgb,
-            inp.depth,
-            inp.mask,
+            depth_m,
+            mask,
             T,
             self.camera,
             self.graph.keyframes,
             ic.max_keyframes,
             ic.occlusion_margin_m,
         )
-        result.seconds["inpaint"] = time.perf_counter() - t1
 
     def _send_round(
         self, frame, inp: FrameInputs, result: FrameResult, T, first: bool = False

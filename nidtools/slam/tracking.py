@@ -6,8 +6,8 @@ and recovery (steps 1-3 of :mod:`nidtools.slam.system`'s loop).
 2. the frame is tracked against its reference keyframe with the configured front-end
    (:mod:`nidtools.slam.frontends`; one coarser pyramid level first when frames were
    dropped before it, ``slam.tracking.wide_levels``), optionally refined by neural steps
-   against the map; motion masks again from the tracked pose, and the frame tracked again without
-   what they add;
+   against the map; motion masks again from the tracked pose, and the frame tracked
+   again without what they add;
 3. the estimate is checked (:mod:`nidtools.slam.lost`): a jump, too little static
    overlap, a disagreement with the features, or a view the map's budget could not
    grow to marks the frame lost, and it is tracked again from other hypotheses (the
@@ -32,7 +32,6 @@ from nidtools.jit import njit
 from nidtools.slam.checkpoint import TrackerState
 from nidtools.slam.frame_result import FrameResult
 from nidtools.slam.frontends import FrameView, Frontend, MotionModel, TrackResult
-from nidtools.slam.inpaint import inpaint
 from nidtools.slam.keyframe_graph import KeyframeGraph
 from nidtools.slam.lost import lost_reason
 from nidtools.slam.map_extent import MapExtent
@@ -215,7 +214,7 @@ class FrameTracker:
         if self.cfg.tracking.reference == "oldest":
             self._choose_reference(inp.depth)
         k = self.ref_keyframe
-        wide = self._wide(frame)
+        wide = self._wide()
         views, slack = [], 0.0
         if self.motion_on:
             # Movers the segmenter missed, seen from the predicted pose, are kept out
@@ -255,7 +254,8 @@ class FrameTracker:
         ``k``, tracked against itself) while the first map is built, and drop what they
         give: a loop's first call in a process loads its machine code (numba's cache),
         which the second frame paid, 60-90 ms, three frames dropped at the sensor's
-        rate (``slam.pace: realtime``). No state changes: no pose, no random draw."""
+        rate (``slam.pace: realtime``). No state changes: no pose, no random draw.
+        (Inpainting's loops: :meth:`SlamSystem._start_map`.)"""
         kf = self.graph.keyframes[k]
         T = kf.T_world_cam
         FrameInputs.of(frame, self.cfg.use_masks)
@@ -266,16 +266,6 @@ class FrameTracker:
         track = self.frontend.track(inp.view, k, T, T)
         self.frontend.overlap(inp.view, k, track.T_ref_cur)
         self.graph.overlaps(inp.depth, T)
-        ic = self.cfg.inpainting
-        if ic.enabled and self.cfg.use_masks:  # (a pixel to fill, where none is masked yet)
-            mask = inp.mask
-            if not mask.any():
-                mask = np.zeros_like(mask)
-                mask.flat[0] = True
-            inpaint(
-                frame.color_rgb, inp.depth, mask, T, self.camera, self.graph.keyframes,
-                ic.max_keyframes, ic.occlusion_margin_m,
-            )  # fmt: skip
 
     # --------------------------------------------------------------- helpers
     def _choose_reference(self, depth: np.ndarray) -> None:
@@ -301,12 +291,11 @@ class FrameTracker:
         the frame's own estimate, whose error would widen its own tolerance."""
         return warp_slack_px(self.motion.step(), self.camera, self.cfg.motion)
 
-    def _wide(self, frame: PreprocessedFrame) -> bool:
-        """Whether the frame comes so long after the last tracked one that its alignment
-        takes the wider pyramid (``slam.tracking.wide_levels``)."""
-        prev_t = self.motion.prev_timestamp_s
-        gap_s = 0.0 if prev_t is None else frame.timestamp_s - prev_t
-        return self.cfg.tracking.wide_levels > 0 and gap_s > self.cfg.tracking.wide_after_s
+    def _wide(self) -> bool:
+        """Whether the frame being tracked comes so long after the last tracked one that
+        its alignment takes the wider pyramid (``slam.tracking.wide_levels``)."""
+        tc, gap_s = self.cfg.tracking, self.motion.gap_s
+        return tc.wide_levels > 0 and gap_s is not None and gap_s > tc.wide_after_s
 
     def _track(
         self,
@@ -421,9 +410,7 @@ class FrameTracker:
         return best
 
     def _lost_reason(self, frame: PreprocessedFrame, inp: FrameInputs, track: TrackResult) -> str:
-        prev_t = self.motion.prev_timestamp_s
-        dt = None if prev_t is None else frame.timestamp_s - prev_t
-        why = lost_reason(track, self.motion.prev, dt, self.cfg.tracking)
+        why = lost_reason(track, self.motion.prev, self.motion.gap_s, self.cfg.tracking)
         # A view the map could not grow to (a runaway track) is not trusted either.
         if not why and self.extent.growing:
             if not self.extent.fits(self.graph.view_sample(inp.depth, track.T_world_cam)):

@@ -175,12 +175,18 @@ class MotionModel:
         """The frame being tracked is of ``timestamp_s``."""
         self.now_s = timestamp_s
 
+    @property
+    def gap_s(self) -> float | None:
+        """Seconds from the last accepted pose to the frame being tracked (None: unknown)."""
+        prev_t, now = self.prev_timestamp_s, self.now_s
+        return None if prev_t is None or now is None else now - prev_t
+
     def step(self) -> np.ndarray:
         """(4, 4) the motion expected from the last pose to the frame being tracked."""
-        gap, prev_t, now = self.velocity_gap_s, self.prev_timestamp_s, self.now_s
-        if gap is None or prev_t is None or now is None or gap <= 0:
+        gap, now_gap = self.velocity_gap_s, self.gap_s
+        if gap is None or now_gap is None or gap <= 0:
             return self.velocity
-        k = (now - prev_t) / gap
+        k = now_gap / gap
         if RESCALE_OUTSIDE[0] <= k <= RESCALE_OUTSIDE[1] or k <= 0:
             return self.velocity
         return se3_exp(k * se3_log(self.velocity))
