@@ -165,7 +165,9 @@ class PreprocessConfig:
     depth_revision: DepthRevisionConfig = field(default_factory=DepthRevisionConfig)
     refine: RefineConfig = field(default_factory=RefineConfig)
     compression: Annotated[int, In("[0, 9]")] = 1
-    """gzip level of the frames artifact (0-9); 1 is fast and already compact."""
+    """gzip level of the frames artifact (0-9); 1 is fast and already compact. A frame's
+    image that deflate does not halve (a camera's colour) is stored as it is
+    (:data:`nidtools.artifacts.frames.RAW_ABOVE`)."""
     threads: Count = 0
     """CPU threads (``--threads``); 0 = what this process may use (its CPU affinity,
     cgroup quota and ``OMP_NUM_THREADS``; see :mod:`nidtools.threads`)."""
@@ -506,7 +508,9 @@ class KeyframeConfig:
 
 @dataclass
 class InpaintConfig:
-    """Background inpainting of the dynamic region from keyframes (paper, Method A)."""
+    """Background inpainting of the dynamic region from keyframes (paper, Method A).
+    Only frames that send a mapping round are inpainted (the repair feeds mapping),
+    unless every frame's is saved or shown (``--save-inpainted``, a recording)."""
 
     enabled: bool = True
     max_keyframes: AtLeastOne = 5

@@ -112,6 +112,11 @@ def _utc_now() -> str:
 HASHED = ("color", "depth", "mask")
 """What a frame's content hash covers: what slam reads."""
 
+RAW_ABOVE = 0.5
+"""A chunk deflate keeps more than this share of is stored undeflated: reading such a
+chunk costs a memory copy instead of inflating it (a 640x480 colour image: 4.7 ms on
+this project's 2-core machine), for at most twice the bytes."""
+
 
 def content_hash(images: dict[str, np.ndarray]) -> np.ndarray:
     """(16,) uint8 BLAKE2b digest of a frame's :data:`HASHED` images (C-contiguous, as
@@ -130,7 +135,11 @@ class FramesWriter:
 
     Per-frame images are deflate-compressed on worker threads (``zlib`` releases the
     GIL, so this overlaps the caller's work) and stored with HDF5 direct chunk
-    writes; the file is an ordinary gzip-filtered HDF5 that any reader decodes.
+    writes; the file is an ordinary gzip-filtered HDF5 that any reader decodes. A chunk
+    that deflate does not halve is stored as it is, its filter mask saying so (HDF5's
+    own per-chunk mechanism, read by any reader): a camera's colour deflates to 72-83%
+    (fr1/rpy, the synthetic rooms), and inflating it took 4.7 of a frame's 7.8 ms read
+    (:data:`RAW_ABOVE`).
     At most ``_MAX_PENDING`` frames wait for their compression, so memory stays flat;
     ``workers`` compression threads (0: compressed in the caller, no thread started;
     :func:`nidtools.threads.helper_threads` gives a stage's share).
@@ -264,8 +273,9 @@ class FramesWriter:
         }
         if self.compression:
             level = self.compression
+            submit = self._pool.submit
             jobs: dict[str, Future] = {
-                k: self._pool.submit(zlib.compress, v.tobytes(), level) for k, v in images.items()
+                k: submit(_deflated_or_raw, v.tobytes(), level) for k, v in images.items()
             }
             jobs["content_hash"] = self._pool.submit(content_hash, images)
             self._pending.append((i, jobs))
@@ -294,7 +304,8 @@ class FramesWriter:
         self._h5["content_hash"][i] = jobs.pop("content_hash").result()
         for name, job in jobs.items():
             ds = self._h5[name]
-            ds.id.write_direct_chunk((i,) + (0,) * (ds.ndim - 1), job.result())
+            data, filter_mask = job.result()
+            ds.id.write_direct_chunk((i,) + (0,) * (ds.ndim - 1), data, filter_mask=filter_mask)
 
     def __len__(self) -> int:
         return self._n
@@ -355,6 +366,14 @@ class FramesWriter:
             self.commit()
         else:
             self.discard()
+
+
+def _deflated_or_raw(raw: bytes, level: int) -> tuple[bytes, int]:
+    """A chunk's bytes and HDF5 filter mask: deflated (mask 0), or as they are (mask 1:
+    the dataset's first filter, gzip, skipped) when deflate keeps more than
+    :data:`RAW_ABOVE` of them."""
+    deflated = zlib.compress(raw, level)
+    return (raw, 1) if len(deflated) > RAW_ABOVE * len(raw) else (deflated, 0)
 
 
 def open_h5(path: Path, what: str) -> h5py.File:

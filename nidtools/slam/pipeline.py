@@ -726,6 +726,11 @@ class _FrameOutputs:
         for obs in self.observers:
             cleanup.callback(obs.abort)  # a no-op after finish
 
+    @property
+    def shows_inpainted(self) -> bool:
+        """Whether every frame's repair is saved or shown, not only the mapped ones'."""
+        return self.inpainted is not None or bool(self.observers)
+
     def start(self, cam: PinholeCamera, T_out_world: np.ndarray) -> None:
         for obs in self.observers:
             obs.start(cam, T_out_world)
@@ -1096,6 +1101,7 @@ def run_slam(
             observers,
         )  # fmt: skip
         outputs.start(run.seq.camera, run.frame_out.T_out_world)
+        run.system.inpaint_every_frame = outputs.shows_inpainted
         if frame_choice is not None:
             run.clock = frame_choice
         try:

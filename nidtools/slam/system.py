@@ -134,6 +134,10 @@ class SlamSystem:
         """Whether the after-the-last-frame mapping pass has run."""
         self.rounds_dropped = 0
         """Mapping rounds dropped in this call (``slam.pace: realtime``)."""
+        self.inpaint_every_frame = False
+        """Inpaint frames that send no mapping round too (a caller shows or saves every
+        frame's repair: ``--save-inpainted``, a recording); otherwise only a frame whose
+        round is sent is inpainted, since the repair only feeds mapping."""
 
     # ------------------------------------------------------------ what callers read
     @property
@@ -220,13 +224,15 @@ class SlamSystem:
             stride = VIEW_DEPTH_STRIDE
             self.view_depths[frame.index] = inp.depth[::stride, ::stride].astype(np.float16)
         if trusted and not first:  # (the first frame's round went with the new map)
-            self._inpaint(frame, inp, result, T)
-            if frame.index % max(self.cfg.mapping.every, 1) == 0:
-                if self._drops_round(result, late):
-                    result.map_dropped = True
-                    self.rounds_dropped += 1
-                else:
-                    self._send_round(frame, inp, result, T)
+            maps = frame.index % max(self.cfg.mapping.every, 1) == 0
+            if maps and self._drops_round(result, late):
+                result.map_dropped = True
+                self.rounds_dropped += 1
+                maps = False
+            if maps or self.inpaint_every_frame:
+                self._inpaint(frame, inp, result, T)
+            if maps:
+                self._send_round(frame, inp, result, T)
         return result
 
     def _drops_round(self, result: FrameResult, late: bool) -> bool:

@@ -75,6 +75,21 @@ def test_file_is_chunked_per_frame_and_compressed(tmp_path):
         assert "numpy" in h5.attrs["package_versions"]
 
 
+def test_a_chunk_deflate_does_not_halve_is_stored_as_it_is(tmp_path):
+    path = tmp_path / "frames.h5"
+    rng = np.random.default_rng(3)
+    frame = _frame(0, rng)
+    frame.depth_m[:] = 2.0  # deflates to almost nothing; the random colour does not
+    with FramesWriter(path, CAM, {"config_yaml": "x: 1\n"}, compression=1) as w:
+        w.append(frame)
+    with h5py.File(path) as h5:  # an independent reader decodes both kinds of chunk
+        color, depth = h5["color"].id.get_chunk_info(0), h5["depth"].id.get_chunk_info(0)
+        assert (color.filter_mask, color.size) == (1, frame.color_rgb.nbytes)
+        assert depth.filter_mask == 0 and depth.size < frame.depth_m.nbytes / 10
+        np.testing.assert_array_equal(h5["color"][0], frame.color_rgb)
+        np.testing.assert_array_equal(h5["depth"][0], frame.depth_m)
+
+
 def test_newer_version_is_refused(tmp_path):
     path = tmp_path / "frames.h5"
     _write(path)
@@ -173,9 +188,10 @@ def test_a_file_damaged_under_a_reader_names_the_file_and_frame(tmp_path):
     reader = FramesReader(path)
     try:
         with h5py.File(path, "r") as h5:
-            offset = h5["depth"].id.get_chunk_info(3).byte_offset
+            info = h5["mask"].id.get_chunk_info(3)
+        assert info.filter_mask == 0  # deflated (random depth is stored as it is)
         with open(path, "r+b") as fh:  # the chunk's compressed bytes overwritten
-            fh.seek(offset)
+            fh.seek(info.byte_offset)
             fh.write(b"\x00" * 64)
         with pytest.raises(ArtifactError, match=r"cannot read frame 3 of .*frames\.h5: the file"):
             reader[3]

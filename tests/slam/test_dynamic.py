@@ -4,6 +4,8 @@ Small sequences (160x120, 24 frames) so that the suite stays fast; the full-size
 figures of the issue's bars come from bench/bench_dynamic.py.
 """
 
+import json
+
 import pytest
 import trimesh
 
@@ -76,3 +78,25 @@ def test_inpainting_against_the_actor_free_ground_truth(runs):
     assert m.filled_share > 0.3
     assert m.depth_median_error_cm < 3.0
     assert m.psnr_db > 20
+
+
+def test_only_frames_that_feed_mapping_are_inpainted_unless_the_repair_is_saved(runs, tmp_path):
+    """The repair feeds mapping alone: a frame that sends no round (here every other, as
+    a realtime run's dropped rounds) is not inpainted, unless ``inpainted.h5`` asks."""
+    frames = runs["seq"].parent / "pre" / "frames.h5"
+    cfg = resolve_config(overrides=[*FAST, "slam.mapping.every=2"])
+
+    def inpainted(name: str, save: bool) -> dict[int, bool]:
+        run_slam(frames, tmp_path / name, cfg, progress=False, end=10, save_inpainted=save)
+        records = [json.loads(line) for line in (tmp_path / name / "log.jsonl").open()]
+        return {
+            r["frame"]: r["inpaint_masked"] is not None
+            for r in records
+            if "frame" in r and r["frame"] > 0 and r["dynamic_share"] > 0
+        }
+
+    mapped_only = inpainted("mapped", save=False)
+    assert len(mapped_only) >= 6
+    assert mapped_only == {k: k % 2 == 0 for k in mapped_only}
+    every = inpainted("saved", save=True)
+    assert every.keys() == mapped_only.keys() and all(every.values())
