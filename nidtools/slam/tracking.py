@@ -2,7 +2,8 @@
 and recovery (steps 1-3 of :mod:`nidtools.slam.system`'s loop).
 
 1. the frame's dynamic pixels (the refined mask) and invalid depth are dropped, and
-   the movers the motion masks find from the predicted pose (:mod:`nidtools.slam.motion`);
+   the movers the motion masks find from the predicted pose (:mod:`nidtools.slam.motion`;
+   not after a lost frame, whose prediction is a held guess);
 2. the frame is tracked against its reference keyframe with the configured front-end
    (:mod:`nidtools.slam.frontends`; one coarser pyramid level first when frames were
    dropped before it, ``slam.tracking.wide_levels``), optionally refined by neural steps
@@ -217,10 +218,15 @@ class FrameTracker:
         wide = self._wide()
         views, slack = [], 0.0
         if self.motion_on:
-            # Movers the segmenter missed, seen from the predicted pose, are kept out
-            # of the first alignment already: they would pull it off.
             views = self._motion_views(k)
             slack = self._warp_slack()
+        # Movers the segmenter missed, seen from the predicted pose, are kept out of the
+        # first alignment already: they would pull it off. Not after a lost frame: the
+        # prediction is then a held guess, and from a wrong pose the static background
+        # itself looks moved (10 cm and 8 deg off, half of a static room is flagged; on
+        # the crowds at the sensor's rate a lost track masked 30-55% more of the view and
+        # was rarely found again). The check at the tracked pose still runs.
+        if self.motion_on and self.motion.lost_run == 0:
             pre = motion_mask(
                 inp.measured, self.motion.predict(), views, self.camera, self.cfg.motion, slack
             )
@@ -228,6 +234,7 @@ class FrameTracker:
             if pre.any():
                 inp.mask = inp.mask | pre
                 inp.depth = np.where(pre, np.float32(0), inp.depth)
+        if self.motion_on:
             result.seconds["motion"] = time.perf_counter() - t0
         if not inp.view_fits_mask:  # made here, once the first mask is known
             inp.new_view(self.frontend, frame.color_rgb)

@@ -105,3 +105,44 @@ def test_on_a_static_scene_motion_masks_change_nothing(synth_frames, tmp_path):
 
     frames, codes = read_masks(tmp_path / "true" / "masks.h5")
     assert len(frames) == 16 and (codes == 2).mean() < 0.01
+
+
+def test_after_a_lost_frame_the_held_guess_masks_nothing(synth_frames, monkeypatch):
+    """After a lost frame the motion model holds a guess, here 10 cm and 8 deg off: seen
+    from it, the static room itself looks moved (half of it flagged), so no motion mask
+    is made from it; the frame is tracked with its background, the check at the tracked
+    pose still runs."""
+    from nidtools.artifacts.frames import FramesReader
+    from nidtools.geometry import so3_exp
+    from nidtools.slam import tracking
+    from nidtools.slam.system import SlamSystem
+
+    cfg = resolve_config(overrides=FAST)
+    masked_at: list[tuple[np.ndarray, float]] = []
+
+    def recorded(measured, T, *args, **kwargs):
+        found = motion_mask(measured, T, *args, **kwargs)
+        masked_at.append((T.copy(), float(found.mean())))
+        return found
+
+    with FramesReader(synth_frames) as reader:
+        system = SlamSystem(reader.camera, cfg.slam)
+        for i in range(6):
+            system.process(reader[i])
+        motion = system.tracker.motion
+        off = np.eye(4)
+        off[:3, :3] = so3_exp(np.array([0.0, np.radians(8.0), 0.0]))
+        off[0, 3] = 0.1
+        motion.prev, motion.velocity, motion.lost_run = motion.prev @ off, np.eye(4), 2
+        held = motion.predict()
+        tracker = system.tracker
+        views = tracker._motion_views(tracker.ref_keyframe)
+        measured = tracking.FrameInputs.of(reader[6], True).measured
+        from_held = motion_mask(measured, held, views, reader.camera, cfg.slam.motion, 0.0)
+        assert from_held.mean() > 0.3  # what the held guess would have masked
+        monkeypatch.setattr(tracking, "motion_mask", recorded)
+        res = system.process(reader[6])
+        truth = reader[6].T_world_cam
+    assert masked_at and not any(np.allclose(T, held) for T, _ in masked_at)
+    assert not res.lost
+    assert np.linalg.norm(res.T_world_cam[:3, 3] - truth[:3, 3]) < 0.01
