@@ -75,7 +75,7 @@ from nidtools.slam.observers import FrameObserver
 from nidtools.slam.pace import FrameChoice, SensorClock
 from nidtools.slam.system import SlamSystem
 from nidtools.threads import limit_threads, resolve_threads
-from nidtools.trajectory import format_tum_line
+from nidtools.trajectory import format_tum_line, format_tum_lines
 
 log = logging.getLogger(__name__)
 
@@ -215,7 +215,13 @@ class _TrajectoryWriter:
         """Replace the file atomically with these (timestamp, pose) lines, e.g. once
         the pose graph has moved the keyframes the earlier lines were relative to."""
         self._fh.close()
-        body = "".join(format_tum_line(ts, T) + "\n" for ts, T in lines if np.all(np.isfinite(T)))
+        kept = [(ts, T) for ts, T in lines if np.all(np.isfinite(T))]
+        body = "".join(
+            line + "\n"
+            for line in format_tum_lines(
+                np.array([ts for ts, _ in kept]), np.array([T for _, T in kept]).reshape(-1, 4, 4)
+            )
+        )
         with atomic_output(self.path) as tmp:
             tmp.write_text(self._header + body)
         self._fh = open(self.path, "a")
