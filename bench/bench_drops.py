@@ -13,9 +13,11 @@ for the first FRAMES; that run's own ATE is reproduced bit for bit by the same c
 default tracking never reads the map, so the poses do not depend on how far mapping got.
 Stride 1 is the offline run's trajectory.
 
-Per run it prints frames tracked, keyframes, lost (of them recovered) and ATE RMSE (cm,
-``nid evaluate`` defaults, lost frames' guesses included). No bars: it compares code and
-settings (``--set``, or this script run in two checkouts).
+Per run it prints frames tracked, keyframes, lost (of them recovered), ATE RMSE (cm,
+``nid evaluate`` defaults, lost frames' guesses included) and RPE's rotation RMSE (deg,
+pose to next pose, no alignment): a lost frame is held still, which on a turn about the
+camera, as fr1/rpy's, scores well on translation ATE but not on rotation, so read both.
+No bars: it compares code and settings (``--set``, or this script run in two checkouts).
 """
 
 from __future__ import annotations
@@ -46,13 +48,15 @@ def _run(frames: Path, taken: list[int], overrides: list[str], out: Path) -> dic
     summary = run_slam(frames, out, cfg, progress=False, frame_choice=FrameChoice(taken))
     metrics = out / "metrics.json"
     nid("evaluate", out / "traj.txt", "--gt", out / "groundtruth.txt", "-o", metrics, "-q")
-    ate = json.loads(metrics.read_text())["trajectories"][0]["ate"]["trans_m"]["rmse"]
+    traj = json.loads(metrics.read_text())["trajectories"][0]
+    ate = traj["ate"]["trans_m"]["rmse"]
     return {
         "tracked": summary.tracked,
         "keyframes": summary.keyframes,
         "lost": summary.lost,
         "recovered": summary.recovered,
         "ate_cm": 100 * ate,
+        "rpe_deg": traj["rpe"]["rot_deg"]["rmse"],
     }
 
 
@@ -68,7 +72,7 @@ def main() -> None:
     from nidtools.slam.map_process import start_early
 
     start_early(2)
-    print(f"{'sequence':<28} {'frames':<30} tracked  kf  lost (rec)  ATE cm", flush=True)
+    print(f"{'sequence':<28} {'frames':<30} tracked  kf  lost (rec)  ATE cm  RPE deg", flush=True)
     for i, frames in enumerate(args.frames):
         with FramesReader(frames) as reader:
             n = len(reader)
@@ -80,7 +84,8 @@ def main() -> None:
                 r = _run(frames, taken, args.overrides, Path(tmp) / "run")
             print(
                 f"{frames.parent.parent.name:<28} {name:<30} {r['tracked']:>7} "
-                f"{r['keyframes']:>3} {r['lost']:>5} ({r['recovered']:>3}) {r['ate_cm']:>7.2f}",
+                f"{r['keyframes']:>3} {r['lost']:>5} ({r['recovered']:>3}) {r['ate_cm']:>7.2f} "
+                f"{r['rpe_deg']:>8.2f}",
                 flush=True,
             )
 
