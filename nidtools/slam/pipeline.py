@@ -216,12 +216,8 @@ class _TrajectoryWriter:
         the pose graph has moved the keyframes the earlier lines were relative to."""
         self._fh.close()
         kept = [(ts, T) for ts, T in lines if np.all(np.isfinite(T))]
-        body = "".join(
-            line + "\n"
-            for line in format_tum_lines(
-                np.array([ts for ts, _ in kept]), np.array([T for _, T in kept]).reshape(-1, 4, 4)
-            )
-        )
+        stamps, poses = np.array([ts for ts, _ in kept]), np.array([T for _, T in kept])
+        body = "".join(line + "\n" for line in format_tum_lines(stamps, poses))
         with atomic_output(self.path) as tmp:
             tmp.write_text(self._header + body)
         self._fh = open(self.path, "a")

@@ -220,21 +220,20 @@ class FrameTracker:
         if self.motion_on:
             views = self._motion_views(k)
             slack = self._warp_slack()
-        # Movers the segmenter missed, seen from the predicted pose, are kept out of the
-        # first alignment already: they would pull it off. Not after a lost frame: the
-        # prediction is then a held guess, and from a wrong pose the static background
-        # itself looks moved (10 cm and 8 deg off, half of a static room is flagged; on
-        # the crowds at the sensor's rate a lost track masked 30-55% more of the view and
-        # was rarely found again). The check at the tracked pose still runs.
-        if self.motion_on and self.motion.lost_run == 0:
-            pre = motion_mask(
-                inp.measured, self.motion.predict(), views, self.camera, self.cfg.motion, slack
-            )
-            pre &= ~inp.mask
-            if pre.any():
-                inp.mask = inp.mask | pre
-                inp.depth = np.where(pre, np.float32(0), inp.depth)
-        if self.motion_on:
+            # Movers the segmenter missed, seen from the predicted pose, are kept out of
+            # the first alignment already: they would pull it off. Not after a lost
+            # frame: the prediction is then a held guess, and from a wrong pose the static
+            # background itself looks moved (10 cm and 8 deg off, half of a static room is
+            # flagged; on the crowds at the sensor's rate a lost track masked 30-55% more
+            # of the view and was rarely found again). The check at the tracked pose runs.
+            if self.motion.lost_run == 0:
+                pre = motion_mask(
+                    inp.measured, self.motion.predict(), views, self.camera, self.cfg.motion, slack
+                )
+                pre &= ~inp.mask
+                if pre.any():
+                    inp.mask = inp.mask | pre
+                    inp.depth = np.where(pre, np.float32(0), inp.depth)
             result.seconds["motion"] = time.perf_counter() - t0
         if not inp.view_fits_mask:  # made here, once the first mask is known
             inp.new_view(self.frontend, frame.color_rgb)
