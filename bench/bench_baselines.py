@@ -233,6 +233,11 @@ def run_open3d(data: Path, gt: Path, out: Path, reuse: bool) -> dict:
     return fig
 
 
+def _picks(only: str, seq: Sequence) -> bool:
+    """Whether ``--only`` names the sequence: its kind, or part of its name."""
+    return only == seq.kind or only in seq.name
+
+
 def _utc(seconds: float) -> str:
     import datetime as dt
 
@@ -258,7 +263,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    ap.add_argument("--only", action="append", default=[], help="real, synth or a sequence name")
+    ap.add_argument(
+        "--only",
+        action="append",
+        default=[],
+        help="real, crowd, synth, or (part of) a sequence's name",
+    )
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--cache", type=Path, help="keep the sequences here for reruns")
     ap.add_argument(
@@ -279,7 +289,7 @@ def main() -> None:
     args = ap.parse_args()
     sets = [x for o in args.overrides for x in ("--set", o)]
     real, skipped = real_sequences(args.min_frames)
-    seqs = [s for s in real + SYNTH if not args.only or s.kind in args.only or s.name in args.only]
+    seqs = [s for s in real + SYNTH if not args.only or any(_picks(o, s) for o in args.only)]
     missing = have_open3d()
     if missing:
         print(missing)

@@ -171,7 +171,7 @@ def motion_mask(
         min_px = cfg.min_region_share * d.size
         keep = np.zeros(n, dtype=bool)
         keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= min_px
-        mask = keep[labels]
+        mask = keep[np.asarray(labels)]
     if mask.any():
         # Hysteresis: seeds grow only over pixels that are also in front (of the same
         # nearest prediction), by a smaller margin, or that no keyframe predicts; a static
