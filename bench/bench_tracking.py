@@ -3,6 +3,7 @@
     python bench/bench_tracking.py                       # fr1/rpy-200, first 100 frames
     python bench/bench_tracking.py run/x/frames.h5 ...   # any frames files (a crowd's)
     python bench/bench_tracking.py --frames 60 --no-check
+    python bench/bench_tracking.py --set slam.tracking.frontend=hybrid   # the bonn preset's
 
 Tracking is everything between a frame read and its pose: the masks (the segmenter's, as
 the run uses them), the front-end's view of the frame (its pyramid), the alignment to the
@@ -51,8 +52,9 @@ def _timed(fn, part: str, seconds: dict[str, float]):
     return wrapper
 
 
-def measure(frames_path: Path, n_frames: int) -> dict:
-    """Tracking parts (ms per frame) of the first ``n_frames`` of a frames file."""
+def measure(frames_path: Path, n_frames: int, overrides: list[str] = ()) -> dict:
+    """Tracking parts (ms per frame) of the first ``n_frames`` of a frames file, with
+    the config its presets give and ``overrides`` (``section.key=value``)."""
     from nidtools.artifacts.frames import FramesReader
     from nidtools.config import resolve_config
     from nidtools.slam import system as system_module
@@ -62,7 +64,8 @@ def measure(frames_path: Path, n_frames: int) -> dict:
 
     limit_threads(1)
     cfg = resolve_config(
-        frames_presets(frames_path), overrides=["slam.mapping.iters=0", "slam.threads=1"]
+        frames_presets(frames_path),
+        overrides=[*overrides, "slam.mapping.iters=0", "slam.threads=1"],
     )
     with FramesReader(frames_path) as reader:
         frames = [reader[i] for i in range(min(n_frames, len(reader)))]
@@ -129,14 +132,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("frames", nargs="*", type=Path, help="frames.h5 files (default: fr1/rpy)")
     parser.add_argument("--frames-count", "--frames", dest="n", type=int, default=100)
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     add_check_option(parser)
     args = parser.parse_args()
-    print(f"load: {os.getloadavg()[0]:.2f} (1 min); one thread, mapping off", flush=True)
+    sets = "".join(f", {o}" for o in args.overrides)
+    print(f"load: {os.getloadavg()[0]:.2f} (1 min); one thread, mapping off{sets}", flush=True)
     bars = Bars()
     with tempfile.TemporaryDirectory() as tmp:
         paths = args.frames or [_default_frames(Path(tmp), args.n)]
         for path in paths:
-            fig = measure(path, args.n)
+            fig = measure(path, args.n, args.overrides)
             print(
                 f"\n{path} ({fig['frames']} frames at {fig['size']}, {fig['keyframes']} "
                 f"keyframes, {fig['lost']} lost)"

@@ -18,14 +18,19 @@ keypoints (N, 2) pixel coordinates (u = column, v = row) of the full image; poin
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any, cast
 
 import cv2
 import numpy as np
+from numba import types
+from numba.extending import intrinsic
 
 from nidtools.camera import PinholeCamera
 from nidtools.config import FeatureConfig
 from nidtools.geometry import invert_pose, orthonormalize_pose
+from nidtools.jit import njit
 
 
 @dataclass
@@ -112,7 +117,7 @@ class FeatureExtractor:
         kps, desc = self._orb.detectAndCompute(gray, allowed)
         if desc is None or len(kps) == 0:
             return FeatureView.empty()
-        uv = np.array([kp.pt for kp in kps], dtype=np.float32)
+        uv = np.asarray(cv2.KeyPoint.convert(kps), dtype=np.float32).reshape(-1, 2)
         H, W = depth_m.shape
         ui = np.clip(np.rint(uv[:, 0]).astype(np.int64), 0, W - 1)
         vi = np.clip(np.rint(uv[:, 1]).astype(np.int64), 0, H - 1)
@@ -142,32 +147,85 @@ def _fill_masked(gray: np.ndarray, dynamic: np.ndarray) -> np.ndarray:
     num = cv2.boxFilter(values, -1, box, normalize=False, borderType=cv2.BORDER_CONSTANT)
     den = cv2.boxFilter(static, -1, box, normalize=False, borderType=cv2.BORDER_CONSTANT)
     mean = float(values.sum() / max(static.sum(), 1.0))
+    num, den = num[dynamic], den[dynamic]  # the fill is read there only
     fill = np.where(den > 0.5, num / np.maximum(den, 1e-6), mean)
     out = gray.copy()
-    out[dynamic] = np.clip(np.rint(fill[dynamic]), 0, 255).astype(np.uint8)
+    out[dynamic] = np.clip(np.rint(fill), 0, 255).astype(np.uint8)
     return out
 
 
 def match(ref: FeatureView, cur: FeatureView, ratio: float) -> tuple[np.ndarray, np.ndarray]:
     """Indices ``(i_ref, i_cur)`` of mutual nearest neighbours (Hamming distance) that
-    also pass Lowe's ratio test in the current-to-reference direction."""
+    also pass Lowe's ratio test in the current-to-reference direction.
+
+    Brute force, as OpenCV's ``BFMatcher(NORM_HAMMING)`` does it and with its ties (the
+    lower index first; the same matches, tested), in one compiled pass over 64-bit
+    words with the CPU's popcount: 1000 x 1000 ORB descriptors of fr1/rpy took the
+    matcher's ``knnMatch`` and ``match`` 7.5 ms, its own distances alone 6.8 ms."""
     none = (np.zeros(0, np.int64), np.zeros(0, np.int64))
     if len(ref) < 2 or len(cur) < 2:
         return none
-    bf = cv2.BFMatcher(cv2.NORM_HAMMING)
-    knn = bf.knnMatch(cur.descriptors, ref.descriptors, k=2)
-    best = np.array(
-        [(m[0].queryIdx, m[0].trainIdx, m[0].distance, m[1].distance) for m in knn if len(m) == 2],
-        dtype=np.float64,
-    )
-    if len(best) == 0:
-        return none
-    keep = best[:, 2] < ratio * best[:, 3]
-    i_cur, i_ref = best[keep, 0].astype(np.int64), best[keep, 1].astype(np.int64)
+    ref_words, cur_words = _words(ref.descriptors), _words(cur.descriptors)
+    dist, nearest = _nearest_two(cur_words, ref_words)
+    keep = dist[:, 0] < ratio * dist[:, 1].astype(np.float64)
+    i_cur = np.flatnonzero(keep)
+    i_ref = nearest[keep, 0]
     # Mutual: the reference feature's own nearest current feature is this one.
-    back = bf.match(ref.descriptors[i_ref], cur.descriptors)
-    mutual = np.array([b.trainIdx for b in back], dtype=np.int64) == i_cur
+    _, back = _nearest_two(np.ascontiguousarray(ref_words[i_ref]), cur_words)
+    mutual = back[:, 0] == i_cur
     return i_ref[mutual], i_cur[mutual]
+
+
+def _words(descriptors: np.ndarray) -> np.ndarray:
+    """(N, 32) uint8 ORB descriptors as (N, 4) uint64 words."""
+    if descriptors.ndim != 2 or descriptors.shape[1] != 32 or descriptors.dtype != np.uint8:
+        raise ValueError(f"ORB descriptors are (N, 32) uint8, not {descriptors.shape}")
+    return np.ascontiguousarray(descriptors).view(np.uint64)
+
+
+def _ctpop(typingctx, x):
+    """Set bits of a uint64 (LLVM's ctpop: the CPU's popcount instruction)."""
+    sig = types.uint64(types.uint64)
+
+    def codegen(context, builder, signature, args):
+        return builder.ctpop(args[0])
+
+    return sig, codegen
+
+
+_popcount = cast(Callable[[Any], Any], intrinsic(_ctpop))
+"""``_ctpop`` callable from compiled code (uint64 -> uint64)."""
+
+
+@njit
+def _nearest_two(query: np.ndarray, train: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per query row (Q, 4) uint64 (a 256-bit ORB descriptor), the two train rows
+    (T >= 2, 4) of least Hamming distance: (Q, 2) int64 distances and (Q, 2) int64
+    indices, nearest first, a tie keeping the lower index first (as OpenCV's
+    ``batchDistance``)."""
+    n_q, n_t = query.shape[0], train.shape[0]
+    dist = np.empty((n_q, 2), dtype=np.int64)
+    idx = np.empty((n_q, 2), dtype=np.int64)
+    for q in range(n_q):
+        q0, q1, q2, q3 = query[q, 0], query[q, 1], query[q, 2], query[q, 3]
+        best0 = best1 = np.int64(1) << 62
+        i0 = i1 = -1
+        for t in range(n_t):
+            d = np.int64(
+                _popcount(q0 ^ train[t, 0])
+                + _popcount(q1 ^ train[t, 1])
+                + _popcount(q2 ^ train[t, 2])
+                + _popcount(q3 ^ train[t, 3])
+            )
+            if d < best1:
+                if d < best0:
+                    best1, i1 = best0, i0
+                    best0, i0 = d, t
+                else:
+                    best1, i1 = d, t
+        dist[q, 0], dist[q, 1] = best0, best1
+        idx[q, 0], idx[q, 1] = i0, i1
+    return dist, idx
 
 
 def solve_pnp(
