@@ -11,9 +11,12 @@ reference keyframe, the motion masks and the retrack they cause, the lost check 
 recovery), and the keyframe decision with its pose-graph step. It runs here in this
 process on one thread, with mapping switched off (``slam.mapping.iters=0``: tracking never
 reads the map, so the poses are those of a full run), so nothing else shares the core.
-Inpainting (which feeds mapping, not the pose) is timed apart. A throwaway run on the
-first three frames goes first, untimed: it compiles the compiled loops where this
-checkout has not yet (once per machine and edit, a few seconds; its time is printed).
+Inpainting (which feeds mapping, not the pose) is timed apart. A throwaway run over the
+same frames goes first, untimed: it compiles the compiled loops where this checkout has
+not yet (once per machine and edit, a few seconds; its time is printed). Three frames
+were not enough: on a machine's first run, the loops a crowd first needs later (its
+motion masks' paths) compiled inside the timed frames (the crowd from 600 44.3 ms, then
+26.9 ms once compiled).
 
 Each part is the time spent in its function (``FrameInputs.of``, the front-end's ``view``
 and ``track``, ``motion_mask``, the lost check, the graph step), summed over the frames
@@ -71,10 +74,10 @@ def measure(frames_path: Path, n_frames: int, overrides: list[str] = ()) -> dict
         frames = [reader[i] for i in range(min(n_frames, len(reader)))]
         cam = reader.camera.undistorted() if reader.camera.is_distorted else reader.camera
     # The compiled loops are compiled on a machine's first run (and after an edit):
-    # a throwaway system on the first frames does that here, outside the timing.
+    # a throwaway system on the same frames does that here, outside the timing.
     t0 = time.perf_counter()
     warm = system_module.SlamSystem(cam, cfg.slam)
-    for f in frames[:3]:
+    for f in frames:
         warm.process(f)
     warm.close()
     warm_s = time.perf_counter() - t0
@@ -150,7 +153,7 @@ def main() -> None:
                 print(f"  {part:<18} {ms:7.1f} ms  {100 * ms / fig['tracking_ms']:5.1f}%")
             print(f"  {'tracking':<18} {fig['tracking_ms']:7.1f} ms per frame")
             print(f"  {'(inpainting)':<18} {fig['inpaint_ms']:7.1f} ms per frame, apart")
-            print(f"  {'(warm-up)':<18} {fig['warm_up_s']:7.1f} s, 3 frames untimed (compiles)")
+            print(f"  {'(warm-up)':<18} {fig['warm_up_s']:7.1f} s, the same frames untimed first")
             name = path.parent.parent.name if path.parent.name == "pre" else path.parent.name
             bars.check(f"tracking ms per frame, {name}", fig["tracking_ms"], TARGET_MS)
     bars.finish(args.check)
