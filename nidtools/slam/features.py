@@ -160,8 +160,9 @@ def match(ref: FeatureView, cur: FeatureView, ratio: float) -> tuple[np.ndarray,
 
     Brute force, as OpenCV's ``BFMatcher(NORM_HAMMING)`` does it and with its ties (the
     lower index first; the same matches, tested), in one compiled pass over 64-bit
-    words with the CPU's popcount: 1000 x 1000 ORB descriptors of fr1/rpy took the
-    matcher's ``knnMatch`` and ``match`` 7.5 ms, its own distances alone 6.8 ms."""
+    words with the CPU's popcount: 1000 x 1000 ORB descriptors of fr1/rpy take it 2.0
+    ms, against 8.3 ms with the matcher's ``knnMatch`` and ``match`` (6.8 ms for its
+    distances alone, ``cv2.batchDistance``)."""
     none = (np.zeros(0, np.int64), np.zeros(0, np.int64))
     if len(ref) < 2 or len(cur) < 2:
         return none
