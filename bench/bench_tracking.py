@@ -33,6 +33,7 @@ import sys
 import tempfile
 import time
 from collections import defaultdict
+from collections.abc import Sequence
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -55,7 +56,7 @@ def _timed(fn, part: str, seconds: dict[str, float]):
     return wrapper
 
 
-def measure(frames_path: Path, n_frames: int, overrides: list[str] = ()) -> dict:
+def measure(frames_path: Path, n_frames: int, overrides: Sequence[str] = ()) -> dict:
     """Tracking parts (ms per frame) of the first ``n_frames`` of a frames file, with
     the config its presets give and ``overrides`` (``section.key=value``)."""
     from nidtools.artifacts.frames import FramesReader

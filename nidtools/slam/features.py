@@ -172,7 +172,7 @@ def match(ref: FeatureView, cur: FeatureView, ratio: float) -> tuple[np.ndarray,
     i_cur = np.flatnonzero(keep)
     i_ref = nearest[keep, 0]
     # Mutual: the reference feature's own nearest current feature is this one.
-    _, back = _nearest_two(np.ascontiguousarray(ref_words[i_ref]), cur_words)
+    _, back = _nearest_two(ref_words[i_ref], cur_words)  # (a fancy index: a contiguous copy)
     mutual = back[:, 0] == i_cur
     return i_ref[mutual], i_cur[mutual]
 
