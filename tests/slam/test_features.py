@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import cv2
 import numpy as np
 import pytest
@@ -9,7 +11,14 @@ import pytest
 from nidtools.config import FeatureConfig
 from nidtools.datasets import open_sequence
 from nidtools.geometry import invert_pose, rotation_angle_deg
-from nidtools.slam.features import FeatureExtractor, FeatureView, match, solve_pnp
+from nidtools.slam.features import (
+    _FILL_BOX_PX,
+    FeatureExtractor,
+    FeatureView,
+    _fill_masked,
+    match,
+    solve_pnp,
+)
 
 
 @pytest.fixture
@@ -103,3 +112,57 @@ def test_matching_real_frames_is_opencvs(pair):
     assert len(ours[0]) > 100
     for x, y in zip(ours, theirs, strict=True):
         np.testing.assert_array_equal(x, y)
+
+
+def test_masked_pixels_are_filled_with_the_mean_of_the_static_pixels_around_them():
+    rng = np.random.default_rng(3)
+    gray = rng.integers(0, 256, (60, 80), dtype=np.uint8)
+    dynamic = np.zeros(gray.shape, bool)
+    dynamic[5:55, 10:60] = True  # its centre has no static pixel within the box
+    dynamic[55:, 70:] = True
+    out = _fill_masked(gray, dynamic)
+    r = _FILL_BOX_PX // 2
+    static = ~dynamic
+    mean = gray[static].mean()
+    expected = gray.astype(np.float64)
+    for v, u in zip(*np.nonzero(dynamic), strict=True):
+        window = np.s_[max(v - r, 0) : v + r + 1, max(u - r, 0) : u + r + 1]
+        near = static[window]
+        expected[v, u] = gray[window][near].mean() if near.any() else mean
+    assert np.array_equal(out[static], gray[static])
+    assert np.abs(out.astype(np.float64) - expected).max() <= 0.5 + 1e-9
+    assert np.array_equal(out, np.rint(expected).astype(np.uint8))
+
+
+def test_features_of_a_halved_image_are_those_of_the_image_itself(pair):
+    """``first_level=1`` on an image blown up 2x (each pixel a 2x2 block, which
+    INTER_AREA halves back exactly) gives the features of the original image, at the
+    big image's pixel coordinates (``u = 2 (u' + 0.5) - 0.5``) and points."""
+    cam, a, _ = pair
+    mask = np.zeros(a.depth_m.shape, bool)
+    mask[100:300, 200:350] = True
+
+    def big(img: np.ndarray) -> np.ndarray:
+        return np.repeat(np.repeat(img, 2, axis=0), 2, axis=1)
+
+    big_cam = replace(
+        cam,
+        width=2 * cam.width,
+        height=2 * cam.height,
+        fx=2 * cam.fx,
+        fy=2 * cam.fy,
+        cx=2 * (cam.cx + 0.5) - 0.5,
+        cy=2 * (cam.cy + 0.5) - 0.5,
+    )
+    small = FeatureExtractor(cam, FeatureConfig(mask_dilate_px=4))
+    halved = FeatureExtractor(big_cam, FeatureConfig(mask_dilate_px=8, first_level=1))
+    f = small.extract(a.color_rgb, a.depth_m, mask)
+    g = halved.extract(big(a.color_rgb), big(a.depth_m), big(mask))
+    assert len(f) > 500
+    assert np.array_equal(g.descriptors, f.descriptors)
+    assert np.allclose(g.keypoints_px, 2 * (f.keypoints_px + 0.5) - 0.5, atol=1e-4)
+    # The same points where both read the depth of the same original pixel.
+    same = np.all(np.rint(g.keypoints_px) // 2 == np.rint(f.keypoints_px), axis=1)
+    assert same.mean() > 0.5
+    assert np.array_equal(g.has_depth[same], f.has_depth[same])
+    assert np.allclose(g.points_cam[same], f.points_cam[same], atol=1e-5)
