@@ -25,7 +25,15 @@ from nidtools.slam.odometry import Anchors
 
 SAME_START_M = 0.02
 SAME_START_DEG = 1.0
-"""A feature pose this close to the motion guess starts no second alignment."""
+"""A feature pose this close to the motion guess starts no second alignment.
+
+Tried and dropped (2026-12-22): both starts running the coarsest level and only one going
+on where they settle within 5 mm / 0.3 deg (the case in 95-100% of two-start frames,
+ending 2.1 mm apart at most). Alignment took 2-5 ms less per frame (tracking about 6%),
+but the winner between those near-twins (overlaps within 0.001) is what the fr1/rpy crowd
+follows: ATE 4.24 -> 4.64 cm (lost 4 -> 6), and over five runs with ``sigma_px`` moved by
+0.1% a mean of 3.75 -> 3.92 (at 1 mm / 0.05 deg the same); the other seven bench
+sequences unchanged."""
 
 
 class HybridFrontend(DenseFrontend):
