@@ -176,20 +176,20 @@ def match(ref: FeatureView, cur: FeatureView, ratio: float) -> tuple[np.ndarray,
 
     Brute force, as OpenCV's ``BFMatcher(NORM_HAMMING)`` does it and with its ties (the
     lower index first; the same matches, tested), in one compiled pass over 64-bit
-    words with the CPU's popcount: 1000 x 1000 ORB descriptors of fr1/rpy take it 2.0
-    ms, against 8.3 ms with the matcher's ``knnMatch`` and ``match`` (6.8 ms for its
+    words with the CPU's popcount that finds the reverse match too: 1000 x 1000 ORB
+    descriptors of fr1/rpy take it 1.7 ms (1.9 with a second pass for the reverse
+    match), against 8.3 ms with the matcher's ``knnMatch`` and ``match`` (6.8 ms for its
     distances alone, ``cv2.batchDistance``)."""
     none = (np.zeros(0, np.int64), np.zeros(0, np.int64))
     if len(ref) < 2 or len(cur) < 2:
         return none
     ref_words, cur_words = _words(ref.descriptors), _words(cur.descriptors)
-    dist, nearest = _nearest_two(cur_words, ref_words)
+    dist, nearest, back = _nearest_two(cur_words, ref_words)
     keep = dist[:, 0] < ratio * dist[:, 1].astype(np.float64)
     i_cur = np.flatnonzero(keep)
     i_ref = nearest[keep, 0]
     # Mutual: the reference feature's own nearest current feature is this one.
-    _, back = _nearest_two(ref_words[i_ref], cur_words)  # (a fancy index: a contiguous copy)
-    mutual = back[:, 0] == i_cur
+    mutual = back[i_ref] == i_cur
     return i_ref[mutual], i_cur[mutual]
 
 
@@ -215,14 +215,17 @@ _popcount = cast(Callable[[Any], Any], intrinsic(_ctpop))
 
 
 @njit
-def _nearest_two(query: np.ndarray, train: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _nearest_two(query: np.ndarray, train: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per query row (Q, 4) uint64 (a 256-bit ORB descriptor), the two train rows
     (T >= 2, 4) of least Hamming distance: (Q, 2) int64 distances and (Q, 2) int64
     indices, nearest first, a tie keeping the lower index first (as OpenCV's
-    ``batchDistance``)."""
+    ``batchDistance``); and per train row the nearest query row, (T,) int64, ties the
+    same way (the reverse match, from the same distances: one pass, not two)."""
     n_q, n_t = query.shape[0], train.shape[0]
     dist = np.empty((n_q, 2), dtype=np.int64)
     idx = np.empty((n_q, 2), dtype=np.int64)
+    back_dist = np.full(n_t, np.int64(1) << 62, dtype=np.int64)
+    back = np.full(n_t, -1, dtype=np.int64)
     for q in range(n_q):
         q0, q1, q2, q3 = query[q, 0], query[q, 1], query[q, 2], query[q, 3]
         best0 = best1 = np.int64(1) << 62
@@ -234,6 +237,8 @@ def _nearest_two(query: np.ndarray, train: np.ndarray) -> tuple[np.ndarray, np.n
                 + _popcount(q2 ^ train[t, 2])
                 + _popcount(q3 ^ train[t, 3])
             )
+            if d < back_dist[t]:
+                back_dist[t], back[t] = d, q
             if d < best1:
                 if d < best0:
                     best1, i1 = best0, i0
@@ -242,7 +247,7 @@ def _nearest_two(query: np.ndarray, train: np.ndarray) -> tuple[np.ndarray, np.n
                     best1, i1 = d, t
         dist[q, 0], dist[q, 1] = best0, best1
         idx[q, 0], idx[q, 1] = i0, i1
-    return dist, idx
+    return dist, idx, back
 
 
 def solve_pnp(

@@ -59,11 +59,17 @@ class HybridFrontend(DenseFrontend):
 
     def add_keyframe(self, k: int, kf: Keyframe, view: FrameView | None = None) -> None:
         super().add_keyframe(k, kf, view)
-        self._features[k] = (
-            view.parts["features"]
-            if view is not None
-            else self.extractor.extract(kf.color_rgb, kf.depth_m, kf.dynamic)
-        )
+        if view is not None:
+            self._features[k] = view.parts["features"]
+        else:  # made when first tracked against (some never are, and resume adds all)
+            self._features.pop(k, None)
+
+    def keyframe_features(self, k: int) -> FeatureView:
+        """The features of keyframe ``k`` (extracted from it on first use)."""
+        if k not in self._features:
+            kf = self.keyframes[k]
+            self._features[k] = self.extractor.extract(kf.color_rgb, kf.depth_m, kf.dynamic)
+        return self._features[k]
 
     def clear(self) -> None:
         super().clear()
@@ -80,7 +86,7 @@ class HybridFrontend(DenseFrontend):
         if not self.cfg.prealign:
             return super().track(view, k, T_world_ref, T_world_guess)
         fc = self.cfg.features
-        pnp = solve_pnp(self._features[k], view.parts["features"], self.camera, fc)
+        pnp = solve_pnp(self.keyframe_features(k), view.parts["features"], self.camera, fc)
         guess = invert_pose(T_world_ref) @ T_world_guess
         if pnp is None:
             return super().track(view, k, T_world_ref, T_world_guess, wide)
