@@ -301,13 +301,14 @@ class FeatureConfig:
     0.03; ORB 1.2-1.5 ms faster of 5.9-6.4."""
     first_level: Count = 0
     """Halvings of the image before ORB runs (0: full size; 1: 320x240 for a 640x480
-    camera, the dense alignment's finest level). Pixel settings here stay in full-size
-    pixels, except ``mask_dilate_px``, which is halved with the image. Measured (hybrid,
+    camera, the dense alignment's finest level). The pixel settings here stay in
+    full-size pixels (the mask's dilation rounded up to whole pixels of the smaller
+    image); keypoints come back in full-size pixel coordinates. Measured (hybrid,
     ATE cm, 0 -> 1 with 4 levels, 2026-12-22): fr1/rpy first 200 1.78 -> 1.73, from 600
-    0.95 -> 0.98, fr1/xyz 0.39 -> 0.39, the crowds 4.24 -> 3.63 and 2.24 -> 2.34,
-    synthetic hand-held 0.186 -> 0.197, fast rotation 0.29 -> 0.29, loop 0.32 -> 0.33;
+    0.95 -> 0.98, fr1/xyz 0.392 -> 0.387, the crowds 4.24 -> 3.63 and 2.24 -> 2.34,
+    synthetic hand-held 0.186 -> 0.197, fast rotation 0.286 -> 0.287, loop 0.323 -> 0.325;
     the view of a frame 11.6-12.9 -> 7.5-8.1 ms (fr1/rpy) and 16.3-24.0 -> 7.6-8.5 (the
-    crowd from 600). Better on two, worse on four: not the default. With ``reproj_px``
+    crowd from 600). Better on three, worse on five: not the default. With ``reproj_px``
     and ``sigma_px`` doubled as well, the crowd from 600 went to 4.08."""
     fast_threshold: AtLeastOne = 12
     """FAST corner threshold (OpenCV's default is 20; lower keeps corners in dim or
