@@ -21,7 +21,10 @@ motion masks' paths) compiled inside the timed frames (the crowd from 600 44.3 m
 Each part is the time spent in its function (``FrameInputs.of``, the front-end's ``view``
 and ``track``, ``motion_mask``, the lost check, the graph step), summed over the frames
 after the first; "other" is the rest of the tracking time. Check ``uptime`` first: the
-figures are absolute times, not ratios.
+figures are absolute times, not ratios. On a shared machine one slow moment can take a run
+past the bar (a run of 41.8 ms beside runs of 26-31), so each sequence is measured
+``--repeat`` times (3 by default, the same poses each time); the bar and the parts are
+those of the median run, and every run's figure is printed.
 """
 
 from __future__ import annotations
@@ -137,6 +140,9 @@ def main() -> None:
     parser.add_argument("frames", nargs="*", type=Path, help="frames.h5 files (default: fr1/rpy)")
     parser.add_argument("--frames-count", "--frames", dest="n", type=int, default=100)
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument(
+        "--repeat", type=int, default=3, metavar="N", help="runs per sequence (median kept)"
+    )
     add_check_option(parser)
     args = parser.parse_args()
     sets = "".join(f", {o}" for o in args.overrides)
@@ -145,11 +151,18 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         paths = args.frames or [_default_frames(Path(tmp), args.n)]
         for path in paths:
-            fig = measure(path, args.n, args.overrides)
+            runs = sorted(
+                (measure(path, args.n, args.overrides) for _ in range(max(args.repeat, 1))),
+                key=lambda f: f["tracking_ms"],
+            )
+            fig = runs[(len(runs) - 1) // 2]  # the median run (the lower one of an even count)
             print(
                 f"\n{path} ({fig['frames']} frames at {fig['size']}, {fig['keyframes']} "
                 f"keyframes, {fig['lost']} lost)"
             )
+            if len(runs) > 1:
+                each = ", ".join(f"{f['tracking_ms']:.1f}" for f in runs)
+                print(f"  runs, fastest first: {each} ms per frame; the median run's parts:")
             for part, ms in sorted(fig["parts_ms"].items(), key=lambda kv: -kv[1]):
                 print(f"  {part:<18} {ms:7.1f} ms  {100 * ms / fig['tracking_ms']:5.1f}%")
             print(f"  {'tracking':<18} {fig['tracking_ms']:7.1f} ms per frame")
