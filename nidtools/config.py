@@ -371,7 +371,10 @@ class TrackingConfig:
     moved hybrid's pose by 0.3 mm through the patches of keypoints beside it), hybrid
     gives 1.78, 0.95 and 0.39 on the static segments and 0.29 on the synthetic fast
     rotation (the same), 4.24 and 2.32 on the crowds (the first 0.7 cm worse: its
-    features along the people's edges changed; 4.24 again on an idle machine).
+    features along the people's edges changed; 4.24 again on an idle machine). Single
+    runs of the crowds say little: over five runs each with ``sigma_geo_m`` moved by 0.1%
+    (2026-12-22), the crowd on the first 200 gave 3.31-3.51 cm dense (mean 3.44) and
+    3.33-4.63 hybrid (3.85), the one from 600 2.27-2.36 (2.30) and 2.24-2.34 (2.28).
     So ``dense`` by default; the ``bonn`` preset takes ``hybrid``, since on that sensor an
     ORB + PnP probe held where dense alignment drifted (no Bonn frames were at hand to
     measure it here)."""
