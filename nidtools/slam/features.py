@@ -31,6 +31,7 @@ from nidtools.camera import PinholeCamera
 from nidtools.config import FeatureConfig
 from nidtools.geometry import invert_pose, orthonormalize_pose
 from nidtools.jit import njit
+from nidtools.slam.odometry import halve_mask
 
 
 @dataclass
@@ -116,9 +117,8 @@ class FeatureExtractor:
         for _ in range(self.cfg.first_level):  # as the dense pyramid halves
             h, w = gray.shape[0] // 2, gray.shape[1] // 2
             gray = cv2.resize(gray[: 2 * h, : 2 * w], (w, h), interpolation=cv2.INTER_AREA)
-            if dynamic is not None:  # a pixel is dynamic if any of its four is
-                d = dynamic[: 2 * h, : 2 * w]
-                dynamic = d[0::2, 0::2] | d[1::2, 0::2] | d[0::2, 1::2] | d[1::2, 1::2]
+            if dynamic is not None:
+                dynamic = halve_mask(dynamic)
         allowed = None
         if dynamic is not None and dynamic.any():
             gray = _fill_masked(gray, dynamic)

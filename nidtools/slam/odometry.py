@@ -123,6 +123,14 @@ def _downsample_depth(depth: np.ndarray) -> np.ndarray:
     return out
 
 
+def halve_mask(mask: np.ndarray) -> np.ndarray:
+    """A (H, W) mask (bool or 0/1) at (H // 2, W // 2): a pixel is set if any of the
+    four it covers is (an odd last row or column is cut, as the depth's halving does)."""
+    h, w = mask.shape[0] // 2, mask.shape[1] // 2
+    m = mask[: 2 * h, : 2 * w]
+    return m[0::2, 0::2] | m[1::2, 0::2] | m[0::2, 1::2] | m[1::2, 1::2]
+
+
 def make_level(
     depth_m: np.ndarray,
     gray: np.ndarray,
@@ -187,14 +195,8 @@ def build_pyramid(
         if k == first_level + levels - 1:
             break
         depth = _downsample_depth(depth)
-        if dyn is not None:  # a coarse pixel is dynamic if any of its four is
-            h2, w2 = depth.shape
-            dyn = (
-                dyn[0 : 2 * h2 : 2, 0 : 2 * w2 : 2]
-                | dyn[1 : 2 * h2 : 2, 0 : 2 * w2 : 2]
-                | dyn[0 : 2 * h2 : 2, 1 : 2 * w2 : 2]
-                | dyn[1 : 2 * h2 : 2, 1 : 2 * w2 : 2]
-            )
+        if dyn is not None:
+            dyn = halve_mask(dyn)
         if gray is not None:
             gray = cv2.resize(gray, (depth.shape[1], depth.shape[0]), interpolation=cv2.INTER_AREA)
         fx, fy = fx / 2, fy / 2
