@@ -277,14 +277,20 @@ def _grow_ref(mask, depth, allowed, steps, edge_ratio):
 
 
 @pytest.mark.parametrize("steps", [1, 3, 40])
-def test_mask_growth_matches_the_numpy_reference(views, steps):
+@pytest.mark.parametrize("large", [False, True])
+def test_mask_growth_matches_the_numpy_reference(views, steps, large):
+    """Small seeds, and a large one with holes that touches the image's border (its
+    interior and border pixels are not on the rim the growth starts from)."""
     _, depth, _ = views[0]
     rng = np.random.default_rng(steps)
     allowed = rng.random(depth.shape) < 0.9
     mask = np.zeros(depth.shape, bool)
     mask[50:56, 70:75] = True
     mask[10, 10] = True
-    got = motion._grow(mask, depth, allowed, steps, 0.04)
+    if large:
+        mask[30:, :60] = True
+        mask[rng.random(depth.shape) < 0.02] = False
+    got = motion._grow_to_depth_edges(mask, depth, allowed, steps, 0.04)
     want = _grow_ref(mask, depth, allowed, steps, 0.04)
     assert want.sum() > mask.sum() + steps  # it grows
     np.testing.assert_array_equal(got, want)
