@@ -549,6 +549,18 @@ class MotionConfig:
     the static room: nothing flagged, trajectory unchanged, 1.075x the time. Real static
     fr1/rpy: 0.33% (first 200) and 1.39% (from 600) of the pixels flagged, ATE 1.80 vs
     1.81 and 0.94 vs 0.93 cm without them.
+
+    Tried and not kept (2026-12-22; dense, ATE cm over all eight bench sequences): a seed
+    must also have been seen through by a keyframe (its point moved into the keyframe
+    lands where that keyframe measured a farther surface). On the static synthetic loop
+    the warp flags what a keyframe never saw (near geometry outside its image, then that
+    geometry under the keyframes' own masks): 240 of 599 frames, each tracked again,
+    frames 357-595 at 45-48 ms against 26 with the test. But the crowds lost: at the
+    nearest pixel 2.27 -> 3.45 (from 600) and 3.31 -> 3.86 (first 200); within the warp's
+    slack 3.31 -> 6.93 (13 lost); only dropping seeds outside every keyframe's image (45
+    of 599 loop frames flagged) left six sequences bit-identical but the first-200 crowd
+    3.43-3.51 -> 3.52-3.72 and the loop 0.323-0.324 -> 0.327-0.329 over five runs each
+    (``sigma_geo_m`` moved by 0.1%).
     """
 
     enabled: bool = True

@@ -371,6 +371,12 @@ class FrameTracker:
         for attempt in range(mc.max_retracks + 1):
             found = motion_mask(inp.measured, track.T_world_cam, views, self.camera, mc, slack)
             found &= ~inp.segmenter
+            # Counted against what motion found so far, not against the mask the
+            # alignment used: the prediction's finds mostly equal these (205 of 206
+            # retracks on the static synthetic loop, 29 of 31 on the crowd from 600), yet
+            # tracking again without only what is confirmed here moves such frames 0.5-1.2
+            # mm, and skipping it took the crowd from 600 from 2.27 to 3.47-3.53 cm ATE
+            # (counting pixels added or dropped alike: 3.47).
             added = np.count_nonzero(found & ~motion)
             motion |= found
             if added < mc.retrack_share * motion.size or attempt == mc.max_retracks:
