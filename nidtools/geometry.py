@@ -291,6 +291,41 @@ def se3_exp(xi: np.ndarray) -> np.ndarray:
     return T
 
 
+def se3_exp_many(xi: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) rigid transforms of (N, 6) twists: :func:`se3_exp` on each row at once.
+
+    The pose graph moves every free node each step; one call per node in Python cost
+    more than the step's linear algebra.
+    """
+    xi = np.asarray(xi, dtype=np.float64)
+    check_shape(xi, (None, 6), "xi")
+    rho, phi = xi[:, :3], xi[:, 3:]
+    theta = np.linalg.norm(phi, axis=1)
+    zero = np.zeros_like(theta)
+    K = np.stack(
+        [
+            np.stack([zero, -phi[:, 2], phi[:, 1]], axis=1),
+            np.stack([phi[:, 2], zero, -phi[:, 0]], axis=1),
+            np.stack([-phi[:, 1], phi[:, 0], zero], axis=1),
+        ],
+        axis=1,
+    )
+    # The same small-angle forms, and the same order of operations, as the one-twist
+    # functions (their rows agree to the bit).
+    small = theta < 1e-8
+    t = np.where(small, 1.0, theta)
+    a = np.where(small, 1.0, np.sin(t) / t)
+    b = np.where(small, 0.5, (1 - np.cos(t)) / t**2)
+    c = np.where(small, 0.0, (t - np.sin(t)) / t**3)
+    eye = np.eye(3)
+    R = eye + a[:, None, None] * K + (b[:, None, None] * K) @ K
+    V = eye + b[:, None, None] * K + (c[:, None, None] * K) @ K
+    T = np.tile(np.eye(4), (len(xi), 1, 1))
+    T[:, :3, :3] = R
+    T[:, :3, 3] = (V @ rho[:, :, None])[..., 0]
+    return T
+
+
 def se3_log(T: np.ndarray) -> np.ndarray:
     """Twist (6,) ``(rho, phi)`` of a rigid transform, the inverse of :func:`se3_exp`."""
     T = np.asarray(T, dtype=np.float64)
@@ -321,6 +356,19 @@ def orthonormalize_pose(T: np.ndarray) -> np.ndarray:
     out = np.eye(4)
     out[:3, :3] = R
     out[:3, 3] = T[:3, 3]
+    return out
+
+
+def orthonormalize_poses(T: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) nearest rigid transforms: :func:`orthonormalize_pose` on each at once."""
+    T = np.asarray(T, dtype=np.float64)
+    check_shape(T, (None, 4, 4), "T")
+    u, _, vt = np.linalg.svd(T[:, :3, :3])
+    flip = np.linalg.det(u @ vt) < 0
+    u[flip, :, -1] *= -1
+    out = np.tile(np.eye(4), (len(T), 1, 1))
+    out[:, :3, :3] = u @ vt
+    out[:, :3, 3] = T[:, :3, 3]
     return out
 
 

@@ -9,9 +9,14 @@ from nidtools.geometry import (
     check_shape,
     interpolate_poses,
     invert_pose,
+    orthonormalize_pose,
+    orthonormalize_poses,
     pose_from_quat_xyzw,
     quat_xyzw_from_rotmat,
     quat_xyzw_to_rotmat,
+    se3_exp,
+    se3_exp_many,
+    se3_log,
     transform_points,
 )
 
@@ -93,3 +98,31 @@ def test_check_shape_names_actual_and_expected():
     with pytest.raises(ShapeError, match=r"pts has shape \(4, 2\), expected \(\*, 3\)"):
         check_shape(np.zeros((4, 2)), (None, 3), "pts")
     check_shape(np.zeros((4, 3)), (None, 3), "pts")
+
+
+@pytest.mark.parametrize("scale", [1e-10, 1e-3, 1.0, 3.0])
+def test_batched_se3_exp_is_the_one_twist_function_on_each_row_to_the_bit(scale):
+    # The pose graph moves its nodes with the batched form: a run's poses must not
+    # depend on which one did it.
+    xi = np.random.default_rng(0).normal(size=(64, 6)) * scale
+    T = se3_exp_many(xi)
+    np.testing.assert_array_equal(T, np.stack([se3_exp(x) for x in xi]))
+    inside = np.linalg.norm(xi[:, 3:], axis=1) < 3.0  # the log's principal range
+    logs = np.stack([se3_log(t) for t in T[inside]])
+    np.testing.assert_allclose(logs, xi[inside], atol=1e-9)
+    assert se3_exp_many(np.zeros((0, 6))).shape == (0, 4, 4)
+
+
+def test_batched_orthonormalize_projects_each_pose_and_keeps_rotations_proper():
+    rng = np.random.default_rng(1)
+    T = se3_exp_many(rng.normal(size=(32, 6)))
+    T[:, :3, :3] += rng.normal(size=(32, 3, 3)) * 1e-4  # drifted off SO(3)
+    T[0, :3, :3] = np.diag([1.0, 1.0, -1.0])  # a reflection: must come back a rotation
+    out = orthonormalize_poses(T)
+    np.testing.assert_array_equal(out, np.stack([orthonormalize_pose(t) for t in T]))
+    R = out[:, :3, :3]
+    np.testing.assert_allclose(
+        R @ np.swapaxes(R, 1, 2), np.broadcast_to(np.eye(3), R.shape), atol=1e-12
+    )
+    np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-12)
+    np.testing.assert_array_equal(out[:, :3, 3], T[:, :3, 3])

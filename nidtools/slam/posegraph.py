@@ -24,8 +24,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import sparse
+from scipy.sparse import linalg as sparse_linalg
 
-from nidtools.geometry import invert_pose, orthonormalize_pose, se3_exp, se3_log, skew
+from nidtools.geometry import invert_pose, orthonormalize_poses, se3_exp_many, se3_log, skew
+
+_SIX = np.arange(6)
 
 
 def adjoint(T: np.ndarray) -> np.ndarray:
@@ -150,7 +154,8 @@ def optimize(
         step is below ``tolerance`` (twist norm) or would raise the cost.
 
     The edges' errors, Jacobians and blocks are computed for all edges at once (numpy
-    batches; per edge in Python they took 50 ms a keyframe on fr1/rpy from 600).
+    batches; per edge in Python they took 50 ms a keyframe on fr1/rpy from 600), the
+    normal equations solved sparse, and the free nodes moved at once.
     """
     free = [k for k in sorted(poses) if k not in fixed]
     if not free or not fixed:
@@ -174,6 +179,7 @@ def optimize(
     for c, k in enumerate(free):
         col[node[k]] = c
     ci, cj = col[graph.i], col[graph.j]
+    free_n = np.array([node[k] for k in free], dtype=np.int64)
     cur = np.stack([np.asarray(poses[k], dtype=np.float64) for k in ids])
     cost = graph.cost(cur)
     F = len(free)
@@ -183,25 +189,44 @@ def optimize(
         JtO = np.swapaxes(Jj, 1, 2) @ graph.information
         M = JtO @ Jj  # (E, 6, 6): Jj^T Omega Jj
         g = (JtO @ r[:, :, None])[..., 0]  # (E, 6): Jj^T Omega e
-        blocks = np.zeros((F, F, 6, 6))
-        b = np.zeros((F, 6))
+        # H is block-sparse (a chain and a few loop edges per keyframe): assembled and
+        # solved as a sparse matrix, since a dense solve grows with the cube of the
+        # keyframe count (a step at 200 keyframes: 38 ms dense, 8 ms sparse).
+        R_blk, C_blk, D_blk = [], [], []
         for rows, cols, sign in ((ci, ci, 1.0), (cj, cj, 1.0), (ci, cj, -1.0), (cj, ci, -1.0)):
             keep = (rows >= 0) & (cols >= 0)
-            np.add.at(blocks, (rows[keep], cols[keep]), sign * M[keep])
+            R_blk.append(rows[keep])
+            C_blk.append(cols[keep])
+            D_blk.append(sign * M[keep])
+        R6 = 6 * np.concatenate(R_blk)[:, None, None] + _SIX[None, :, None]
+        C6 = 6 * np.concatenate(C_blk)[:, None, None] + _SIX[None, None, :]
+        D = np.concatenate(D_blk)
+        H = sparse.coo_matrix(
+            (
+                D.ravel(),
+                (np.broadcast_to(R6, D.shape).ravel(), np.broadcast_to(C6, D.shape).ravel()),
+            ),
+            shape=(6 * F, 6 * F),
+        ).tocsc()
+        b = np.zeros((F, 6))
         keep_i, keep_j = ci >= 0, cj >= 0
         np.add.at(b, ci[keep_i], -g[keep_i])
         np.add.at(b, cj[keep_j], g[keep_j])
-        H = blocks.transpose(0, 2, 1, 3).reshape(6 * F, 6 * F)
         # A tiny damping keeps nodes that only fixed ones constrain well posed.
-        H[np.diag_indices(6 * F)] += 1e-9 * (np.abs(np.diag(H)).max() + 1.0)
-        try:
-            delta = -np.linalg.solve(H, b.reshape(-1))
-        except np.linalg.LinAlgError:
+        damping = 1e-9 * (np.abs(H.diagonal()).max(initial=0.0) + 1.0)
+        H = H + damping * sparse.identity(6 * F, format="csc")
+        try:  # H is symmetric positive definite: a symmetric ordering, no pivoting
+            lu = sparse_linalg.splu(
+                H, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                options={"SymmetricMode": True},
+            )  # fmt: skip
+        except RuntimeError:  # exactly singular
+            break
+        delta = -lu.solve(b.reshape(-1))
+        if not np.isfinite(delta).all():
             break
         trial = cur.copy()
-        for c, k in enumerate(free):
-            n = node[k]
-            trial[n] = orthonormalize_pose(se3_exp(delta[6 * c : 6 * c + 6]) @ cur[n])
+        trial[free_n] = orthonormalize_poses(se3_exp_many(delta.reshape(F, 6)) @ cur[free_n])
         new_cost = graph.cost(trial)
         if not np.isfinite(new_cost) or new_cost > cost:
             break

@@ -112,3 +112,31 @@ def test_batched_twists_and_adjoints_match_the_single_ones():
     T = np.stack([se3_exp(x) for x in [*xis, near_pi]])
     np.testing.assert_allclose(_twists(T), np.stack([se3_log(t) for t in T]), atol=1e-12)
     np.testing.assert_allclose(_adjoints(T), np.stack([adjoint(t) for t in T]), atol=1e-15)
+
+
+def test_a_long_graph_with_loops_gives_the_true_poses_back():
+    # 200 keyframes with loop edges across the graph: the size of a long recording,
+    # where the normal equations are solved sparse.
+    rng = np.random.default_rng(5)
+    true, odometry, skips = _chain(rng, 200, noise=0.0)
+    loops = [
+        Edge(int(i), int(j), invert_pose(true[i]) @ true[j], np.eye(6))
+        for i, j in rng.integers(0, 200, size=(60, 2))
+        if i != j
+    ]
+    start = {k: T @ se3_exp(rng.normal(0, 0.01, 6)) for k, T in enumerate(true)}
+    start[0] = true[0]
+    out = optimize(start, odometry + skips + loops, fixed={0}, iterations=20)
+    for k in range(200):
+        np.testing.assert_allclose(out[k], true[k], atol=1e-7)
+
+
+def test_a_free_node_no_edge_touches_stays_where_it_is():
+    rng = np.random.default_rng(6)
+    true, odometry, _ = _chain(rng, 5, noise=0.002)
+    start = _dead_reckoning(odometry)
+    start[7] = se3_exp(rng.normal(0, 0.5, 6))
+    loop = Edge(0, 4, invert_pose(true[0]) @ true[4], np.eye(6))
+    out = optimize(start, [*odometry, loop], fixed={0})
+    np.testing.assert_allclose(out[7], start[7], atol=1e-12)
+    assert edge_cost([*odometry, loop], out) < edge_cost([*odometry, loop], start)
