@@ -11,10 +11,35 @@ from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
+from numba import carray, types
+from numba.extending import intrinsic
 
 from nidtools.config import DatasetConfig
 from nidtools.errors import ConfigError
 from nidtools.jit import njit
+
+
+@njit
+def _seen_at(
+    x: float, y: float, z: float, intrinsics: tuple[float, float, float, float],
+    size: tuple[int, int], near_m: float, far_m: float, depth_m: np.ndarray, stride: int,
+    margin32: np.float32,
+) -> bool:  # fmt: skip
+    """The rule of :meth:`PinholeCamera.sees` for one camera-frame point and a measured
+    depth, with numpy's arithmetic on the same dtypes (the depth and margin in float32)."""
+    fx, fy, cx, cy = intrinsics
+    width, height = size
+    h, w = depth_m.shape
+    if not (z > near_m and z < far_m):
+        return False
+    u = fx * x / z + cx
+    v = fy * y / z + cy
+    if not (u >= -0.5 and u < width - 0.5 and v >= -0.5 and v < height - 0.5):
+        return False
+    ui = min(max(int(np.rint(u / stride)), 0), w - 1)
+    vi = min(max(int(np.rint(v / stride)), 0), h - 1)
+    measured = np.float32(depth_m[vi, ui])
+    return bool(measured > 0 and z <= np.float64(measured + margin32))
 
 
 @njit
@@ -28,26 +53,99 @@ def _seen_in_depth(
     stride: int,
     margin_m: float,
 ) -> np.ndarray:
-    """:meth:`PinholeCamera.sees` for (N, 3) camera-frame points and a measured depth,
-    with numpy's arithmetic on the same dtypes (the depth and margin in float32)."""
-    fx, fy, cx, cy = intrinsics
-    width, height = size
-    h, w = depth_m.shape
+    """:meth:`PinholeCamera.sees` for (N, 3) camera-frame points and a measured depth."""
     margin32 = np.float32(margin_m)
     out = np.zeros(p.shape[0], np.bool_)
     for i in range(p.shape[0]):
-        z = p[i, 2]
-        if not (z > near_m and z < far_m):
-            continue
-        u = fx * p[i, 0] / z + cx
-        v = fy * p[i, 1] / z + cy
-        if not (u >= -0.5 and u < width - 0.5 and v >= -0.5 and v < height - 0.5):
-            continue
-        ui = min(max(int(np.rint(u / stride)), 0), w - 1)
-        vi = min(max(int(np.rint(v / stride)), 0), h - 1)
-        measured = np.float32(depth_m[vi, ui])
-        out[i] = measured > 0 and z <= np.float64(measured + margin32)
+        out[i] = _seen_at(
+            p[i, 0], p[i, 1], p[i, 2], intrinsics, size, near_m, far_m, depth_m, stride,
+            margin32,
+        )  # fmt: skip
     return out
+
+
+@intrinsic
+def _float32_pointer(typingctx, address):  # type: ignore[no-untyped-def]
+    """The data of a float32 array known by its address (int64), as a typed pointer."""
+    sig = types.CPointer(types.float32)(types.int64)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.float32)))
+
+    return sig, codegen
+
+
+@njit
+def _shares_seen_in_depths(
+    points_world: np.ndarray,
+    T_world_cams: np.ndarray,
+    addresses: np.ndarray,
+    shape: tuple[int, int],
+    intrinsics: tuple[float, float, float, float],
+    size: tuple[int, int],
+    near_m: float,
+    far_m: float,
+    stride: int,
+    margin_m: float,
+) -> np.ndarray:
+    """(K,) share of (N, 3) world points that each of K cameras sees, with its depth
+    (K C-contiguous float32 arrays of ``shape``, by address: see :class:`DepthViews`)."""
+    margin32 = np.float32(margin_m)
+    n = points_world.shape[0]
+    out = np.zeros(T_world_cams.shape[0])
+    for k in range(T_world_cams.shape[0]):
+        T = T_world_cams[k]
+        depth = carray(_float32_pointer(addresses[k]), shape)  # type: ignore[call-arg]
+        seen = 0
+        for i in range(n):
+            # R^T (p - t), each coordinate a sum in a fixed order.
+            dx = points_world[i, 0] - T[0, 3]
+            dy = points_world[i, 1] - T[1, 3]
+            dz = points_world[i, 2] - T[2, 3]
+            x = dx * T[0, 0] + dy * T[1, 0] + dz * T[2, 0]
+            y = dx * T[0, 1] + dy * T[1, 1] + dz * T[2, 1]
+            z = dx * T[0, 2] + dy * T[1, 2] + dz * T[2, 2]
+            if _seen_at(x, y, z, intrinsics, size, near_m, far_m, depth, stride, margin32):
+                seen += 1
+        out[k] = seen / n if n else 0.0
+    return out
+
+
+class DepthViews:
+    """Measured depths of views (keyframes), kept for :meth:`PinholeCamera.seen_shares`.
+
+    The compiled test reads each depth by its address, so that K views cost one call
+    rather than K (numba's typed lists would do it safely but compile their own methods
+    in every process, 0.6-1.6 s). This object keeps every depth it was given alive, as a
+    C-contiguous float32 array (the caller's own when it is one already), so the
+    addresses stay valid for as long as it lives. Views are only ever appended.
+    """
+
+    def __init__(self) -> None:
+        self._depths: list[np.ndarray] = []
+        self._addresses = np.zeros(16, dtype=np.int64)
+
+    def __len__(self) -> int:
+        return len(self._depths)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self._depths[0].shape if self._depths else (0, 0)  # type: ignore[return-value]
+
+    @property
+    def addresses(self) -> np.ndarray:
+        """(K,) int64 data addresses, in order."""
+        return self._addresses[: len(self._depths)]
+
+    def append(self, depth_m: np.ndarray) -> None:
+        """Keep a (H, W) depth (float32 metres, 0 invalid), the same size as the others."""
+        depth = np.ascontiguousarray(depth_m, dtype=np.float32)
+        if depth.ndim != 2 or (self._depths and depth.shape != self.shape):
+            raise ValueError(f"depth of shape {depth.shape}, the others {self.shape}")
+        if len(self._depths) == len(self._addresses):
+            self._addresses = np.concatenate([self._addresses, np.zeros_like(self._addresses)])
+        self._addresses[len(self._depths)] = depth.ctypes.data
+        self._depths.append(depth)
 
 
 @dataclass(frozen=True)
@@ -144,6 +242,42 @@ class PinholeCamera:
                 far, np.asarray(depth_m, dtype=np.float32), int(depth_stride), float(margin_m),
             )  # fmt: skip
         return self._in_image(p, near_m, far_m)[2]
+
+    def seen_shares(
+        self,
+        points_world: np.ndarray,
+        T_world_cams: np.ndarray,
+        depths: DepthViews,
+        *,
+        depth_stride: int = 1,
+        margin_m: float = 0.0,
+        near_m: float = 0.05,
+        far_m: float | None = None,
+    ) -> np.ndarray:
+        """Share of the world points that each of the first K views sees: :meth:`sees`
+        with each view's measured depth, all K in one compiled pass (keyframe overlaps:
+        one :meth:`sees` per keyframe cost about 28 us, 11 ms a call at 400 keyframes).
+
+        Args:
+            points_world: (N, 3) points, world frame, metres.
+            T_world_cams: (K, 4, 4) camera-to-world poses of the first K of ``depths``.
+            depths: the views' (H / depth_stride, W / depth_stride) measured depths.
+
+        Returns:
+            (K,) float64 shares in [0, 1] (0 for no points). A point's camera
+            coordinates are summed in a fixed order, not by numpy's matrix product, so a
+            point within rounding of an edge may count where :meth:`sees` would not.
+        """
+        T = np.ascontiguousarray(T_world_cams, dtype=np.float64).reshape(-1, 4, 4)
+        if len(T) > len(depths):
+            raise ValueError(f"{len(T)} poses but {len(depths)} depths")
+        intrinsics = (float(self.fx), float(self.fy), float(self.cx), float(self.cy))
+        return _shares_seen_in_depths(
+            np.ascontiguousarray(points_world, dtype=np.float64).reshape(-1, 3), T,
+            depths.addresses[: len(T)], depths.shape, intrinsics, (self.width, self.height),
+            float(near_m), np.inf if far_m is None else float(far_m), int(depth_stride),
+            float(margin_m),
+        )  # fmt: skip
 
     def _in_image(
         self, points_cam: np.ndarray, near_m: float, far_m: float | None

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nidtools.camera import PinholeCamera, kinect_focal_px
+from nidtools.camera import DepthViews, PinholeCamera, kinect_focal_px
 
 CAM = PinholeCamera(64, 48, 50.0, 50.0, 31.5, 23.5)
 
@@ -76,3 +76,44 @@ def test_the_depth_test_matches_the_numpy_reference(stride, dtype, far_m):
         want = _sees_ref(CAM, pts, T, depth, stride, 0.1, far_m)
         assert 10 < want.sum() < 1000  # some seen, most not
         np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize(("stride", "far_m"), [(1, None), (4, 3.0)])
+def test_shares_of_many_views_equal_the_one_view_rule(stride, far_m):
+    from nidtools.geometry import se3_exp
+
+    rng = np.random.default_rng(7)
+    views = DepthViews()
+    depths, poses = [], []
+    for _ in range(40):
+        depth = (rng.random((48 // stride, 64 // stride)) * 4).astype(np.float32)
+        depth[rng.random(depth.shape) < 0.2] = 0
+        depths.append(depth[:, ::-1])  # not C-contiguous: kept as a contiguous copy
+        views.append(depths[-1])
+        poses.append(se3_exp(rng.normal(size=6) * 0.3))
+    pts = rng.normal(size=(400, 3)) * 2 + np.array([0.0, 0.0, 2.0])
+    got = CAM.seen_shares(
+        pts, np.stack(poses), views, depth_stride=stride, margin_m=0.1, far_m=far_m
+    )
+    want = [
+        CAM.sees(pts, T, d, depth_stride=stride, margin_m=0.1, far_m=far_m).mean()
+        for T, d in zip(poses, depths, strict=True)
+    ]
+    assert 0 < min(want) and max(want) < 1
+    np.testing.assert_array_equal(got, want)
+    # The first K views only; no points: nothing seen; more poses than views: refused.
+    np.testing.assert_array_equal(
+        CAM.seen_shares(pts, np.stack(poses[:3]), views, depth_stride=stride, margin_m=0.1,
+                        far_m=far_m), want[:3],
+    )  # fmt: skip
+    assert CAM.seen_shares(np.zeros((0, 3)), np.stack(poses), views).tolist() == [0.0] * 40
+    with pytest.raises(ValueError, match="41 poses but 40 depths"):
+        CAM.seen_shares(pts, np.stack([*poses, poses[0]]), views)
+
+
+def test_depth_views_refuse_a_depth_of_another_size():
+    views = DepthViews()
+    views.append(np.ones((48, 64), np.float64))  # any dtype: kept as float32
+    assert len(views) == 1 and views.shape == (48, 64)
+    with pytest.raises(ValueError, match="shape"):
+        views.append(np.ones((24, 32), np.float32))

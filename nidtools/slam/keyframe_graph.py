@@ -16,16 +16,16 @@ from collections.abc import Callable
 import numpy as np
 
 from nidtools.artifacts.frames import PreprocessedFrame
-from nidtools.camera import PinholeCamera
+from nidtools.camera import DepthViews, PinholeCamera
 from nidtools.config import GraphConfig, KeyframeConfig
 from nidtools.geometry import invert_pose, rotation_angle_deg
 from nidtools.slam.frontends import EdgeMeasurement
 from nidtools.slam.keyframes import (
+    OVERLAP_MARGIN_M,
     Keyframe,
     backproject,
     coverage_voxels,
     needs_keyframe,
-    overlap_share,
 )
 from nidtools.slam.posegraph import Edge, information_from_hessian, optimize
 
@@ -50,6 +50,9 @@ class KeyframeGraph:
         """Pose-graph constraints between keyframes."""
         self.last_keyframe_frame = -1
         """Frame index of the newest keyframe (-1: none)."""
+        self._depths = DepthViews()
+        """The keyframes' depths, in order, for the overlap test (the arrays themselves,
+        not copies; keyframes are only ever appended)."""
 
     def __len__(self) -> int:
         return len(self.keyframes)
@@ -66,6 +69,7 @@ class KeyframeGraph:
         self.frame_refs = dict(frame_refs)
         self.edges = list(edges)
         self.last_keyframe_frame = last_keyframe_frame
+        self._depths = DepthViews()
 
     # --------------------------------------------------------------- poses
     def pose(self, frame_index: int) -> np.ndarray:
@@ -100,8 +104,18 @@ class KeyframeGraph:
 
     def overlaps(self, depth_m: np.ndarray, T_world_cam: np.ndarray) -> np.ndarray:
         """(keyframes,) share of a view (at a pose) that each keyframe sees."""
-        pts = self.view_sample(depth_m, T_world_cam)
-        return np.array([overlap_share(pts, kf, self.camera) for kf in self.keyframes])
+        return self._seen_shares(self.view_sample(depth_m, T_world_cam), len(self.keyframes))
+
+    def _seen_shares(self, points_world: np.ndarray, n: int) -> np.ndarray:
+        """(n,) share of world points that each of the first ``n`` keyframes sees: the
+        rule of :func:`~nidtools.slam.keyframes.overlap_share`, all keyframes in one
+        compiled pass (one call each cost about 28 us: 11 ms a frame at 400 keyframes)."""
+        for kf in self.keyframes[len(self._depths) :]:
+            self._depths.append(kf.depth_m)
+        if n == 0:
+            return np.zeros(0)
+        poses = np.stack([kf.T_world_cam for kf in self.keyframes[:n]])
+        return self.camera.seen_shares(points_world, poses, self._depths, margin_m=OVERLAP_MARGIN_M)
 
     def points(self, step: int = 8) -> np.ndarray:
         """(N, 3) world points of every keyframe (every ``step``-th pixel)."""
@@ -149,10 +163,8 @@ class KeyframeGraph:
         keyframe ``new``, most overlap first, at most ``graph.edges``."""
         gc = self.graph_cfg
         kf = self.keyframes[new]
-        pts = self.view_sample(kf.depth_m, kf.T_world_cam)
-        shares = [
-            (overlap_share(pts, self.keyframes[j], self.camera), j) for j in range(new) if j != ref
-        ]
+        seen = self._seen_shares(self.view_sample(kf.depth_m, kf.T_world_cam), new)
+        shares = [(float(seen[j]), j) for j in range(new) if j != ref]
         candidates = sorted((s for s in shares if s[0] >= gc.min_overlap), reverse=True)
         return [j for _, j in candidates[: gc.edges]]
 

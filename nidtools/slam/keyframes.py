@@ -109,8 +109,15 @@ def select_by_coverage(keyframes: list[Keyframe], k: int) -> list[int]:
     return sorted(chosen)
 
 
+OVERLAP_MARGIN_M = 0.1
+"""How far behind a keyframe's measured depth a point may lie and still count as seen."""
+
+
 def overlap_share(
-    points_world: np.ndarray, kf: Keyframe, camera: PinholeCamera, margin_m: float = 0.1
+    points_world: np.ndarray,
+    kf: Keyframe,
+    camera: PinholeCamera,
+    margin_m: float = OVERLAP_MARGIN_M,
 ) -> float:
     """Share of world points (N, 3) that ``kf`` sees: in its image, in front, not hidden
     behind the depth it measured (plus ``margin_m``)."""
