@@ -104,9 +104,9 @@ class KeyframeGraph:
 
     def overlaps(self, depth_m: np.ndarray, T_world_cam: np.ndarray) -> np.ndarray:
         """(keyframes,) share of a view (at a pose) that each keyframe sees."""
-        return self._seen_shares(self.view_sample(depth_m, T_world_cam), len(self.keyframes))
+        return self.seen_shares(self.view_sample(depth_m, T_world_cam), len(self.keyframes))
 
-    def _seen_shares(self, points_world: np.ndarray, n: int) -> np.ndarray:
+    def seen_shares(self, points_world: np.ndarray, n: int) -> np.ndarray:
         """(n,) share of world points that each of the first ``n`` keyframes sees: the
         rule of :func:`~nidtools.slam.keyframes.overlap_share`, all keyframes in one
         compiled pass (one call each cost about 28 us: 11 ms a frame at 400 keyframes)."""
@@ -163,7 +163,7 @@ class KeyframeGraph:
         keyframe ``new``, most overlap first, at most ``graph.edges``."""
         gc = self.graph_cfg
         kf = self.keyframes[new]
-        seen = self._seen_shares(self.view_sample(kf.depth_m, kf.T_world_cam), new)
+        seen = self.seen_shares(self.view_sample(kf.depth_m, kf.T_world_cam), new)
         shares = [(float(seen[j]), j) for j in range(new) if j != ref]
         candidates = sorted((s for s in shares if s[0] >= gc.min_overlap), reverse=True)
         return [j for _, j in candidates[: gc.edges]]

@@ -17,6 +17,7 @@ that overlap the current frame), periodically.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -139,22 +140,26 @@ def backproject(
 
 def select_by_overlap(
     current_points: np.ndarray,
-    keyframes: list[Keyframe],
+    n_keyframes: int,
     k: int,
-    camera: PinholeCamera,
+    seen_shares: Callable[[np.ndarray, int], np.ndarray],
     rng: np.random.Generator,
 ) -> list[int]:
-    """Indices of up to ``k`` keyframes for a mapping round: random among those that
-    overlap the current view (NICE-SLAM's overlap strategy), the newest always in."""
-    if not keyframes or k <= 0:
+    """Indices of up to ``k`` of ``n_keyframes`` keyframes for a mapping round: random
+    among those that overlap the current view (NICE-SLAM's overlap strategy), the newest
+    always in. ``seen_shares(points, n)`` gives the (n,) share of world points that each
+    of the first ``n`` keyframes sees (:meth:`KeyframeGraph.seen_shares
+    <nidtools.slam.keyframe_graph.KeyframeGraph.seen_shares>`, the rule of
+    :func:`overlap_share`)."""
+    if n_keyframes == 0 or k <= 0:
         return []
-    newest = len(keyframes) - 1
+    newest = n_keyframes - 1
     sample = (
         current_points[rng.integers(0, len(current_points), 200)]
         if len(current_points)
         else current_points
     )
-    overlapping = [i for i in range(newest) if overlap_share(sample, keyframes[i], camera) > 0.05]
+    overlapping = [int(i) for i in np.flatnonzero(seen_shares(sample, newest) > 0.05)]
     rest = (
         list(rng.choice(overlapping, min(k - 1, len(overlapping)), replace=False))
         if overlapping

@@ -54,7 +54,9 @@ class RoundPlanner:
             chosen = select_by_coverage(kfs, cfg.keyframes)
         else:
             current_points = backproject(depth, self.camera, T, step=16)
-            chosen = select_by_overlap(current_points, kfs, cfg.keyframes, self.camera, self.rng)
+            chosen = select_by_overlap(
+                current_points, len(kfs), cfg.keyframes, self.graph.seen_shares, self.rng
+            )
         req = RoundRequest(
             keyframes=[(i, kfs[i].T_world_cam.copy(), i > 0) for i in chosen],
             current=None if is_keyframe else (color, depth, T.copy()),

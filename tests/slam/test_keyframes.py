@@ -86,3 +86,32 @@ def test_coverage_selection_is_a_greedy_set_cover():
     assert select_by_coverage(kfs, 3) == [0, 2, 4]
     assert select_by_coverage(kfs, 1) == [4]
     assert select_by_coverage(kfs, 10) == [0, 2, 4]  # nothing else adds coverage
+
+
+def test_overlap_selection_draws_among_the_keyframes_that_see_the_view():
+    from nidtools.camera import PinholeCamera
+    from nidtools.config import GraphConfig
+    from nidtools.geometry import se3_exp
+    from nidtools.slam.keyframe_graph import KeyframeGraph
+    from nidtools.slam.keyframes import backproject, overlap_share, select_by_overlap
+
+    cam = PinholeCamera(64, 48, 50.0, 50.0, 31.5, 23.5)
+    graph = KeyframeGraph(cam, KeyframeConfig(), GraphConfig())
+    wall = np.full((48, 64), 2.0, np.float32)  # a wall 2 m ahead of every keyframe
+    facing = {0, 2, 3, 5}
+    for i in range(7):  # the others turned away by 180 degrees
+        T = se3_exp(np.r_[0.05 * i, 0.0, 0.0, 0.0, 0.0 if i in facing else np.pi, 0.0])
+        graph.keyframes.append(Keyframe(i, float(i), None, wall, T))
+    view = backproject(wall, cam, np.eye(4), step=4)
+    shares = graph.seen_shares(view, 6)
+    want = [overlap_share(view, kf, cam) for kf in graph.keyframes[:6]]
+    np.testing.assert_array_equal(shares, want)
+    assert {i for i in range(6) if shares[i] > 0.05} == facing
+    for seed in range(5):
+        chosen = select_by_overlap(view, 7, 3, graph.seen_shares, np.random.default_rng(seed))
+        assert len(chosen) == 3 and 6 in chosen  # the newest always, two drawn
+        assert set(chosen) - {6} <= facing
+    assert select_by_overlap(view, 7, 10, graph.seen_shares, np.random.default_rng(0)) == [
+        0, 2, 3, 5, 6,
+    ]  # fmt: skip
+    assert select_by_overlap(view, 0, 3, graph.seen_shares, np.random.default_rng(0)) == []
