@@ -154,7 +154,9 @@ class DenseFrontend:
 
     def relative_pose(self, a: int, b: int, T_a_b_guess: np.ndarray) -> EdgeMeasurement | None:
         # The configured levels only: with the wide ones too, the crowd on fr1/rpy (first
-        # 200, offline) went 3.31 -> 3.75 cm ATE.
+        # 200, offline) went 3.31 -> 3.75 cm ATE. And their full iterations: 3 rather
+        # than 6 at the finest level took it to 3.54 cm (a fourth frame lost) and the
+        # synthetic rooms 0.19-0.32 -> 0.21-0.37 cm.
         n = self.levels
         pa, pb = self.keyframe_pyramid(a)[:n], self.keyframe_pyramid(b)[:n]
         res = align(pa, pb, T_a_b_guess, self.align_cfg)
