@@ -590,7 +590,10 @@ class MotionConfig:
     max_retracks: Count = 1
     """Times a frame is tracked again without what motion found."""
     retrack_share: Share = 0.005
-    """Track again only when motion adds at least this share of the frame."""
+    """Track again only when motion adds at least this share of the frame. 0.01 and 0.02
+    were measured (fewer retracks on the static synthetic loop) and dropped: the crowd
+    from 600 went 2.27 -> 3.53 cm ATE with either, the crowd on the first 200 3.31 ->
+    3.41 / 3.70."""
 
 
 @dataclass
