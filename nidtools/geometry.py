@@ -236,6 +236,16 @@ def skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
+def skew_many(v: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) cross-product matrices of (N, 3) vectors: :func:`skew` of each row."""
+    v = np.asarray(v, dtype=np.float64)
+    check_shape(v, (None, 3), "v")
+    K = np.zeros((len(v), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
+    return K
+
+
 def so3_exp(phi: np.ndarray) -> np.ndarray:
     """(3, 3) rotation of the axis-angle vector ``phi`` (radians), Rodrigues' formula."""
     phi = np.asarray(phi, dtype=np.float64)
@@ -301,15 +311,7 @@ def se3_exp_many(xi: np.ndarray) -> np.ndarray:
     check_shape(xi, (None, 6), "xi")
     rho, phi = xi[:, :3], xi[:, 3:]
     theta = np.linalg.norm(phi, axis=1)
-    zero = np.zeros_like(theta)
-    K = np.stack(
-        [
-            np.stack([zero, -phi[:, 2], phi[:, 1]], axis=1),
-            np.stack([phi[:, 2], zero, -phi[:, 0]], axis=1),
-            np.stack([-phi[:, 1], phi[:, 0], zero], axis=1),
-        ],
-        axis=1,
-    )
+    K = skew_many(phi)
     # The same small-angle forms, and the same order of operations, as the one-twist
     # functions (their rows agree to the bit).
     small = theta < 1e-8

@@ -107,9 +107,10 @@ class KeyframeGraph:
         return self.seen_shares(self.view_sample(depth_m, T_world_cam), len(self.keyframes))
 
     def seen_shares(self, points_world: np.ndarray, n: int) -> np.ndarray:
-        """(n,) share of world points that each of the first ``n`` keyframes sees: the
-        rule of :func:`~nidtools.slam.keyframes.overlap_share`, all keyframes in one
-        compiled pass (one call each cost about 28 us: 11 ms a frame at 400 keyframes)."""
+        """(n,) share of world points that each of the first ``n`` keyframes sees (in its
+        image, in front, not hidden behind its depth by more than ``OVERLAP_MARGIN_M``),
+        all keyframes in one compiled pass (one ``sees`` call each cost about 28 us: 11
+        ms a call at 400 keyframes)."""
         for kf in self.keyframes[len(self._depths) :]:
             self._depths.append(kf.depth_m)
         if n == 0:

@@ -111,20 +111,9 @@ def select_by_coverage(keyframes: list[Keyframe], k: int) -> list[int]:
 
 
 OVERLAP_MARGIN_M = 0.1
-"""How far behind a keyframe's measured depth a point may lie and still count as seen."""
-
-
-def overlap_share(
-    points_world: np.ndarray,
-    kf: Keyframe,
-    camera: PinholeCamera,
-    margin_m: float = OVERLAP_MARGIN_M,
-) -> float:
-    """Share of world points (N, 3) that ``kf`` sees: in its image, in front, not hidden
-    behind the depth it measured (plus ``margin_m``)."""
-    if len(points_world) == 0:
-        return 0.0
-    return float(camera.sees(points_world, kf.T_world_cam, kf.depth_m, margin_m=margin_m).mean())
+"""How far behind a keyframe's measured depth a point may lie and still count as seen
+by it (the overlap test: :meth:`PinholeCamera.sees <nidtools.camera.PinholeCamera.sees>`
+with the keyframe's depth and this margin)."""
 
 
 def backproject(
@@ -149,8 +138,7 @@ def select_by_overlap(
     among those that overlap the current view (NICE-SLAM's overlap strategy), the newest
     always in. ``seen_shares(points, n)`` gives the (n,) share of world points that each
     of the first ``n`` keyframes sees (:meth:`KeyframeGraph.seen_shares
-    <nidtools.slam.keyframe_graph.KeyframeGraph.seen_shares>`, the rule of
-    :func:`overlap_share`)."""
+    <nidtools.slam.keyframe_graph.KeyframeGraph.seen_shares>`)."""
     if n_keyframes == 0 or k <= 0:
         return []
     newest = n_keyframes - 1

@@ -324,18 +324,16 @@ def _grow(
     farthest masked neighbour is kept up to date as its neighbours join (the same
     maximum as reading its 3 x 3 window at every visit, 2.6x faster on the crowds)."""
     H, W = mask.shape
-    joined = np.full((H, W), -1, np.int32)  # the step a pixel joined at; -1: not (yet)
+    grown = mask.copy()
     near = np.zeros((H, W), np.float32)  # farthest depth of the neighbours joined so far
     front_v = np.empty(H * W, np.int32)
     front_u = np.empty(H * W, np.int32)
     n_front = 0
     for v in range(H):
         for u in range(W):
-            if mask[v, u]:
-                joined[v, u] = 0
-                if rim[v, u]:
-                    front_v[n_front], front_u[n_front] = v, u
-                    n_front += 1
+            if rim[v, u]:
+                front_v[n_front], front_u[n_front] = v, u
+                n_front += 1
     seen = np.zeros((H, W), np.int32)  # the last step a pixel was considered at
     new_v = np.empty(H * W, np.int32)
     new_u = np.empty(H * W, np.int32)
@@ -354,7 +352,7 @@ def _grow(
             for dv in range(-1, 2):
                 for du in range(-1, 2):
                     a, b = front_v[f] + dv, front_u[f] + du
-                    if a < 0 or a >= H or b < 0 or b >= W or joined[a, b] >= 0:
+                    if a < 0 or a >= H or b < 0 or b >= W or grown[a, b]:
                         continue
                     if seen[a, b] == step:
                         continue
@@ -369,7 +367,7 @@ def _grow(
         if n_new == 0:
             break
         for k in range(n_new):
-            joined[new_v[k], new_u[k]] = step
+            grown[new_v[k], new_u[k]] = True
         front_v[:n_new], front_u[:n_new] = new_v[:n_new], new_u[:n_new]
         n_front = n_new
-    return joined >= 0
+    return grown

@@ -27,7 +27,14 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse import linalg as sparse_linalg
 
-from nidtools.geometry import invert_pose, orthonormalize_poses, se3_exp_many, se3_log, skew
+from nidtools.geometry import (
+    invert_pose,
+    orthonormalize_poses,
+    se3_exp_many,
+    se3_log,
+    skew,
+    skew_many,
+)
 
 _SIX = np.arange(6)
 
@@ -80,9 +87,7 @@ def _twists(T: np.ndarray) -> np.ndarray:
     scale = np.where(small, 0.5, theta / (2 * np.sin(np.where(small, 1.0, theta))))
     phi = scale[:, None] * w
     th = np.linalg.norm(phi, axis=1)
-    K = np.zeros((len(T), 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -phi[:, 2], phi[:, 1], -phi[:, 0]
-    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = phi[:, 2], -phi[:, 1], phi[:, 0]
+    K = skew_many(phi)
     tiny = th < 1e-8
     half = np.where(tiny, 1.0, th / 2)
     c = np.where(tiny, 0.0, (1 - half / np.tan(half)) / np.where(tiny, 1.0, th) ** 2)
@@ -96,12 +101,9 @@ def _twists(T: np.ndarray) -> np.ndarray:
 def _adjoints(T: np.ndarray) -> np.ndarray:
     """(E, 6, 6) :func:`adjoint` of (E, 4, 4) transforms."""
     R, t = T[:, :3, :3], T[:, :3, 3]
-    S = np.zeros((len(T), 3, 3))
-    S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -t[:, 2], t[:, 1], -t[:, 0]
-    S[:, 1, 0], S[:, 2, 0], S[:, 2, 1] = t[:, 2], -t[:, 1], t[:, 0]
     A = np.zeros((len(T), 6, 6))
     A[:, :3, :3] = R
-    A[:, :3, 3:] = S @ R
+    A[:, :3, 3:] = skew_many(t) @ R
     A[:, 3:, 3:] = R
     return A
 

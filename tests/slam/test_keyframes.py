@@ -93,7 +93,7 @@ def test_overlap_selection_draws_among_the_keyframes_that_see_the_view():
     from nidtools.config import GraphConfig
     from nidtools.geometry import se3_exp
     from nidtools.slam.keyframe_graph import KeyframeGraph
-    from nidtools.slam.keyframes import backproject, overlap_share, select_by_overlap
+    from nidtools.slam.keyframes import OVERLAP_MARGIN_M, backproject, select_by_overlap
 
     cam = PinholeCamera(64, 48, 50.0, 50.0, 31.5, 23.5)
     graph = KeyframeGraph(cam, KeyframeConfig(), GraphConfig())
@@ -104,7 +104,10 @@ def test_overlap_selection_draws_among_the_keyframes_that_see_the_view():
         graph.keyframes.append(Keyframe(i, float(i), None, wall, T))
     view = backproject(wall, cam, np.eye(4), step=4)
     shares = graph.seen_shares(view, 6)
-    want = [overlap_share(view, kf, cam) for kf in graph.keyframes[:6]]
+    want = [
+        cam.sees(view, kf.T_world_cam, kf.depth_m, margin_m=OVERLAP_MARGIN_M).mean()
+        for kf in graph.keyframes[:6]
+    ]
     np.testing.assert_array_equal(shares, want)
     assert {i for i in range(6) if shares[i] > 0.05} == facing
     for seed in range(5):
