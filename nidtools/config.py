@@ -553,14 +553,12 @@ class MotionConfig:
     Tried and not kept (2026-12-22; dense, ATE cm over all eight bench sequences): a seed
     must also have been seen through by a keyframe (its point moved into the keyframe
     lands where that keyframe measured a farther surface). On the static synthetic loop
-    the warp flags what a keyframe never saw (near geometry outside its image, then that
-    geometry under the keyframes' own masks): 240 of 599 frames, each tracked again,
-    frames 357-595 at 45-48 ms against 26 with the test. But the crowds lost: at the
-    nearest pixel 2.27 -> 3.45 (from 600) and 3.31 -> 3.86 (first 200); within the warp's
-    slack 3.31 -> 6.93 (13 lost); only dropping seeds outside every keyframe's image (45
-    of 599 loop frames flagged) left six sequences bit-identical but the first-200 crowd
-    3.43-3.51 -> 3.52-3.72 and the loop 0.323-0.324 -> 0.327-0.329 over five runs each
-    (``sigma_geo_m`` moved by 0.1%).
+    that took the frames flagged from 240 of 599 to 0, but the crowds lost: at the nearest
+    pixel 2.27 -> 3.45 (from 600) and 3.31 -> 3.86 (first 200); within the warp's slack
+    3.31 -> 6.93 (13 lost). Over ten start frames (``bench/bench_spread.py``) at the
+    nearest pixel: from 600 mean 2.88 -> 3.55 (every start 3.35-3.88), first 200 3.74 ->
+    6.08 (one start 26.2 cm, 44 frames lost). What is kept is the weaker test,
+    ``seeds_in_view``.
     """
 
     enabled: bool = True
@@ -576,6 +574,18 @@ class MotionConfig:
     """A seed must be in front of the nearest prediction within the distance the image
     turns in this share of the frame's rotation since the last frame: in fast rotation
     rolling shutters and sensor timing misalign the warp (``motion.warp_slack_px``)."""
+    seeds_in_view: bool = True
+    """A seed counts only where its point, moved into some keyframe, lands inside that
+    keyframe's image: a pixel in front of a surface a keyframe saw only through parallax
+    (near geometry coming in at the image border as the camera moves, which that keyframe
+    never looked at) is no evidence of motion. On the static synthetic loop such pixels
+    were flagged on 240 of 599 frames, each then tracked again. Measured (dense, tracking
+    only, 2026-12-22): six bench sequences bit-identical; the loop 0.324 -> 0.328 cm
+    (0.316 -> 0.318 mean over start frames 0-3); over ten start frames
+    (``bench/bench_spread.py``) the crowd from 600 the same on every start, the crowd on
+    the first 200 a mean of 3.74 -> 3.58 cm and 16 -> 10 frames lost (its start at frame
+    0 alone 3.31 -> 3.52: why it was first dropped). False keeps the test of every seed
+    against the nearest prediction only."""
     min_region_share: Share = 0.002
     """Connected regions smaller than this share of the frame are dropped."""
     grow_steps: Count = 40

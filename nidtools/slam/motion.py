@@ -13,7 +13,10 @@ DynaSLAM's multi-view test and the residual segmentation of StaticFusion/ReFusio
    ``sigma(z) = 0.0012 + 0.0019 (z - 0.4)^2`` m (Nguyen et al. 2012), and at least
    ``min_margin_m``. Only points in front count: background that a mover uncovered
    (it walked away) lies *behind* the keyframe's surface and is never flagged, and
-   where no keyframe saw anything there is no prediction and no flag.
+   where no keyframe saw anything there is no prediction and no flag. Nor is a pixel
+   whose point lands outside every keyframe's image: it stands in front of what a
+   keyframe saw only through parallax (near geometry coming in at the image border),
+   where that keyframe never looked (``slam.motion.seeds_in_view``).
    In fast rotation the rigid warp itself is off by several pixels (Kinect's rolling
    shutters, the depth/colour/pose timing): on fr1/rpy, with ground-truth poses, 17-30%
    of a frame then seems to stand in front of a keyframe 25-30 degrees away. So the
@@ -178,6 +181,10 @@ def motion_mask(
         d, pred, near, float(cfg.sigmas) * np.sqrt(2.0), cfg.min_margin_m, cfg.weak_ratio
     )
     front = cv2.morphologyEx(front, cv2.MORPH_OPEN, _KERNEL)
+    if cfg.seeds_in_view and front.any():
+        # Only seeds some keyframe looked at: see MotionConfig.seeds_in_view.
+        T_view_cams = np.stack([invert_pose(T) @ T_world_cam for _, T in views])
+        _drop_unseen(front, d, T_view_cams, (small.fx, small.fy, small.cx, small.cy))
     if not front.any():
         mask = np.zeros(d.shape, dtype=bool)
     else:
@@ -243,6 +250,48 @@ def _in_front(
             front[v, u] = np.float64(dv) < np.float64(z) - tau
             weak[v, u] = np.float64(dv) < np.float64(z) - weak_ratio * tau
     return front, weak
+
+
+@njit
+def _drop_unseen(
+    front: np.ndarray,
+    d: np.ndarray,
+    T_view_cams: np.ndarray,
+    intrinsics: tuple[float, float, float, float],
+) -> None:
+    """Clear, in place, the seeds (``front``: (h, w) uint8, 1 = seed) whose point no
+    view looked at: back-projected at its depth ``d`` (h, w, metres) and moved into each
+    view by ``T_view_cams`` (n, 4, 4), it lies behind every view's camera or outside
+    every view's image (rounded to the nearest pixel as :func:`_splat_nearest` rounds).
+    Views and frame share the camera (``intrinsics``: fx, fy, cx, cy; size (h, w)).
+
+    Such a pixel stands in front of a surface a view saw only through parallax: that
+    view never looked along this pixel's ray where the point is, so the point may be
+    static geometry it simply did not see (near objects coming in at the image border
+    as the camera moves), not a mover (see :class:`~nidtools.config.MotionConfig`)."""
+    fx, fy, cx, cy = intrinsics
+    h, w = front.shape
+    for v in range(h):
+        for u in range(w):
+            if front[v, u] == 0:
+                continue
+            z = np.float64(d[v, u])
+            x, y = (u - cx) / fx * z, (v - cy) / fy * z
+            seen = False
+            for i in range(T_view_cams.shape[0]):
+                T = T_view_cams[i]
+                qz = T[2, 0] * x + T[2, 1] * y + T[2, 2] * z + T[2, 3]
+                if qz <= 1e-3:
+                    continue
+                qx = T[0, 0] * x + T[0, 1] * y + T[0, 2] * z + T[0, 3]
+                qy = T[1, 0] * x + T[1, 1] * y + T[1, 2] * z + T[1, 3]
+                uc = np.rint(fx * qx / qz + cx)
+                vc = np.rint(fy * qy / qz + cy)
+                if 0 <= uc < w and 0 <= vc < h:
+                    seen = True
+                    break
+            if not seen:
+                front[v, u] = 0
 
 
 def warp_slack_px(T_prev_cur: np.ndarray, camera: PinholeCamera, cfg: MotionConfig) -> float:

@@ -139,6 +139,24 @@ def _predict_depth_ref(views, T_world_cam, camera):
     return pred.reshape(h, w)
 
 
+def _in_some_view_ref(d, T_world_views, T_world_cam, camera):
+    """(h, w) bool: pixels whose point (depth ``d``) lands inside some view's image."""
+    h, w = d.shape
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    z = d.astype(np.float64)
+    p = np.stack([(u - camera.cx) / camera.fx * z, (v - camera.cy) / camera.fy * z, z], -1)
+    seen = np.zeros((h, w), bool)
+    for T_world_view in T_world_views:
+        T = invert_pose(T_world_view) @ T_world_cam
+        x, y, z3 = p[..., 0], p[..., 1], p[..., 2]
+        q = [T[i, 0] * x + T[i, 1] * y + T[i, 2] * z3 + T[i, 3] for i in range(3)]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uc = np.rint(camera.fx * q[0] / q[2] + camera.cx)
+            vc = np.rint(camera.fy * q[1] / q[2] + camera.cy)
+        seen |= (q[2] > 1e-3) & (uc >= 0) & (uc < w) & (vc >= 0) & (vc < h)
+    return seen
+
+
 def _motion_mask_ref(depth_m, T_world_cam, views, camera, cfg, slack_px):
     """The motion mask as whole-array numpy passes (before its seeds were one loop)."""
     import cv2
@@ -162,6 +180,8 @@ def _motion_mask_ref(depth_m, T_world_cam, views, camera, cfg, slack_px):
     tau = np.maximum(cfg.sigmas * np.sqrt(2.0) * motion.depth_sigma_m(near), cfg.min_margin_m)
     front = (d > 0) & (near > 0) & (d < near - tau)
     front = cv2.morphologyEx(front.astype(np.uint8), cv2.MORPH_OPEN, kernel3).astype(bool)
+    if cfg.seeds_in_view:
+        front &= _in_some_view_ref(d, [T for _, T in views], T_world_cam, small)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(front.astype(np.uint8), connectivity=8)
     keep = np.zeros(n, dtype=bool)
     keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= cfg.min_region_share * d.size
@@ -260,6 +280,21 @@ def test_the_motion_mask_matches_the_numpy_reference(views, slack_px, odd):
     want = _motion_mask_ref(depth, T1, [(d0, T0)], camera, cfg, slack_px)
     assert 0.02 < want.mean() < 0.3  # the mover (its edge eaten by the slack window)
     np.testing.assert_array_equal(got, want)
+
+
+def test_seeds_no_view_looked_at_are_dropped_as_the_numpy_reference_drops_them(views):
+    """Seeds everywhere, two views turned 12 degrees away: those whose point lands
+    outside both views' images (or behind them) go, the others stay, bit for bit."""
+    (_, _, T0), (_, d1, T1) = views
+    T_world_views = [T0 @ se3_exp(np.array([0.1, 0.0, 0.0, 0.0, np.radians(12), 0.0])), T0]
+    T_world_cam = T1
+    front = (d1 > 0).astype(np.uint8)
+    got = front.copy()
+    T_view_cams = np.stack([invert_pose(T) @ T_world_cam for T in T_world_views])
+    motion._drop_unseen(got, d1, T_view_cams, (CAM.fx, CAM.fy, CAM.cx, CAM.cy))
+    want = front.astype(bool) & _in_some_view_ref(d1, T_world_views, T_world_cam, CAM)
+    assert 0.01 < (front.astype(bool) & ~want).mean() < 0.5  # some dropped, most kept
+    np.testing.assert_array_equal(got.astype(bool), want)
 
 
 def _grow_ref(mask, depth, allowed, steps, edge_ratio):

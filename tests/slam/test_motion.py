@@ -54,6 +54,28 @@ def test_uncovered_background_and_sensor_noise_are_not_flagged():
     assert mask.mean() < 0.01
 
 
+def test_near_geometry_no_keyframe_looked_at_is_not_flagged():
+    # The camera moved 0.3 m right of the keyframe; a static box at 1 m stands at the
+    # frame's right border, in front of the wall the keyframe saw there, but through
+    # parallax: the keyframe's image ends before the box (it lands 39 px further right
+    # in the keyframe, the wall behind it 16 px), so the keyframe never looked at it.
+    wall = np.full((120, 160), 2.5, np.float32)
+    frame = wall.copy()
+    box = np.zeros_like(wall, dtype=bool)
+    box[40:80, 122:144] = True
+    frame[box] = 1.0
+    moved = _pose((0.3, 0.0, 0.0))
+    assert not motion_mask(frame, moved, [(wall, _pose())], CAM, MotionConfig()).any()
+    # Without the test, the box stands in front of the prediction: a mover.
+    found = motion_mask(frame, moved, [(wall, _pose())], CAM, MotionConfig(seeds_in_view=False))
+    assert (found & box).sum() > 0.8 * box.sum()
+    # Where the keyframe did look (the box 40 px further left), it is flagged as before.
+    left = wall.copy()
+    left[40:80, 82:104] = 1.0
+    mover = motion_mask(left, moved, [(wall, _pose())], CAM, MotionConfig())
+    assert mover[40:80, 82:104].mean() > 0.8 and not mover[:, 120:].any()
+
+
 def _cluttered(shift_px: int = 0) -> np.ndarray:
     """A wall at 2.5 m with boxes at 1.4-1.8 m (a desk's clutter), moved ``shift_px``
     to the right: what a warp that is off by that much predicts."""
