@@ -32,6 +32,8 @@ evo's to 1e-13, see tests/evaluate). s/frame is the SLAM loop's wall time per fr
 ``nid slam``'s own total (the mapping process's start included, Python's imports
 not) and Open3D's loop (image reading included). Sequences run one after another,
 never two timed jobs at once; check ``uptime`` first, since the machine may be shared.
+A sequence of fewer than 50 frames (fr1/xyz's 9) is run three times by each, alternating,
+and each side's run of median s/frame is kept (``SHORT_FRAMES``).
 
 Open3D is a bench-only extra: ``pip install '.[bench]'`` (its wheel needs Debian's
 ``libusb-1.0-0``). Without it the bench runs nid alone and says so.
@@ -233,6 +235,25 @@ def run_open3d(data: Path, gt: Path, out: Path, reuse: bool) -> dict:
     return fig
 
 
+SHORT_FRAMES = 50
+SHORT_REPEATS = 3
+"""A sequence of fewer frames than ``SHORT_FRAMES`` is run ``SHORT_REPEATS`` times by each
+tool, alternating, and each tool's run of median seconds per frame is kept: on fr1/xyz's
+9 frames the first frame's map and the process start weigh as much as the rest, and one
+run each gave ratios of 0.74-1.09 with the same code (2026-12-22, alternating x2)."""
+
+
+def _median_run(figs: list[dict | None]) -> dict | None:
+    """The run of median seconds per frame (the lower middle of an even count), with each
+    run's seconds per frame; None for a tool that did not run."""
+    runs = [f for f in figs if f is not None]
+    if not runs:
+        return None
+    pick = dict(sorted(runs, key=lambda f: f["s_per_frame"])[(len(runs) - 1) // 2])
+    pick["runs_s_per_frame"] = [f["s_per_frame"] for f in runs]
+    return pick
+
+
 def _picks(only: str, seq: Sequence) -> bool:
     """Whether ``--only`` names the sequence: its kind, or part of its name."""
     return only == seq.kind or only in seq.name
@@ -307,6 +328,13 @@ def main() -> None:
             fig["open3d"] = (
                 None if missing else run_open3d(data, gt, work / "open3d", args.reuse_open3d)
             )
+            if fig["nid"]["frames"] < SHORT_FRAMES:  # noisy: the median of a few, alternating
+                nids, o3ds = [fig["nid"]], [fig["open3d"]]
+                for _ in range(SHORT_REPEATS - 1):
+                    nids.append(run_nid(frames, gt, root / "runs" / seq.name, sets))
+                    if not missing and not args.reuse_open3d:
+                        o3ds.append(run_open3d(data, gt, work / "open3d", False))
+                fig["nid"], fig["open3d"] = _median_run(nids), _median_run(o3ds)
             rows.append(fig)
             print_row(fig, header=len(rows) == 1)
         print_footer(rows)

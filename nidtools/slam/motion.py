@@ -318,14 +318,17 @@ def _subsampled(camera: PinholeCamera, s: int) -> PinholeCamera:
     )
 
 
-def load_growing(depth_m: np.ndarray, cfg: MotionConfig) -> None:
-    """Run :func:`motion_mask`'s compiled region growing once on a one-pixel seed of
-    ``depth_m`` (H, W), result dropped: it runs only once a mover is seen, and its first
-    call in a process loads its machine code (16 ms)."""
+def load_compiled(depth_m: np.ndarray, cfg: MotionConfig) -> None:
+    """Run :func:`motion_mask`'s compiled loops that only a seed reaches (the seed check
+    against the views' images and the region growing) once on a one-pixel seed of
+    ``depth_m`` (H, W), results dropped: their first call in a process loads their
+    machine code (16 ms for the growing), which would otherwise fall on the first frame
+    where a mover is seen."""
     s = max(int(cfg.stride), 1)
     d = depth_m[::s, ::s]
     seed = np.zeros(d.shape, dtype=bool)
     seed[0, 0] = True
+    _drop_unseen(seed.view(np.uint8).copy(), d, np.eye(4)[None], (1.0, 1.0, 0.0, 0.0))
     _grow_to_depth_edges(seed, d, np.zeros(d.shape, dtype=bool), 1, cfg.edge_ratio)
 
 
@@ -346,12 +349,14 @@ def _grow_to_depth_edges(
     u0, u1 = max(int(u[0]) - steps - 1, 0), min(int(u[-1]) + steps + 2, W)
     box = (slice(v0, v1), slice(u0, u1))
     out = mask.copy()
-    seed = mask[box]
+    # Contiguous boxes, as a whole-image box is: one compiled specialisation for both
+    # (:func:`load_compiled` loads it; a second one loaded on the first crowd frame).
+    seed = np.ascontiguousarray(mask[box])
     # Only the seed's rim (pixels with a neighbour outside it) borders pixels that can
     # join: the first step starts from it, not from every seed pixel (half the view in
     # a crowd).
     rim = seed & (cv2.erode(seed.view(np.uint8), _KERNEL) == 0)
-    out[box] = _grow(seed, rim, depth[box], allowed[box], steps, edge_ratio)
+    out[box] = _grow(seed, rim, depth[box], np.ascontiguousarray(allowed[box]), steps, edge_ratio)
     return out
 
 

@@ -37,7 +37,7 @@ from nidtools.slam.keyframe_graph import KeyframeGraph
 from nidtools.slam.lost import lost_reason
 from nidtools.slam.map_extent import MapExtent
 from nidtools.slam.maps import SceneMap
-from nidtools.slam.motion import load_growing, motion_mask, warp_slack_px
+from nidtools.slam.motion import load_compiled, motion_mask, warp_slack_px
 from nidtools.slam.neural_tracking import refine_pose
 
 
@@ -267,7 +267,7 @@ class FrameTracker:
         FrameInputs.of(frame, self.cfg.use_masks)
         if self.motion_on:
             motion_mask(inp.measured, T, self._motion_views(k), self.camera, self.cfg.motion, 0.0)
-            load_growing(inp.measured, self.cfg.motion)
+            load_compiled(inp.measured, self.cfg.motion)
         assert inp.view is not None
         track = self.frontend.track(inp.view, k, T, T)
         self.frontend.overlap(inp.view, k, track.T_ref_cur)
@@ -376,7 +376,9 @@ class FrameTracker:
             # retracks on the static synthetic loop, 29 of 31 on the crowd from 600), yet
             # tracking again without only what is confirmed here moves such frames 0.5-1.2
             # mm, and skipping it took the crowd from 600 from 2.27 to 3.47-3.53 cm ATE
-            # (counting pixels added or dropped alike: 3.47).
+            # (counting pixels added or dropped alike: 3.47); over ten start frames
+            # (bench/bench_spread.py) its mean went 2.88 -> 3.34 cm, the first 200's
+            # 3.74 -> 3.70 (2026-12-22, before seeds_in_view).
             added = np.count_nonzero(found & ~motion)
             motion |= found
             if added < mc.retrack_share * motion.size or attempt == mc.max_retracks:
