@@ -17,7 +17,10 @@ outcomes as a user's own recordings would.
 Each run is tracking only (``slam.mapping.iters=0``: tracking never reads the map, so
 the poses are those of a full run), one thread, in a process of its own, ``--jobs`` at a
 time (no timing is taken). ATE is the RMSE against the ground-truth poses the frames
-file carries, se3-aligned as ``nid evaluate``'s default. With ``--baseline REV`` the old
+file carries (the ones ``nid preprocess`` matched to each frame), se3-aligned as ``nid
+evaluate``'s default: within a few hundredths of a millimetre of ``nid evaluate``
+against the sequence's ``groundtruth.txt`` (2.268 against 2.271 cm on the crowd from
+600), which matches by time. With ``--baseline REV`` the old
 code runs the same starts and each start's difference is printed, with how many starts
 each side won.
 """

@@ -489,7 +489,11 @@ class GraphConfig:
 
     enabled: bool = True
     edges: Count = 5
-    """Older keyframes (besides the tracking reference) a new keyframe is aligned to."""
+    """Older keyframes (besides the tracking reference) a new keyframe is aligned to. Each
+    alignment costs about 7 ms inside tracking; 3 was measured and dropped (2026-12-22,
+    ``bench/bench_spread.py``, ten start frames): the crowd from 600 a mean of 2.88 ->
+    3.97 cm (one start lost the crowd: 10.9 cm, 22 frames lost), the crowd on the first
+    200 3.58 -> 3.60."""
     min_overlap: Share = 0.3
     """Share of the new keyframe's points an older one must see to be a candidate."""
     min_inlier_share: Share = 0.3
