@@ -588,7 +588,12 @@ class MotionConfig:
     (0.316 -> 0.318 mean over start frames 0-3); over ten start frames
     (``bench/bench_spread.py``) the crowd from 600 the same on every start, the crowd on
     the first 200 a mean of 3.74 -> 3.58 cm and 16 -> 10 frames lost (its start at frame
-    0 alone 3.31 -> 3.52: why it was first dropped). False keeps the test of every seed
+    0 alone 3.31 -> 3.52: why it was first dropped). With the ``hybrid`` front-end: six
+    sequences bit-identical, the loop 0.323 -> 0.327, the crowd on the first 200 from six
+    start frames a mean of 5.06 -> 3.58 cm (two starts had lost it at 7.4 and 7.8 cm), 19
+    -> 6 frames lost, the crowd from 600 the same on all six. Tracking the whole loop
+    (``bench/bench_tracking.py``, one run each): dense 36.5 / 34.8 -> 33.1 / 29.0 ms a
+    frame (alternating x2), hybrid 52.5 -> 39.2. False keeps the test of every seed
     against the nearest prediction only."""
     min_region_share: Share = 0.002
     """Connected regions smaller than this share of the frame are dropped."""
