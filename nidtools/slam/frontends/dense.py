@@ -156,7 +156,9 @@ class DenseFrontend:
         # The configured levels only: with the wide ones too, the crowd on fr1/rpy (first
         # 200, offline) went 3.31 -> 3.75 cm ATE. And their full iterations: 3 rather
         # than 6 at the finest level took it to 3.54 cm (a fourth frame lost) and the
-        # synthetic rooms 0.19-0.32 -> 0.21-0.37 cm.
+        # synthetic rooms 0.19-0.32 -> 0.21-0.37 cm. Without the coarsest level's 12
+        # (0, 8, 6), over ten start frames (bench/bench_spread.py): the crowd from 600
+        # 2.88 -> 3.42 cm, the first 200 3.58 -> 3.71 with 10 -> 24 frames lost.
         n = self.levels
         pa, pb = self.keyframe_pyramid(a)[:n], self.keyframe_pyramid(b)[:n]
         res = align(pa, pb, T_a_b_guess, self.align_cfg)
