@@ -27,3 +27,15 @@ def test_check_is_on_by_default():
     add_check_option(ap)
     assert ap.parse_args([]).check is True
     assert ap.parse_args(["--no-check"]).check is False
+
+
+def test_a_short_sequence_keeps_each_tools_run_of_median_time():
+    from bench.bench_baselines import _median_run
+
+    runs = [{"s_per_frame": 0.34, "ate_cm": 1.0}, {"s_per_frame": 0.25, "ate_cm": 2.0},
+            {"s_per_frame": 0.29, "ate_cm": 3.0}]  # fmt: skip
+    pick = _median_run(runs)
+    assert pick["s_per_frame"] == 0.29 and pick["ate_cm"] == 3.0  # the whole run, not a mix
+    assert pick["runs_s_per_frame"] == [0.34, 0.25, 0.29]
+    assert _median_run(runs[:2])["s_per_frame"] == 0.25  # an even count: the lower middle
+    assert _median_run([None]) is None  # a tool that did not run (no Open3D)
