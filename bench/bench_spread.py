@@ -2,7 +2,7 @@
 
     python bench/bench_spread.py run/crowd/frames.h5 --starts 10
     python bench/bench_spread.py A/frames.h5 B/frames.h5 --baseline HEAD~1
-    python bench/bench_spread.py A/frames.h5 --set slam.motion.seeds_in_view=false
+    python bench/bench_spread.py A/frames.h5 --set slam.graph.edges=3 --against-defaults
 
 A crowd's trajectory error is not a smooth function of the code. Which loop edges pass
 their gates, and when a keyframe is made, flip on tiny differences, and the run lands in
@@ -22,7 +22,8 @@ evaluate``'s default: within a few hundredths of a millimetre of ``nid evaluate`
 against the sequence's ``groundtruth.txt`` (2.268 against 2.271 cm on the crowd from
 600), which matches by time. With ``--baseline REV`` the old
 code runs the same starts and each start's difference is printed, with how many starts
-each side won.
+each side won; with ``--against-defaults`` the baseline is this code without the ``--set``
+overrides (a setting judged against the defaults).
 """
 
 from __future__ import annotations
@@ -120,6 +121,11 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--jobs", type=int, default=2, help="runs at a time (default 2)")
     add_baseline_option(ap)
+    ap.add_argument(
+        "--against-defaults",
+        action="store_true",
+        help="compare with this code's defaults: the baseline runs without the --set overrides",
+    )
     ap.add_argument("--child", type=Path, help=argparse.SUPPRESS)
     ap.add_argument("--start", type=int, default=0, help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -131,10 +137,16 @@ def main() -> None:
     for f in args.frames:
         if not f.is_file():
             ap.error(f"{f}: no such frames file")
+    if args.baseline and args.against_defaults:
+        ap.error("--baseline REV or --against-defaults, not both")
+    if args.against_defaults and not args.set:
+        ap.error("--against-defaults compares the --set overrides with the defaults: give --set")
     new = _runs(args.frames, args.starts, args.set, None, args.jobs)
-    old = None
+    old, base_name = None, args.baseline
     if args.baseline:
         old = _runs(args.frames, args.starts, args.set, checkout(args.baseline), args.jobs)
+    elif args.against_defaults:
+        old, base_name = _runs(args.frames, args.starts, [], None, args.jobs), "defaults"
     sets = f", {' '.join(args.set)}" if args.set else ""
     print(f"tracking only, one thread a run, starts 0-{args.starts - 1}{sets}")
     for f in args.frames:
@@ -159,7 +171,7 @@ def main() -> None:
             lost_old = sum(old[(f, k)]["lost"] for k in range(args.starts))
             better = sum(v < b for v, b in zip(values, base, strict=True))
             worse = sum(v > b for v, b in zip(values, base, strict=True))
-            print(f"  {args.baseline}: {_summary(base)}  lost {lost_old}")
+            print(f"  {base_name}: {_summary(base)}  lost {lost_old}")
             print(f"  better on {better}, worse on {worse} of {args.starts} starts")
 
 

@@ -38,3 +38,23 @@ def test_without_frames_files_it_says_what_to_give():
         text=True,
     )
     assert res.returncode == 2 and "frames.h5" in res.stderr
+
+
+def test_a_setting_is_compared_with_the_defaults_start_by_start(synth_frames):
+    res = subprocess.run(
+        [sys.executable, str(REPO / "bench" / "bench_spread.py"), str(synth_frames),
+         "--starts", "2", "--set", "slam.tracking.iterations=[2,1,1]", "--against-defaults"],
+        capture_output=True, text=True, cwd=REPO,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert "defaults: mean" in res.stdout and "of 2 starts" in res.stdout
+    assert len([line for line in res.stdout.splitlines() if line[:5].strip().isdigit()]) == 2
+
+
+def test_against_the_defaults_needs_a_setting(synth_frames):
+    res = subprocess.run(
+        [sys.executable, str(REPO / "bench" / "bench_spread.py"), str(synth_frames),
+         "--against-defaults"],
+        capture_output=True, text=True, cwd=REPO,
+    )  # fmt: skip
+    assert res.returncode == 2 and "give --set" in res.stderr
