@@ -7,7 +7,7 @@
 A crowd's trajectory error is not a smooth function of the code. Which loop edges pass
 their gates, and when a keyframe is made, flip on tiny differences, and the run lands in
 one of a few outcomes: on fr1/rpy from 600 with three people pasted in, the same code
-gave 2.19-2.27 cm ATE from five start frames and 3.15-3.86 cm from the other five
+gave 2.18-2.27 cm ATE from five start frames and 3.15-3.86 cm from the other five
 (2026-12-22). Moving a weight by 0.1% rarely flips such a decision (2.27-2.36 cm over
 five runs), so a change judged on one run, or on runs perturbed that little, is judged
 on which outcome the one start happens to give. Starting the same recording a few
@@ -20,10 +20,10 @@ time (no timing is taken). ATE is the RMSE against the ground-truth poses the fr
 file carries (the ones ``nid preprocess`` matched to each frame), se3-aligned as ``nid
 evaluate``'s default: within a few hundredths of a millimetre of ``nid evaluate``
 against the sequence's ``groundtruth.txt`` (2.268 against 2.271 cm on the crowd from
-600), which matches by time. With ``--baseline REV`` the old
-code runs the same starts and each start's difference is printed, with how many starts
-each side won; with ``--against-defaults`` the baseline is this code without the ``--set``
-overrides (a setting judged against the defaults).
+600), which matches by time. With ``--baseline REV`` the old code runs the same starts
+and each start's difference is printed, with how many starts each side won; with
+``--against-defaults`` the baseline is this code without the ``--set`` overrides (a
+setting judged against the defaults).
 """
 
 from __future__ import annotations
