@@ -592,9 +592,9 @@ class MotionConfig:
     sequences bit-identical, the loop 0.323 -> 0.327, the crowd on the first 200 from six
     start frames a mean of 5.06 -> 3.58 cm (two starts had lost it at 7.4 and 7.8 cm), 19
     -> 6 frames lost, the crowd from 600 the same on all six. Tracking the whole loop
-    (``bench/bench_tracking.py``, one run each): dense 36.5 / 34.8 -> 33.1 / 29.0 ms a
-    frame (alternating x2), hybrid 52.5 -> 39.2. False keeps the test of every seed
-    against the nearest prediction only."""
+    (``bench/bench_tracking.py``, idle machine, alternating x2): dense 32.3 / 32.6 ->
+    27.8 / 27.5 ms a frame, hybrid 52.5 / 54.0 -> 39.2 / 40.3. False keeps the test of
+    every seed against the nearest prediction only."""
     min_region_share: Share = 0.002
     """Connected regions smaller than this share of the frame are dropped."""
     grow_steps: Count = 40

@@ -33,12 +33,19 @@ def test_predicted_depth_of_a_wall_follows_the_camera():
     assert not predict_depth([(wall, _pose())], back, CAM).any()
 
 
-def test_a_box_in_front_of_the_wall_is_found_whole_and_nothing_else():
+def _box_on_wall(cols: slice, box_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(wall, frame, box): a wall at 2.5 m, the frame with a box at ``box_m`` in front
+    of it over rows 40-79 and ``cols``, and the box's pixels."""
     wall = np.full((120, 160), 2.5, np.float32)
     frame = wall.copy()
     box = np.zeros_like(wall, dtype=bool)
-    box[40:80, 60:100] = True
-    frame[box] = 1.2
+    box[40:80, cols] = True
+    frame[box] = box_m
+    return wall, frame, box
+
+
+def test_a_box_in_front_of_the_wall_is_found_whole_and_nothing_else():
+    wall, frame, box = _box_on_wall(slice(60, 100), 1.2)
     mask = motion_mask(frame, _pose(), [(wall, _pose())], CAM, MotionConfig())
     iou = (mask & box).sum() / (mask | box).sum()
     assert iou > 0.9
@@ -59,19 +66,14 @@ def test_near_geometry_no_keyframe_looked_at_is_not_flagged():
     # frame's right border, in front of the wall the keyframe saw there, but through
     # parallax: the keyframe's image ends before the box (it lands 39 px further right
     # in the keyframe, the wall behind it 16 px), so the keyframe never looked at it.
-    wall = np.full((120, 160), 2.5, np.float32)
-    frame = wall.copy()
-    box = np.zeros_like(wall, dtype=bool)
-    box[40:80, 122:144] = True
-    frame[box] = 1.0
+    wall, frame, box = _box_on_wall(slice(122, 144), 1.0)
     moved = _pose((0.3, 0.0, 0.0))
     assert not motion_mask(frame, moved, [(wall, _pose())], CAM, MotionConfig()).any()
     # Without the test, the box stands in front of the prediction: a mover.
     found = motion_mask(frame, moved, [(wall, _pose())], CAM, MotionConfig(seeds_in_view=False))
     assert (found & box).sum() > 0.8 * box.sum()
     # Where the keyframe did look (the box 40 px further left), it is flagged as before.
-    left = wall.copy()
-    left[40:80, 82:104] = 1.0
+    _, left, _ = _box_on_wall(slice(82, 104), 1.0)
     mover = motion_mask(left, moved, [(wall, _pose())], CAM, MotionConfig())
     assert mover[40:80, 82:104].mean() > 0.8 and not mover[:, 120:].any()
 
