@@ -33,6 +33,7 @@ from torch import nn
 
 from nidtools.config import AtLeastOne, MapConfig, Positive
 from nidtools.slam.maps.base import Detail, SceneMap
+from nidtools.slam.maps.decoder import Decoder
 from nidtools.slam.maps.feature_grid import FeatureGrid, interpolate
 
 LEVELS = ("coarse", "mid", "fine")
@@ -80,17 +81,6 @@ class GridSpec:
         )
 
 
-def _mlp(n_in: int, hidden: int, n_out: int, generator: torch.Generator) -> nn.Sequential:
-    mlp = nn.Sequential(nn.Linear(n_in, hidden), nn.ReLU(), nn.Linear(hidden, n_out))
-    with torch.no_grad():  # seeded init, so deterministic runs do not depend on global RNG
-        for layer in mlp:
-            if isinstance(layer, nn.Linear):
-                bound = 1 / math.sqrt(layer.in_features)
-                layer.weight.uniform_(-bound, bound, generator=generator)
-                layer.bias.uniform_(-bound, bound, generator=generator)
-    return mlp
-
-
 class GridMap(SceneMap):
     """Feature grids and decoders over an axis-aligned world box (``slam.map.kind: grids``).
 
@@ -116,14 +106,14 @@ class GridMap(SceneMap):
             nx, ny, nz = (round(float(v)) for v in (top - origin) / voxel)
             self.grids[name] = FeatureGrid(origin, voxel, (nx, ny, nz), channels, 0.01, gen)
         decoders = {
-            name: _mlp(dim, spec.hidden, 1, gen)
+            name: Decoder(dim, spec.hidden, 1, gen)
             for name, dim in zip(LEVELS, spec.feature_dims, strict=True)
         }
         self.geo_decoders = nn.ModuleDict(decoders)
-        self.color_decoder = _mlp(spec.color_dim, spec.hidden, 3, gen)
+        self.color_decoder = Decoder(spec.color_dim, spec.hidden, 3, gen)
         # A prior towards empty space: an untrained map renders nothing, not a wall.
         with torch.no_grad():
-            cast(nn.Linear, decoders["coarse"][-1]).bias.fill_(-3.0)
+            decoders["coarse"].last.bias.fill_(-3.0)
 
     def grid(self, name: str) -> FeatureGrid:
         """The level's grid (``grids`` is a ModuleDict, typed as holding any Module)."""
