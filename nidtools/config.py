@@ -309,7 +309,11 @@ class FeatureConfig:
     synthetic hand-held 0.186 -> 0.197, fast rotation 0.286 -> 0.287, loop 0.323 -> 0.325;
     the view of a frame 11.6-12.9 -> 7.5-8.1 ms (fr1/rpy) and 16.3-24.0 -> 7.6-8.5 (the
     crowd from 600). Better on three, worse on five: not the default. With ``reproj_px``
-    and ``sigma_px`` doubled as well, the crowd from 600 went to 4.08."""
+    and ``sigma_px`` doubled as well, the crowd from 600 went to 4.08. Over ten start
+    frames (the first k dropped, k = 0-9, tracking only; 2026-12-22) the crowds are worse
+    with it: the one on the first 200 3.26-3.71 cm (mean 3.52) -> 3.55-4.63 (3.77), worse
+    from nine starts of ten; the one from 600 the same outcome from nine starts (within
+    0.1 cm) and from start 9 3.93 -> 6.86 cm with 22 frames lost."""
     fast_threshold: AtLeastOne = 12
     """FAST corner threshold (OpenCV's default is 20; lower keeps corners in dim or
     blurred frames)."""

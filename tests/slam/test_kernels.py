@@ -354,6 +354,33 @@ def test_grid_corners_and_their_scatter_match_the_tensor_versions():
     torch.testing.assert_close(grid.table.grad, want, rtol=1e-5, atol=1e-6)
 
 
+def test_grid_contains_matches_the_tensor_comparisons():
+    """The compiled box test against the float32 tensor comparisons it replaces, on
+    points inside, outside, exactly on the box's faces (float32-rounded corners), one
+    ulp past them, and NaN; and any leading shape."""
+    import torch
+
+    from nidtools.slam.maps.feature_grid import FeatureGrid
+
+    grid = FeatureGrid(np.array([-1.03, -0.5, 0.2]), 0.16, (20, 12, 9), 4)
+    lo = torch.as_tensor(grid.origin, dtype=torch.float32)
+    hi = lo + torch.as_tensor(grid.extent_m, dtype=torch.float32)
+    rng = np.random.default_rng(1)
+    pts = rng.uniform(lo.numpy() - 0.2, hi.numpy() + 0.2, (4000, 3)).astype(np.float32)
+    pts[:6] = lo.numpy()
+    pts[6:12] = hi.numpy()
+    pts[12:18] = np.nextafter(hi.numpy(), np.float32(np.inf))
+    pts[18:24] = np.nextafter(lo.numpy(), np.float32(-np.inf))
+    pts[24, 1] = np.nan
+    points = torch.from_numpy(pts)
+    want = ((points >= lo) & (points <= hi)).all(dim=1)
+    got = grid.contains(points)
+    assert got.dtype == torch.bool and torch.equal(got, want)
+    assert got[:12].all() and not got[12:25].any() and 0 < int(want.sum()) < 4000
+    assert torch.equal(grid.contains(points.reshape(40, 100, 3)), want.reshape(40, 100))
+    assert torch.equal(grid.contains(points[25:].double()), want[25:])  # the tensor path
+
+
 def _anchor_system_ref(T, points, xy, sigma, weight):
     q = points @ T[:3, :3].T + T[:3, 3]
     front = q[:, 2] > 1e-3
