@@ -156,6 +156,43 @@ def test_maps_are_chosen_by_kind_and_rebuilt_from_their_description():
     assert set(nmap.schedule(3, first=False)) == {(("coarse", "mid", "fine"), True)}
 
 
+def test_grids_query_is_its_levels_decoded_and_summed():
+    """The grids' query against the formula written out: logit = sum over levels of
+    f^l(G^l(x)), colour = sigmoid(g(C(x))) with C the colour level's last channels; the
+    values and every table's and decoder's gradient bit for bit (the colour level's one
+    gather is split between its geometry and colour decoders)."""
+    from nidtools.slam.maps.feature_grid import interpolate
+
+    nmap = build_map(MapConfig(), np.zeros(3), np.array([1.3, 0.9, 1.1]), seed=2)
+    pts = torch.rand(700, 3, generator=torch.Generator().manual_seed(0)) * 0.9
+    weights = torch.rand(700, 4, generator=torch.Generator().manual_seed(1))
+
+    def loss(logit, rgb):
+        return (logit * weights[:, 0]).sum() + (rgb * weights[:, 1:]).sum()
+
+    def by_hand():
+        logit = torch.zeros(700)
+        spec = nmap.spec
+        for name, dim in zip(("coarse", "mid", "fine"), spec.feature_dims, strict=True):
+            grid = nmap.grid(name)
+            feat = interpolate(grid.table, *grid.corners(pts))
+            logit = logit + nmap.geo_decoders[name](feat[:, :dim]).squeeze(-1)
+            if name == spec.color_level:
+                rgb = torch.sigmoid(nmap.color_decoder(feat[:, dim:]))
+        return logit, rgb
+
+    results = []
+    for f in (lambda: nmap.query(pts), by_hand):
+        nmap.zero_grad(set_to_none=True)
+        logit, rgb = f()
+        loss(logit, rgb).backward()
+        results.append([logit.detach(), rgb.detach()] + [p.grad for p in nmap.parameters()])
+    for got, want in zip(*results, strict=True):
+        assert torch.equal(got, want)
+    logit, rgb = nmap.query(pts, ("coarse", "mid"), with_color=False)
+    assert rgb is None and logit.shape == (700,)
+
+
 def test_an_unknown_map_kind_or_key_is_a_config_error():
     """The config module knows no kind: the slam stage resolves the section into the
     kind's config class, which checks every key of its own."""

@@ -222,7 +222,8 @@ class GridMap(SceneMap):
     ) -> torch.Tensor:
         """(N,) summed occupancy logits at world points (N, 3) inside the box.
 
-        ``color_level_features``: the colour level's gathered table rows, if read already.
+        ``color_level_features``: the colour level's gathered geometry features (its
+        table rows, or their first ``feature_dims`` columns), if read already.
         """
         logit = torch.zeros(points.shape[0], dtype=points.dtype)
         dims = dict(zip(LEVELS, self.spec.feature_dims, strict=True))
@@ -233,7 +234,9 @@ class GridMap(SceneMap):
                 grid = self.grid(name)
                 idx, w = grid.corners(points)
                 feat = interpolate(grid.table, idx, w)
-            logit = logit + self.geo_decoders[name](feat[:, : dims[name]]).squeeze(-1)
+            if feat.shape[1] != dims[name]:  # the table's colour channels follow
+                feat = feat[:, : dims[name]]
+            logit = logit + self.geo_decoders[name](feat).squeeze(-1)
         return logit
 
     def query(
@@ -242,18 +245,19 @@ class GridMap(SceneMap):
         """Summed occupancy logits (N,) of the levels in ``detail`` (None: all) and
         colours (N, 3) in [0, 1] (or None) at points (N, 3)."""
         levels = LEVELS if detail is None else detail
-        shared = None
+        if not with_color:
+            return self.geometry_logits(points, levels), None
+        # That level's geometry and the colour in one gather, split rather than sliced
+        # twice: the split's backward writes both halves' gradients into one new tensor,
+        # where two slices each zero a full-width one and a third adds them.
         level = self.spec.color_level
-        if with_color:  # that level's geometry and the colour in one gather
-            grid = self.grid(level)
-            idx, w = grid.corners(points)
-            shared = interpolate(grid.table, idx, w)
-        logit = self.geometry_logits(points, levels, shared)
-        rgb = None
-        if shared is not None:
-            geo_dim = self.spec.feature_dims[LEVELS.index(level)]
-            rgb = torch.sigmoid(self.color_decoder(shared[:, geo_dim:]))
-        return logit, rgb
+        grid = self.grid(level)
+        idx, w = grid.corners(points)
+        shared = interpolate(grid.table, idx, w)
+        geo_dim = self.spec.feature_dims[LEVELS.index(level)]
+        geo, color = shared.split([geo_dim, shared.shape[1] - geo_dim], dim=1)
+        logit = self.geometry_logits(points, levels, geo)
+        return logit, torch.sigmoid(self.color_decoder(color))
 
     def to_occupancy(self, field: torch.Tensor) -> torch.Tensor:
         return torch.sigmoid(field)
