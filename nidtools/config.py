@@ -448,10 +448,10 @@ class MappingConfig:
     10 steps per frame (the old default) cost 4x the time."""
     first_iters: Count = 30
     """Steps on the first frame, which builds the map from nothing (staged coarse to
-    fine; about 0.8 s at 640x480 on one core). Measured with 20 (synthetic static room,
-    seeds 0-2, 2026-12-22): after 100 frames the same mesh (accuracy 1.81-1.97 -> 1.83-1.92
-    cm, completion 1.80-1.87 -> 1.80-1.84 cm), after 10 frames a worse one (completion
-    6.2-6.8 -> 7.5-9.5 cm, 49-55% -> 45-50% within 5 cm)."""
+    fine; 0.8-0.9 s at 640x480 on one core, fr1/xyz, 2026-12-22). Measured with 20
+    (synthetic static room, seeds 0-2, 2026-12-22): after 100 frames the same mesh
+    (accuracy 1.81-1.97 -> 1.83-1.92 cm, completion 1.80-1.87 -> 1.80-1.84 cm), after 10
+    frames a worse one (completion 6.2-6.8 -> 7.5-9.5 cm, 49-55% -> 45-50% within 5 cm)."""
     final_iters: Count = 0
     """Iterations on all keyframes together after the last frame (ours): a last pass
     over the whole scene for the mesh; the trajectory does not depend on it."""

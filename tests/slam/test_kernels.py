@@ -367,18 +367,25 @@ def test_grid_contains_matches_the_tensor_comparisons():
     hi = lo + torch.as_tensor(grid.extent_m, dtype=torch.float32)
     rng = np.random.default_rng(1)
     pts = rng.uniform(lo.numpy() - 0.2, hi.numpy() + 0.2, (4000, 3)).astype(np.float32)
-    pts[:6] = lo.numpy()
-    pts[6:12] = hi.numpy()
-    pts[12:18] = np.nextafter(hi.numpy(), np.float32(np.inf))
-    pts[18:24] = np.nextafter(lo.numpy(), np.float32(-np.inf))
-    pts[24, 1] = np.nan
+    centre = (lo.numpy() + hi.numpy()) / 2
+    inf = np.float32(np.inf)
+    # Per axis, the box's centre with that one coordinate on a face, then one ulp past it.
+    for a in range(3):
+        for j, x in enumerate((lo[a], hi[a])):
+            x = x.numpy()
+            past = np.nextafter(x, -inf if j == 0 else inf)
+            pts[4 * a + 2 * j], pts[4 * a + 2 * j + 1] = centre, centre
+            pts[4 * a + 2 * j, a], pts[4 * a + 2 * j + 1, a] = x, past
+    pts[12] = centre
+    pts[12, 1] = np.nan
     points = torch.from_numpy(pts)
     want = ((points >= lo) & (points <= hi)).all(dim=1)
     got = grid.contains(points)
     assert got.dtype == torch.bool and torch.equal(got, want)
-    assert got[:12].all() and not got[12:25].any() and 0 < int(want.sum()) < 4000
+    assert got[0:12:2].all() and not got[1:13:2].any() and not got[12]
+    assert 0 < int(want.sum()) < 4000
     assert torch.equal(grid.contains(points.reshape(40, 100, 3)), want.reshape(40, 100))
-    assert torch.equal(grid.contains(points[25:].double()), want[25:])  # the tensor path
+    assert torch.equal(grid.contains(points[13:].double()), want[13:])  # the tensor path
 
 
 def _anchor_system_ref(T, points, xy, sigma, weight):

@@ -70,7 +70,7 @@ class FeatureGrid(torch.nn.Module):
         return np.asarray(self.dims, dtype=np.float64) * self.voxel_m
 
     def contains(self, points: torch.Tensor) -> torch.Tensor:
-        """(N,) bool: points (N, 3) world inside the grid's box (its faces included).
+        """(...) bool: points (..., 3) world inside the grid's box (its faces included).
 
         float32 points take one compiled pass (:func:`_inside_box`, the same float32
         comparisons): a mapping step's 32,000 samples in 0.17 ms, against 0.60 ms as six
