@@ -37,7 +37,7 @@ import signal
 import threading
 import time
 import traceback
-from collections import deque
+from collections import OrderedDict, deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -96,8 +96,10 @@ class MapServer:
         self.nmap: SceneMap | None = None
         self.mapper: Mapper | None = None
         self.keyframes: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        """Keyframe index -> (colour, depth); valid pixels and sampling weights are made
-        per round (about 1 ms a keyframe at 640x480) rather than kept (5 MB a keyframe)."""
+        """Keyframe index -> (colour, depth)."""
+        self._sampling: OrderedDict[int, tuple[np.ndarray, np.ndarray | None]] = OrderedDict()
+        """Keyframe index -> (valid pixels, sampling weights) of the ``SAMPLING_CACHE``
+        keyframes used last (5 MB each at 640x480, so not kept for every keyframe)."""
         self.rng, self.generator = _generators(cfg)
 
     def create(self, lo: np.ndarray, hi: np.ndarray) -> None:
@@ -107,14 +109,24 @@ class MapServer:
 
     def add_keyframe(self, k: int, color_rgb: np.ndarray, depth_m: np.ndarray) -> None:
         self.keyframes[k] = (color_rgb, depth_m)
+        self._sampling.pop(k, None)
 
-    def _source(
-        self, color_rgb: np.ndarray, depth_m: np.ndarray, T: np.ndarray, refine: bool = False
-    ) -> MapSource:
+    def _sampling_of(self, depth_m: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """A frame's valid pixels (flat indices) and sampling weights (about 1 ms)."""
         valid = np.flatnonzero(depth_m.reshape(-1) > 0)
         area = self.cfg.mapping.pixel_sampling == "area"
-        cdf = area_cdf(depth_m, valid) if area and valid.size else None
-        return MapSource(color_rgb, depth_m, valid, T, refine, cdf)
+        return valid, area_cdf(depth_m, valid) if area and valid.size else None
+
+    def _keyframe_source(self, k: int, T: np.ndarray, refine: bool) -> MapSource:
+        color_rgb, depth_m = self.keyframes[k]
+        sampling = self._sampling.get(k)
+        if sampling is None:
+            sampling = self._sampling[k] = self._sampling_of(depth_m)
+            while len(self._sampling) > SAMPLING_CACHE:
+                self._sampling.popitem(last=False)
+        else:
+            self._sampling.move_to_end(k)
+        return MapSource(color_rgb, depth_m, sampling[0], T, refine, sampling[1])
 
     def round(
         self, req: RoundRequest, progress: Callable[[int, int], None] | None = None
@@ -123,14 +135,16 @@ class MapServer:
         t0 = time.perf_counter()
         if req.grow is not None:
             self.grow(*req.grow)
-        sources = [self._source(*self.keyframes[k], T, refine) for k, T, refine in req.keyframes]
+        sources = [self._keyframe_source(k, T, refine) for k, T, refine in req.keyframes]
         # The mapper skips frames without valid pixels; its pose updates follow the rest.
         refined = [
             k for (k, _, refine), s in zip(req.keyframes, sources, strict=True)
             if refine and s.valid_flat.size > 0
         ]  # fmt: skip
         if req.current is not None:
-            sources.append(self._source(*req.current))
+            color_rgb, depth_m, T = req.current
+            valid, cdf = self._sampling_of(depth_m)
+            sources.append(MapSource(color_rgb, depth_m, valid, T, False, cdf))
         stats = self.mapper.round(
             sources, req.iterations, req.first, self.generator, self.rng, progress
         )
@@ -177,6 +191,16 @@ def empty_map_state(cfg: SlamConfig) -> dict:
         "map_rng": rng.bit_generator.state,
         "map_generator": generator.get_state(),
     }
+
+
+SAMPLING_CACHE = 12
+"""Keyframes whose valid pixels and sampling weights the server keeps (the ones used
+last; up to 60 MB at 640x480). A round samples four keyframes beside the frame, mostly
+the last rounds' ones: of the keyframe sources a cache of 8 / 16 would have served 75% /
+97% on fr1/rpy first 200 and 99% on the synthetic loop. A round's time outside its steps
+(2026-12-22, alternating with the code before): fr1/rpy first 200 3.63-3.81 -> 1.70-1.74
+ms (x3), the synthetic loop 3.23 -> 1.28, the crowd from 600 2.70 -> 1.61; maps and
+optimiser states bit-identical."""
 
 
 def keep_freed_memory() -> bool:

@@ -6,6 +6,7 @@ import torch
 
 from nidtools.camera import PinholeCamera
 from nidtools.config import resolve_config
+from nidtools.slam import map_server
 from nidtools.slam.map_server import LocalMap, MappingError, RemoteMap, RoundRequest
 
 CAM = PinholeCamera(64, 48, 52.5, 52.5, 31.5, 23.5)
@@ -82,6 +83,31 @@ def test_a_mapping_process_gives_the_same_map_as_this_process(cfg):
     assert local_state["map_geometry"] == remote_state["map_geometry"]  # the grow happened
     assert local_seen == remote_seen and local_seen[-1] == (8, 8)
     assert remote_map.peak_rss_mb > 0
+
+
+def test_kept_sampling_weights_give_the_same_map(cfg, monkeypatch):
+    """The server keeps the last keyframes' valid pixels and sampling weights: the same
+    map and optimiser as with none kept, and a keyframe's images replaced are sampled
+    anew."""
+    states = []
+    for kept in (0, 1, 12):
+        monkeypatch.setattr(map_server, "SAMPLING_CACHE", kept)
+        m = LocalMap(CAM, cfg)
+        states.append(_script(m)[1])
+        assert len(m.server._sampling) == min(kept, 2)
+    for state in states[1:]:
+        for a, b in zip(states[0]["map"].values(), state["map"].values(), strict=True):
+            assert torch.equal(a, b)
+        for i, s in states[0]["optimizer"]["state"].items():
+            for key in ("exp_avg", "exp_avg_sq"):
+                assert torch.equal(s[key], state["optimizer"]["state"][i][key])
+    server = m.server
+    color, depth = _view(3)
+    depth[:, :20] = 0
+    server.add_keyframe(1, color, depth)
+    source = server._keyframe_source(1, np.eye(4), False)
+    np.testing.assert_array_equal(source.valid_flat, np.flatnonzero(depth.reshape(-1) > 0))
+    assert source.cdf is not None and source.cdf.size == source.valid_flat.size
 
 
 def test_an_error_in_the_mapping_process_is_raised_here(cfg):
