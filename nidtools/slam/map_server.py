@@ -199,8 +199,8 @@ last; up to 60 MB at 640x480). A round samples four keyframes beside the frame, 
 the last rounds' ones: of the keyframe sources a cache of 8 / 16 would have served 75% /
 97% on fr1/rpy first 200 and 99% on the synthetic loop. A round's time outside its steps
 (2026-12-22, alternating with the code before): fr1/rpy first 200 3.63-3.81 -> 1.70-1.74
-ms (x3), the synthetic loop 3.23 -> 1.28, the crowd from 600 2.70 -> 1.61; maps and
-optimiser states bit-identical."""
+ms (x3), from 600 4.54 -> 2.56, the crowd from 600 2.70 -> 1.61, the synthetic loop
+3.23 -> 1.28, the hand-held room 2.19 -> 0.57; maps and optimiser states bit-identical."""
 
 
 def keep_freed_memory() -> bool:

@@ -90,8 +90,6 @@ class Decoder(nn.Sequential):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         a, b = self.first, self.last
-        if x.dim() == 2:
-            return _TwoLayer.apply(x, a.weight, a.bias, b.weight, b.bias)
-        flat = x.reshape(-1, x.shape[-1])
+        flat = x.reshape(-1, x.shape[-1])  # (a view of a 2-D input, sliced or not)
         y = _TwoLayer.apply(flat, a.weight, a.bias, b.weight, b.bias)
         return y.reshape(*x.shape[:-1], y.shape[-1])

@@ -73,8 +73,9 @@ class FeatureGrid(torch.nn.Module):
         """(...) bool: points (..., 3) world inside the grid's box (its faces included).
 
         float32 points take one compiled pass (:func:`_inside_box`, the same float32
-        comparisons): a mapping step's 32,000 samples in 0.17 ms, against 0.60 ms as six
-        tensor passes (median of 40 steps, fr1/rpy, 2026-12-22)."""
+        comparisons): a mapping step's 32,000 samples in 0.17-0.18 ms, against 0.60 ms as
+        six tensor passes (median of 40 steps on fr1/rpy first 200 and from 600, the
+        synthetic loop and hand-held room, 2026-12-22)."""
         lo = torch.as_tensor(self.origin, dtype=points.dtype)
         hi = lo + torch.as_tensor(self.extent_m, dtype=points.dtype)
         if points.dtype == torch.float32:

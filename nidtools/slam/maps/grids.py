@@ -249,7 +249,9 @@ class GridMap(SceneMap):
             return self.geometry_logits(points, levels), None
         # That level's geometry and the colour in one gather, split rather than sliced
         # twice: the split's backward writes both halves' gradients into one new tensor,
-        # where two slices each zero a full-width one and a third adds them.
+        # where two slices each zero a full-width one and a third adds them: a mapping
+        # step 0.8-1.2 ms faster (fr1/rpy first 200 and from 600, synthetic loop and
+        # hand-held room; the same map bit for bit).
         level = self.spec.color_level
         grid = self.grid(level)
         idx, w = grid.corners(points)
