@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import signal
 import sys
 import threading
@@ -66,9 +67,24 @@ def _raise_terminated(signum, frame) -> None:
     raise Terminated
 
 
+def console() -> None:
+    """The ``nid`` executable: :func:`main` on the command line, then the process ends.
+
+    The interpreter's last garbage collection is skipped (:func:`gc.freeze` as the process
+    ends): with torch loaded it walks every object of every module only to free them
+    anyway. ``nid slam`` on fr1/xyz's 9 frames went on 0.6-1.0 s after its last atexit
+    handler, 0.15-0.17 s with it (2026-12-22, alternating). Only here, not in
+    :func:`main`, which tests call in their own process."""
+    try:
+        main()
+    finally:
+        gc.freeze()
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Console entry point; exits with 0, 1 (an error: bad input, a usage error such as a
-    missing argument, a fault), 130 (Ctrl-C) or 143 (SIGTERM)."""
+    """The command line's entry point (``argv``: its arguments, or ``sys.argv``'s); exits
+    with 0, 1 (an error: bad input, a usage error such as a missing argument, a fault),
+    130 (Ctrl-C) or 143 (SIGTERM)."""
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _raise_terminated)
     try:

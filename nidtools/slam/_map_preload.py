@@ -1,5 +1,5 @@
 """Imported by the mapping process's forkserver (:mod:`nidtools.slam.map_process`) before
-it forks: what the mapping process needs, and the server's signal handling.
+it forks: what the mapping process needs, and the server's signal handling and exit.
 
 The server ignores SIGTERM (and, as multiprocessing sets it, SIGINT): a scheduler that
 signals the whole process group must reach ``nid slam``, which checkpoints and then
@@ -10,6 +10,8 @@ process with it (that dies with its parent, ``PR_SET_PDEATHSIG``). The server en
 
 from __future__ import annotations
 
+import atexit
+import gc
 import signal
 
 import nidtools.slam.map_server  # noqa: F401  (the mapping process's code, torch with it)
@@ -22,3 +24,9 @@ signal.signal(signal.SIGTERM, signal.SIG_IGN)
 # server, which was ready before it (paid after the fork instead, the child is ready
 # 0.6 s later, and the first round starts later by about 0.15 s than this way).
 start_up()
+# The server outlives ``nid slam`` by its own exit, and holds the same stdout and stderr:
+# a caller that reads them through a pipe (the benches, a workflow's log, ``$(...)``)
+# waits for it too. Its last garbage collection is skipped, as ``nid``'s own is
+# (``cli/main.py``, ``console``): that caller got its end of file 0.7-0.8 s after ``nid
+# slam`` exited, now 0.2 s (fr1/xyz, 2026-12-22).
+atexit.register(gc.freeze)
