@@ -848,13 +848,22 @@ class _SlamRun:
             self.saved_map = self.ckpt_path
 
     def checkpoint_behind(self) -> None:
-        """``slam.pace: realtime``: a checkpoint that does not stop tracking. Waiting for
-        the map's state and writing it (0.3-0.45 s for fr1/rpy's map, measured) stopped the
-        camera's frames for as long: 14 frames dropped at once on fr1/rpy first 200, which
-        lost the track for good (ATE 180 cm; 1.81 cm with no checkpoint in the run). The
-        tracking side is taken now, the map's state when it arrives (:meth:`poll_behind`),
-        and the file is written by a thread; one is skipped while the one before is
-        still on its way."""
+        """A periodic checkpoint that does not stop tracking, nor mapping with it: the
+        tracking side is taken now, the map's state when it arrives (:meth:`poll_behind`;
+        the same entries as :meth:`checkpoint`'s, taken after the same rounds), and the
+        file is written by a thread; one is skipped while the one before is still on its
+        way.
+
+        ``slam.pace: realtime``: waiting for the map's state and writing it (0.3-0.45 s for
+        fr1/rpy's map, measured) stopped the camera's frames for as long: 14 frames dropped
+        at once on fr1/rpy first 200, which lost the track for good (ATE 180 cm; 1.81 cm
+        with no checkpoint in the run). Offline with a mapping process of its own, that
+        wait left the mapping process, which sets the pace, idle for as long: fr1/rpy
+        first 200 took 19.6-20.1 s with its three periodic checkpoints against 17.7-18.9
+        s with none; written behind, the mapping process's idle time went 3.3-3.7 ->
+        2.0-2.1 s there and 8.7-9.6 -> 3.7-4.0 s on the synthetic loop (2026-12-22).
+        Mapping here (one thread), the file is written in turn: a thread would only share
+        the core."""
         if self._later is not None or (self._writer is not None and self._writer.is_alive()):
             return
         self._raise_writer_error()
@@ -897,6 +906,7 @@ class _SlamRun:
         system, stats, every = self.system, self.stats, max(self.config.slam.checkpoint_every, 1)
         reader = self.seq.reader
         realtime = self.config.slam.pace == "realtime"
+        behind = realtime or system.maps_in_background  # see checkpoint_behind
         clock: SensorClock | FrameChoice | None = None
         stopped_after = None
         i = self.start
@@ -921,11 +931,11 @@ class _SlamRun:
             if stats.tracked:
                 bar.set_postfix_str(f"fps={bar.n / max(bar.elapsed_s, 1e-9):.2f}")
             if nxt // every > i // every:  # a multiple of checkpoint_every passed
-                if realtime:
+                if behind:
                     self.checkpoint_behind()
                 else:
                     self.checkpoint()
-            if realtime:
+            if behind:
                 self.poll_behind()
             stats.map_s += self.frame_log.write_finished()
             if self.stop.signum is not None:

@@ -3,7 +3,6 @@ a resume accepts a checkpoint written before a config key existed."""
 
 from __future__ import annotations
 
-import dataclasses
 import re
 
 import numpy as np
@@ -23,6 +22,7 @@ from nidtools.slam.checkpoint import (
 )
 from nidtools.slam.keyframes import Keyframe
 from nidtools.slam.posegraph import Edge
+from tests.helpers.state import assert_same_state
 
 
 def _state() -> SystemState:
@@ -58,33 +58,9 @@ def _state() -> SystemState:
     )
 
 
-def _assert_same(a, b, where: str = "state") -> None:
-    """Equal values, recursively: arrays and tensors exactly, dataclasses field by field."""
-    if dataclasses.is_dataclass(a):
-        assert type(a) is type(b), where
-        for f in dataclasses.fields(a):
-            if not f.name.startswith("_"):  # caches
-                _assert_same(getattr(a, f.name), getattr(b, f.name), f"{where}.{f.name}")
-    elif isinstance(a, dict):
-        assert a.keys() == b.keys(), where
-        for k in a:
-            _assert_same(a[k], b[k], f"{where}[{k!r}]")
-    elif isinstance(a, list | tuple):
-        assert len(a) == len(b), where
-        for i, (x, y) in enumerate(zip(a, b, strict=True)):
-            _assert_same(x, y, f"{where}[{i}]")
-    elif isinstance(a, np.ndarray):
-        assert isinstance(b, np.ndarray) and a.dtype == b.dtype, where
-        np.testing.assert_array_equal(a, b, err_msg=where)
-    elif isinstance(a, torch.Tensor):
-        assert torch.equal(a, b), where
-    else:
-        assert a == b and type(a) is type(b), where
-
-
 def test_the_state_codec_round_trips():
     s = _state()
-    _assert_same(s, decode_state(encode_state(s)))
+    assert_same_state(s, decode_state(encode_state(s)))
 
 
 def test_the_comparison_sees_a_swapped_field():
@@ -92,7 +68,7 @@ def test_the_comparison_sees_a_swapped_field():
     back = decode_state(encode_state(s))
     back.tracker = TrackerState(0, s.tracker.velocity, s.tracker.prev)
     with pytest.raises(AssertionError):
-        _assert_same(s, back)
+        assert_same_state(s, back)
 
 
 def test_the_encoded_state_is_a_copy():

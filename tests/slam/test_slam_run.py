@@ -21,6 +21,7 @@ from nidtools.slam.checkpoint import load_checkpoint
 from nidtools.slam.frontends import FRONTENDS
 from nidtools.trajectory import read_tum_trajectory
 from tests.helpers.slam_frames import FAST, make_frames
+from tests.helpers.state import assert_same_state
 
 pytestmark = pytest.mark.slow
 
@@ -99,6 +100,40 @@ def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(frontend, synth
     assert all(torch.equal(a["poses"][i], b["poses"][i]) for i in a["poses"])
     assert a["map"].keys() == b["map"].keys()
     assert all(torch.equal(a["map"][k], b["map"][k]) for k in a["map"])
+
+
+def test_offline_periodic_checkpoints_are_written_behind_and_hold_that_frame_s_state(
+    synth_frames, tmp_path, monkeypatch
+):
+    """With a mapping process of its own, a periodic checkpoint neither waits for the map
+    nor leaves the mapping process idle while it is written (fr1/rpy first 200: 3.3-3.7 ->
+    2.0-2.1 s of idle mapping): a thread writes it, and what it holds is what a run
+    stopped at that frame checkpoints, to the bit."""
+    import shutil
+    import threading
+
+    from nidtools.slam import pipeline
+
+    behind: list[int] = []
+    save = pipeline._SlamRun._save
+
+    def spy(self, st, T_out_world, has_map):
+        save(self, st, T_out_world, has_map)
+        if threading.current_thread().name == "nid-checkpoint":
+            behind.append(st.next_frame)
+            shutil.copy(self.ckpt_path, tmp_path / f"behind-{st.next_frame}.pt")
+
+    monkeypatch.setattr(pipeline._SlamRun, "_save", spy)
+    cfg = resolve_config(overrides=[*FAST, "slam.threads=2", "slam.checkpoint_every=4"])
+    run_slam(synth_frames, tmp_path / "a", cfg, deterministic=True, progress=False)
+    assert behind and all(n < 16 for n in behind)  # written mid-run, by the thread
+    monkeypatch.undo()
+    n = behind[0]
+    run_slam(synth_frames, tmp_path / "b", cfg, deterministic=True, progress=False, end=n)
+    a = load_checkpoint(tmp_path / f"behind-{n}.pt")
+    b = load_checkpoint(tmp_path / "b" / "ckpt.pt")
+    assert a["state"]["next_frame"] == n
+    assert_same_state(a["state"], b["state"])
 
 
 def test_refuses_a_checkpoint_of_another_sequence_or_config(synth_frames, fast_config, tmp_path):
