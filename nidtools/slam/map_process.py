@@ -21,6 +21,8 @@ Where the platform has no forkserver (Windows), the mapping process is spawned a
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
+from pathlib import Path
 from typing import TYPE_CHECKING, cast
 
 if TYPE_CHECKING:  # ForkServerContext does not exist on Windows
@@ -31,12 +33,40 @@ PRELOAD = ("nidtools.slam._map_preload",)
 
 
 def context() -> ForkServerContext | SpawnContext:
-    """The multiprocessing context the mapping process starts in."""
+    """The multiprocessing context the mapping process starts in (its server running,
+    where it is a forkserver: :func:`_start_server`)."""
     if "forkserver" not in mp.get_all_start_methods():
         return cast("SpawnContext", mp.get_context("spawn"))
     ctx = cast("ForkServerContext", mp.get_context("forkserver"))
     ctx.set_forkserver_preload(list(PRELOAD))  # no effect once the server runs
+    _start_server()
     return ctx
+
+
+def _start_server() -> None:
+    """Start the forkserver unless it runs, with this process's ``nidtools`` first on its
+    path.
+
+    The server is a ``python -c`` process, whose path starts with the working directory,
+    and Python 3.11's ignores the path it is given: from a folder holding another
+    ``nidtools`` (a checkout of another version), the mapping process ran that code
+    beside this one's tracking (seen 2026-12-22). Started with ``PYTHONSAFEPATH`` (no
+    working directory) and this package's folder first on ``PYTHONPATH``, for that one
+    call: the environment is put back at once."""
+    from multiprocessing import forkserver
+
+    root = str(Path(__file__).resolve().parents[2])  # the folder holding nidtools/
+    saved = {key: os.environ.get(key) for key in ("PYTHONPATH", "PYTHONSAFEPATH")}
+    os.environ["PYTHONSAFEPATH"] = "1"
+    os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (root, saved["PYTHONPATH"]) if p)
+    try:
+        forkserver.ensure_running()
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
 
 
 def start_early(threads: int | None = None) -> None:
@@ -51,7 +81,4 @@ def start_early(threads: int | None = None) -> None:
 
     if (threads or available_cpus()) < 2:
         return
-    if context().get_start_method() == "forkserver":
-        from multiprocessing import forkserver
-
-        forkserver.ensure_running()
+    context()  # a forkserver starts there

@@ -23,3 +23,34 @@ def test_the_server_preload_ignores_sigterm_and_skips_the_last_garbage_collectio
     )
     assert res.returncode == 0, res.stderr
     assert res.stdout.split("\n")[:2] == ["SIGTERM ignored: True", "frozen at exit: True"]
+
+
+_FROM_A_FOREIGN_FOLDER = (
+    "import os, sys, time\n"
+    "from nidtools.slam import map_process\n"
+    "os.chdir(sys.argv[1])  # the server starts here, beside another nidtools\n"
+    "ctx = map_process.context()\n"
+    "print('caller environment put back:', 'PYTHONSAFEPATH' not in os.environ)\n"
+    "p = ctx.Process(target=time.sleep, args=(0,))\n"
+    "p.start()\n"
+    "p.join(60)\n"
+    "print('exit code', p.exitcode)\n"
+)
+
+
+def test_the_server_runs_this_nidtools_whatever_the_working_folder_holds(tmp_path):
+    """Started from a folder holding another ``nidtools`` (a checkout of another version),
+    the server still imports this process's: that one's preload never runs."""
+    foreign = tmp_path / "nidtools" / "slam"
+    foreign.mkdir(parents=True)
+    (tmp_path / "nidtools" / "__init__.py").write_text("")
+    (foreign / "__init__.py").write_text("")
+    marker = tmp_path / "foreign-preload-ran"
+    (foreign / "_map_preload.py").write_text(f"open({str(marker)!r}, 'w').close()\n")
+    res = subprocess.run(
+        [sys.executable, "-c", _FROM_A_FOREIGN_FOLDER, str(tmp_path)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert res.returncode == 0 and "exit code 0" in res.stdout, res.stderr
+    assert not marker.exists()
+    assert "caller environment put back: True" in res.stdout
