@@ -861,7 +861,9 @@ class _SlamRun:
         wait left the mapping process, which sets the pace, idle for as long: fr1/rpy
         first 200 took 19.6-20.1 s with its three periodic checkpoints against 17.7-18.9
         s with none; written behind, the mapping process's idle time went 3.3-3.7 ->
-        2.0-2.1 s there and 8.7-9.6 -> 3.7-4.0 s on the synthetic loop (2026-12-22).
+        2.0-2.1 s there, 2.2-2.6 -> 1.6 s from 600, 4.2-4.7 -> 2.4-3.2 s in the
+        synthetic hand-held room and 8.7-9.6 -> 3.7-4.0 s on the synthetic loop
+        (2026-12-22, alternating).
         Mapping here (one thread), the file is written in turn: a thread would only share
         the core."""
         if self._later is not None or (self._writer is not None and self._writer.is_alive()):
