@@ -44,6 +44,13 @@ from .common import common_options, config_option, report, with_logging
 @config_option(
     "--noise/--no-noise", key="synth.noise", default=None, help="Kinect-like sensor noise."
 )
+@config_option(
+    "--exposure",
+    key="synth.exposure",
+    type=float,
+    metavar="A",
+    help="Auto-exposure: colour gains wandering within exp(+-A) (0.25: a real sensor's).",
+)
 @common_options("synth.actor_speed_mps=0.5")
 @with_logging
 def synth(
@@ -58,6 +65,7 @@ def synth(
     motion,
     seed,
     noise,
+    exposure,
     configs,
     overrides,
     quiet,
@@ -80,6 +88,7 @@ def synth(
         "synth.actor_speed_mps": actor_speed,
         "synth.objects": objects,
         "synth.camera_speed": camera_speed,
+        "synth.exposure": exposure,
         "synth.camera_motion": motion,
         "synth.seed": seed,
         "synth.noise": noise,

@@ -330,6 +330,19 @@ def kinect_focal_px(width: int) -> float:
     return KINECT_FOCAL_PX * width / 640.0
 
 
+DEPTH_NOISE_MODEL = (0.0012, 0.0019, 0.4)
+"""``(a, b, z0)`` of the axial depth noise of a Kinect-like structured-light sensor,
+``sigma(z) = a + b (z - z0)^2`` metres (Nguyen et al. 2012): 1.9 mm at 1 m, 14 mm at 3 m.
+Motion masks, the alignment's geometric weights and ``nid synth``'s sensor share it."""
+
+
+def depth_sigma_m(z_m: np.ndarray | float) -> np.ndarray | float:
+    """Axial noise (1 sigma, metres) of a Kinect-like sensor at depth ``z_m`` (an array
+    or a number, the same back)."""
+    a, b, z0 = DEPTH_NOISE_MODEL
+    return a + b * (z_m - z0) ** 2
+
+
 #: Calibrations of the public datasets (TUM: ROS default calibration, as used by
 #: NICE-SLAM and the TUM site; Bonn: the dataset's published calibration; Replica:
 #: NICE-SLAM's rendering camera).

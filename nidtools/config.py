@@ -217,6 +217,11 @@ class SynthConfig:
     """Kinect-like depth noise (sigma growing with z^2), missing depth at edges, at
     grazing angles and past the range, and slight colour noise. False renders exact
     depth and colour."""
+    exposure: NonNegative = 0.0
+    """Auto-exposure: each frame's colour is scaled by a gain that wanders smoothly
+    within ``exp(+-exposure)`` (0: a fixed exposure). Real sensors' auto-exposure
+    swings as people pass in front of them (on the Bonn crowd the static background's
+    mean brightness went 114-163 of 255); 0.25 reproduces that."""
     max_range_m: Positive = 5.0
     min_range_m: NonNegative = 0.4
     mesh_cell_m: Positive = 0.05
@@ -402,6 +407,29 @@ class TrackingConfig:
     """Gauss-Newton iterations per pyramid level, coarsest first."""
     photo_weight: NonNegative = 1.0
     sigma_geo_m: Positive = 0.01
+    depth_noise: NonNegative = 0.0
+    """Multiple of the sensor's axial depth noise (``camera.DEPTH_NOISE_MODEL``, both
+    depths) added to ``sigma_geo_m`` in quadrature in each point-to-plane residual's
+    sigma (ours; 0: ``sigma_geo_m`` alone, the weight of a point at 4 m that of one at
+    1 m). At 3-4 m, where the Bonn crowd's background is, a structured-light sensor's
+    depth is 5-10x noisier than at 1 m, and a constant sigma let that depth outvote the
+    colour: pairs of that recording 10 frames apart, from the ground truth, 0.66 -> 0.42
+    deg rotation error with the exposure fitted; with ``photo_gain``, tracking ATE over
+    six start frames 6.3 -> 3.4 cm (``docs/decisions/2026-12-25-real-sensor.md``). The
+    ``bonn`` preset sets 2; the default stays 0: where movers go unmasked (the
+    quick-start's synthetic room without a segmenter) the weaker geometry let them pull
+    the alignment, 3.1 -> 16.9 cm."""
+    photo_gain: bool = False
+    """Fit the exposure ratio of the two frames in the photometric terms (ours): the
+    reference's intensity is compared with ``gain`` times the current one, ``gain`` the
+    ratio of the Huber-weighted intensities the last step compared (:func:`odometry.align
+    <nidtools.slam.odometry.align>`). Auto-exposure moved the Bonn crowd's static
+    background 114-163 of 255 as people passed; unfitted, dense alignment turned the
+    camera to explain it (photometric pairs 1.5x over-rotated, the issue's 1.2x on a
+    static part), fitted 1.02x. Set by the ``bonn`` preset; not the default: on fr1/rpy
+    with people pasted in (``bench/crowd.py``, ten start frames) it lost one start (3.58
+    -> 4.35 cm mean, 10.8 at worst), on fr1/rpy's first 200 frames it changed nothing
+    (1.75 cm)."""
     sigma_photo: Positive = 0.03
     max_points: AtLeastOne = 12000
     """Current-frame pixels used per pyramid level, at most (a regular subsample)."""
@@ -513,6 +541,42 @@ class GraphConfig:
 
 
 @dataclass
+class BundleConfig:
+    """Local bundle adjustment of keyframe poses on ORB landmarks after each new keyframe
+    (``nidtools/slam/bundle.py``, GTSAM's Levenberg-Marquardt)."""
+
+    at: Literal["none", "end", "keyframes"] = "none"
+    """When: ``end``, once over every keyframe after the last frame (the trajectory and
+    the checkpoint's keyframes take the solution; tracking never sees it);
+    ``keyframes``, over the newest ``window`` keyframes after each new one as well."""
+    window: AtLeastOne = 8
+    """Newest keyframes whose poses move (the others that see their landmarks are held)."""
+    span: Count = 6
+    """Newest older keyframes a new keyframe's features are matched against (besides the
+    pose graph's loop candidates)."""
+    sigma_px: Positive = 1.5
+    """Noise of a keypoint (pixels)."""
+    depth_noise: NonNegative = 0.0
+    """Multiple of the sensor's axial depth noise a landmark's depth carries."""
+    huber: Positive = 1.345
+    """Huber kernel width, in sigmas."""
+    dense_weight: NonNegative = 0.1
+    """The pose graph's dense edges among the problem's keyframes join it, their
+    information scaled by this (0: features only)."""
+    iterations: AtLeastOne = 10
+    min_observations: AtLeastOne = 30
+    """Fewer observations than this in the window: no adjustment."""
+    min_keyframe_observations: AtLeastOne = 20
+    """A keyframe of the window with fewer observations is held where it is."""
+    max_gap_m: Positive = 0.1
+    max_gap_deg: Positive = 5.0
+    """A pair's PnP pose this far from where the graph puts it associates nothing."""
+    max_move_m: Positive = 0.3
+    max_move_deg: Positive = 10.0
+    """A solution that moves a keyframe more than this is not applied."""
+
+
+@dataclass
 class KeyframeConfig:
     """Keyframe insertion (paper, Method B)."""
 
@@ -580,7 +644,14 @@ class MotionConfig:
     """A pixel is in front when nearer than predicted by this many noise sigmas
     (Kinect model, both depths' noise) ..."""
     min_margin_m: NonNegative = 0.06
-    """... and by at least this much."""
+    """... and by at least this much ..."""
+    margin_ratio: NonNegative = 0.0
+    """... and by at least this share of the predicted depth (ours): a pose 1-2 degrees
+    off tilts a far wall's prediction by several centimetres, which the noise model does
+    not allow for (the Bonn crowd's wall at 3.5 m was flagged over 15-20% of frames).
+    The ``bonn`` preset sets 0.03 (10.5 cm at 3.5 m; motion-only share of a frame there
+    3.61 -> 2.4%); 0 by default, since on fr1/rpy (first 200, six starts) 0.03 cost
+    1.748 -> 1.766 cm."""
     slide_frames: NonNegative = 0.75
     """A seed must be in front of the nearest prediction within the distance the image
     turns in this share of the frame's rotation since the last frame: in fast rotation
@@ -652,6 +723,7 @@ class SlamConfig:
     mapping: MappingConfig = field(default_factory=MappingConfig)
     keyframes: KeyframeConfig = field(default_factory=KeyframeConfig)
     graph: GraphConfig = field(default_factory=GraphConfig)
+    bundle: BundleConfig = field(default_factory=BundleConfig)
     inpainting: InpaintConfig = field(default_factory=InpaintConfig)
     motion: MotionConfig = field(default_factory=MotionConfig)
 
@@ -726,6 +798,19 @@ class EvaluateConfig:
     """RPE pairs: ``consecutive`` (0-d, d-2d, ...: evo's default), ``all`` (a pair starts
     at every pose: evo's ``--all_pairs``, TUM's rule); ``auto``: consecutive for ``f``,
     all for ``s``."""
+    body_rotation: Literal["auto", "fit", "none"] = "auto"
+    """A constant rotation between the ground truth's body frame and the camera (a
+    motion-capture marker frame: Bonn RGB-D Dynamic's is 174 degrees off the optical
+    frame), fitted from the two trajectories' motions and removed from the ground
+    truth's orientations before the errors: ``fit`` always, ``auto`` when it is 30
+    degrees or more and halves the median rotation ATE (a tracker's own error is no
+    constant rotation of its camera; drifting trackers fit 10-19 degrees), ``none``
+    never (evo's behaviour). Positions are untouched, so the translation ATE never
+    changes; the rotation ATE, the RPE and the drift then compare like frames."""
+    motion_window: AtLeastOne = 10
+    """Matched frames per window of the motion ratios (estimated over true rotation and
+    translation, :mod:`nidtools.evaluate.motion_scale`): 10 frames, a third of a second
+    at 30 Hz, long enough that a window's motion stands above its noise."""
     min_match_ratio: Share = 0.9
     """Warn when a smaller share of the estimate's poses found a ground-truth pose."""
     samples: AtLeastOne = 200000

@@ -38,22 +38,12 @@ from dataclasses import replace
 import cv2
 import numpy as np
 
-from nidtools.camera import PinholeCamera
+from nidtools.camera import DEPTH_NOISE_MODEL, PinholeCamera
 from nidtools.config import MotionConfig
 from nidtools.geometry import invert_pose, rotation_angle_deg
 from nidtools.jit import njit
 
 _KERNEL = np.ones((3, 3), np.uint8)
-
-
-SIGMA_MODEL = (0.0012, 0.0019, 0.4)
-"""``(a, b, z0)`` of the axial noise model ``sigma(z) = a + b (z - z0)^2`` (metres)."""
-
-
-def depth_sigma_m(z_m: np.ndarray) -> np.ndarray:
-    """Axial noise (1 sigma, metres) of a Kinect-like sensor at depth ``z_m``."""
-    a, b, z0 = SIGMA_MODEL
-    return a + b * (z_m - z0) ** 2
 
 
 def predict_depth(
@@ -178,7 +168,13 @@ def motion_mask(
     else:
         near = pred
     front, weak = _in_front(
-        d, pred, near, float(cfg.sigmas) * np.sqrt(2.0), cfg.min_margin_m, cfg.weak_ratio
+        d,
+        pred,
+        near,
+        float(cfg.sigmas) * np.sqrt(2.0),
+        cfg.min_margin_m,
+        cfg.weak_ratio,
+        cfg.margin_ratio,
     )
     front = cv2.morphologyEx(front, cv2.MORPH_OPEN, _KERNEL)
     if cfg.seeds_in_view and front.any():
@@ -220,13 +216,14 @@ def _in_front(
     k: float,
     min_margin_m: float,
     weak_ratio: float,
+    margin_ratio: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The seeds and the pixels they may grow over (see :func:`motion_mask`).
 
     ``d``: (h, w) measured depth; ``pred``: the prediction at each pixel (inf: none);
     ``near``: the nearest prediction within the warp's slack (inf: none); ``k`` the
     noise multiple. A pixel is a seed (uint8 1) when nearer than ``near`` by
-    ``tau = max(k sigma(near), min_margin_m)``, and may be grown over (bool) when
+    ``tau = max(k sigma(near), min_margin_m, margin_ratio near)``, and may be grown over (bool) when
     nearer by ``weak_ratio * tau`` or unpredicted. The arithmetic is numpy's on these
     dtypes: sigma in float32, tau and the comparisons in float64.
     """
@@ -234,7 +231,9 @@ def _in_front(
     front = np.zeros((h, w), np.uint8)
     weak = np.zeros((h, w), np.bool_)
     # depth_sigma_m's model, on float32 as numpy computes it for a float32 array
-    a, b, c = np.float32(SIGMA_MODEL[0]), np.float32(SIGMA_MODEL[1]), np.float32(SIGMA_MODEL[2])
+    a = np.float32(DEPTH_NOISE_MODEL[0])
+    b = np.float32(DEPTH_NOISE_MODEL[1])
+    c = np.float32(DEPTH_NOISE_MODEL[2])
     for v in range(h):
         for u in range(w):
             dv = d[v, u]
@@ -246,7 +245,7 @@ def _in_front(
             z = near[v, u]
             e = z - c
             sigma = a + b * (e * e)
-            tau = max(k * np.float64(sigma), min_margin_m)
+            tau = max(k * np.float64(sigma), min_margin_m, margin_ratio * np.float64(z))
             front[v, u] = np.float64(dv) < np.float64(z) - tau
             weak[v, u] = np.float64(dv) < np.float64(z) - weak_ratio * tau
     return front, weak

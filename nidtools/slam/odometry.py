@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from nidtools.camera import PinholeCamera
+from nidtools.camera import DEPTH_NOISE_MODEL, PinholeCamera
 from nidtools.config import TrackingConfig
 from nidtools.geometry import orthonormalize_pose
 from nidtools.jit import njit
@@ -306,7 +306,9 @@ def _normal_equations(
     sigma_geo_m: float,
     sigma_photo: float,
     photo_weight: float,
-) -> tuple[np.ndarray, np.ndarray, int, int, int]:
+    depth_noise: float = 0.0,
+    gain: float = 1.0,
+) -> tuple[np.ndarray, np.ndarray, int, int, int, float, float]:
     """One Gauss-Newton step's (6, 6) normal matrix and (6,) gradient, in one pass.
 
     Each current point ``p`` (N, 3, metres, current camera) with intensity ``i_cur``
@@ -318,13 +320,24 @@ def _normal_equations(
     ``exp(xi) T``, xi = (rho, phi): ``[n, q x n]`` and ``[a, q x a]`` with ``a`` the
     intensity gradient through the projection.
 
+    The point-to-plane residual's sigma is ``sqrt(sigma_geo_m^2 + depth_noise^2
+    (sigma(z_cur)^2 + sigma(z_ref)^2))`` with the sensor's axial noise ``sigma(z)``
+    (:data:`DEPTH_NOISE_MODEL`; ``depth_noise`` 0: ``sigma_geo_m`` alone), and the
+    photometric residual compares the reference with ``gain`` times the current
+    intensity (the exposure ratio of the two frames, :func:`_align_level`).
+
     Returns:
-        ``(H, b, inside, matched, edge)``: the system, and how many points landed
-        inside the image, had a geometric match, and fell on a reference pixel with
-        depth but no normal (a depth edge).
+        ``(H, b, inside, matched, edge, ref_sum, cur_sum)``: the system, how many
+        points landed inside the image, had a geometric match, and fell on a reference
+        pixel with depth but no normal (a depth edge), and the Huber-weighted sums of
+        the reference and current intensities of the photometric terms (their ratio is
+        the next step's gain).
     """
     fx, fy, cx, cy = intrinsics
     isg, isp = 1.0 / sigma_geo_m, 1.0 / sigma_photo  # multiplications in the loop
+    sg2, nk2 = sigma_geo_m * sigma_geo_m, depth_noise * depth_noise
+    na, nb, nz0 = DEPTH_NOISE_MODEL
+    ref_sum = cur_sum = 0.0
     Hr, Wr = depth.shape
     masked = dynamic.shape[0] > 0
     acc = _ZERO_ACC
@@ -349,6 +362,10 @@ def _normal_equations(
             edge += 1
         if d_ref > 0 and has_normal and abs(qz - d_ref) < gate_m:
             matched += 1
+            if nk2 > 0:  # both depths' axial noise
+                s_cur = na + nb * (qz - nz0) * (qz - nz0)
+                s_ref = na + nb * (d_ref - nz0) * (d_ref - nz0)
+                isg = 1.0 / np.sqrt(sg2 + nk2 * (s_cur * s_cur + s_ref * s_ref))
             r = (
                 nx * (qx - vertex[vn, un, 0])
                 + ny * (qy - vertex[vn, un, 1])
@@ -368,10 +385,13 @@ def _normal_equations(
         gy = _bilinear(grad_y, u0, v0, corners)
         ax, ay = gx * fx * iz, gy * fy * iz
         az = -(gx * fx * qx + gy * fy * qy) * (iz * iz)
-        r = (i_ref - i_cur[k]) * isp
-        acc = _accumulate(acc, _jacobian((ax, ay, az), q, isp), r, _huber(r) * photo_weight)
+        r = (i_ref - gain * i_cur[k]) * isp
+        w = _huber(r)
+        ref_sum += w * i_ref
+        cur_sum += w * i_cur[k]
+        acc = _accumulate(acc, _jacobian((ax, ay, az), q, isp), r, w * photo_weight)
     Hm, b = _unpack(acc)
-    return Hm, b, inside, matched, edge
+    return Hm, b, inside, matched, edge, ref_sum, cur_sum
 
 
 @njit
@@ -420,6 +440,9 @@ class AlignResult:
     0.59 between consecutive 128x96 synthetic frames; +0.02 on 640x480 TUM frames).
     Pixels falling outside the reference or on its holes and masked movers still count
     as unmatched: they are what a crowd hides."""
+    gain: float = 1.0
+    """The exposure ratio (reference over current intensity) the photometric terms
+    settled at (1 without ``photo_gain``)."""
 
 
 @dataclass(frozen=True)
@@ -434,6 +457,8 @@ class AlignConfig:
     photo_weight: float
     max_points: int
     gate_m: tuple[float, ...]
+    depth_noise: float = 0.0
+    photo_gain: bool = False
 
     @classmethod
     def from_tracking(cls, cfg: TrackingConfig) -> AlignConfig:
@@ -444,6 +469,8 @@ class AlignConfig:
             cfg.photo_weight,
             cfg.max_points,
             tuple(cfg.gate_m),
+            cfg.depth_noise,
+            cfg.photo_gain,
         )
 
 
@@ -563,26 +590,31 @@ def _align_level(
     dynamic: np.ndarray,
     intrinsics: tuple[float, float, float, float],
     iterations: int,
-    terms: tuple[float, float, float, float],
+    terms: tuple[float, float, float, float, float],
     anchor_points: np.ndarray,
     anchor_xy: np.ndarray,
     anchor_terms: tuple[float, float],
-) -> tuple[np.ndarray, int, np.ndarray, bool, float, float]:
+    gain: float,
+    fit_gain: bool,
+) -> tuple[np.ndarray, int, np.ndarray, bool, float, float, float]:
     """Gauss-Newton steps at one pyramid level (see :func:`align`).
 
     ``ref``: the reference level's (depth, normal, vertex, gray, grad_x, grad_y);
-    ``terms``: (gate_m, sigma_geo_m, sigma_photo, photo_weight); anchors: (M, 3)
-    points and (M, 2) observations (M = 0 for none), ``anchor_terms`` their (sigma,
-    weight). Stops early on too few points, a singular or diverging step, or
-    convergence.
+    ``terms``: (gate_m, sigma_geo_m, sigma_photo, photo_weight, depth_noise); anchors:
+    (M, 3) points and (M, 2) observations (M = 0 for none), ``anchor_terms`` their
+    (sigma, weight); ``gain``: the exposure ratio to start from, refitted after every
+    step when ``fit_gain`` (the ratio of the Huber-weighted reference and current
+    intensities the step compared, within [1/2, 2]). Stops early on too few points, a
+    singular or diverging step, or convergence.
 
     Returns:
-        ``(T, steps, H, stepped, inlier_share, support)``: the estimate, the steps
-        tried, the last accepted step's (6, 6) system, whether any step was accepted,
-        and the last accepted step's match shares (see :class:`AlignResult`).
+        ``(T, steps, H, stepped, inlier_share, support, gain)``: the estimate, the
+        steps tried, the last accepted step's (6, 6) system, whether any step was
+        accepted, the last accepted step's match shares (see :class:`AlignResult`) and
+        the gain.
     """
     depth, normal, vertex, gray, grad_x, grad_y = ref
-    gate_m, sigma_geo_m, sigma_photo, photo_weight = terms
+    gate_m, sigma_geo_m, sigma_photo, photo_weight, depth_noise = terms
     n = p.shape[0]
     steps = 0
     hessian = np.zeros((6, 6))
@@ -591,12 +623,14 @@ def _align_level(
     damping = 1e-6 * np.eye(6)
     for _ in range(iterations):
         steps += 1
-        Hm, b, inside, matched, edge = _normal_equations(
+        Hm, b, inside, matched, edge, ref_sum, cur_sum = _normal_equations(
             p, i_cur, T, depth, normal, vertex, gray, grad_x, grad_y, dynamic, intrinsics,
-            gate_m, sigma_geo_m, sigma_photo, photo_weight,
+            gate_m, sigma_geo_m, sigma_photo, photo_weight, depth_noise, gain,
         )  # fmt: skip
         if inside < 30:
             break
+        if fit_gain and cur_sum > 0:
+            gain = min(max(ref_sum / cur_sum, 0.5), 2.0)
         if anchor_points.shape[0] > 0:
             _add_anchor_terms(T, anchor_points, anchor_xy, *anchor_terms, Hm, b)
         xi, ok = _solve(Hm + damping, b)
@@ -612,7 +646,7 @@ def _align_level(
         support = matched / comparable if comparable >= 0.1 * n else inlier_share
         if np.sqrt(np.sum(xi[:3] ** 2)) < 1e-5 and np.sqrt(np.sum(xi[3:] ** 2)) < 1e-5:
             break
-    return T, steps, hessian, stepped, inlier_share, support
+    return T, steps, hessian, stepped, inlier_share, support, gain
 
 
 _NO_ANCHORS = (np.zeros((0, 3)), np.zeros((0, 2)), (1.0, 0.0))
@@ -648,6 +682,7 @@ def align(
     )
     total = 0
     inlier_share = support = 0.0
+    gain = 1.0
     hessian = None
     anchor_args = _NO_ANCHORS
     if anchors is not None:
@@ -668,8 +703,9 @@ def align(
             float(cfg.sigma_geo_m),
             float(cfg.sigma_photo),
             float(cfg.photo_weight),
+            float(cfg.depth_noise),
         )
-        T, steps, H_lvl, stepped, share, sup = _align_level(
+        T, steps, H_lvl, stepped, share, sup, gain = _align_level(
             p,
             i_cur,
             T,
@@ -679,10 +715,12 @@ def align(
             int(iters[n_levels - 1 - li]),
             terms,
             *anchor_args,
+            gain,
+            bool(cfg.photo_gain),
         )
         total += steps
         if stepped:
             inlier_share, support = share, sup
             if li == 0:
                 hessian = H_lvl
-    return AlignResult(orthonormalize_pose(T), inlier_share, total, hessian, support)
+    return AlignResult(orthonormalize_pose(T), inlier_share, total, hessian, support, gain)

@@ -35,7 +35,7 @@ from nidtools.progress import Progress
 from nidtools.synth.mesh import SeenCells, scene_mesh
 from nidtools.synth.render import Renderer
 from nidtools.synth.scene import build_scene, camera_path
-from nidtools.synth.sensor import exact_depth, kinect_depth, noisy_color
+from nidtools.synth.sensor import exact_depth, exposure_gains, kinect_depth, noisy_color
 from nidtools.threads import helper_pool, resolve_threads
 from nidtools.trajectory import Trajectory, write_tum_trajectory
 
@@ -153,12 +153,16 @@ def _run_synth(out_dir: Path, config: Config, progress: bool, threads: int) -> S
     poses = camera_path(cfg, times)
     seen = SeenCells(scene, cfg.mesh_cell_m)
     rng = np.random.default_rng([cfg.seed, 2])
+    gains = exposure_gains(times, cfg.exposure, np.random.default_rng([cfg.seed, 3]))
     rgb_lines, depth_lines, actor_lines, shares = [], [], [], []
     png = _PngWriter(workers=min(2, threads - 1))
     bar = Progress(cfg.frames, "synth", "frame", enabled=progress)
     try:
-        for t, T in zip(times, poses, strict=True):
+        for t, T, gain in zip(times, poses, gains, strict=True):
             view = renderer.render(T, float(t))
+            if gain != 1:  # the camera's exposure (the static views' too), before its noise
+                view.color = np.clip(view.color * gain, 0, 1)
+                view.static_color = np.clip(view.static_color * gain, 0, 1)
             name = f"{t:.6f}"
             if cfg.noise:
                 depth = kinect_depth(

@@ -9,7 +9,7 @@ movers and depth edges.
 import numpy as np
 import pytest
 
-from nidtools.camera import PinholeCamera
+from nidtools.camera import PinholeCamera, depth_sigma_m
 from nidtools.config import SynthConfig
 from nidtools.geometry import invert_pose, se3_exp, transform_points
 from nidtools.slam import motion, odometry
@@ -82,7 +82,9 @@ def _bilinear_ref(img, u, v):
     return (a * (1 - fu) + b * fu) * (1 - fv) + (c * (1 - fu) + d * fu) * fv
 
 
-def _normal_equations_ref(p, i_cur, T, lvl, gate, s_geo, s_photo, photo_weight):
+def _normal_equations_ref(
+    p, i_cur, T, lvl, gate, s_geo, s_photo, photo_weight, depth_noise=0.0, gain=1.0
+):
     huber = lambda r: np.where(np.abs(r) <= 1.345, 1.0, 1.345 / np.maximum(np.abs(r), 1e-12))  # noqa: E731
     H, W = lvl.shape
     q = p @ T[:3, :3].T + T[:3, 3]
@@ -98,8 +100,11 @@ def _normal_equations_ref(p, i_cur, T, lvl, gate, s_geo, s_photo, photo_weight):
     d_ref = lvl.depth_m[vn, un]
     has_normal = np.abs(n_ref).sum(1) > 0
     geo_ok = (d_ref > 0) & has_normal & (np.abs(qi[:, 2] - d_ref) < gate)
-    r_g = np.einsum("ij,ij->i", n_ref, qi - v_ref)[geo_ok] / s_geo
-    J_g = np.concatenate([n_ref[geo_ok], np.cross(qi[geo_ok], n_ref[geo_ok])], 1) / s_geo
+    # Both depths' axial noise, in quadrature with s_geo (the sensor's model).
+    z_c, z_r = qi[geo_ok, 2], d_ref[geo_ok].astype(np.float64)
+    s_g = np.sqrt(s_geo**2 + depth_noise**2 * (depth_sigma_m(z_c) ** 2 + depth_sigma_m(z_r) ** 2))
+    r_g = np.einsum("ij,ij->i", n_ref, qi - v_ref)[geo_ok] / s_g
+    J_g = np.concatenate([n_ref[geo_ok], np.cross(qi[geo_ok], n_ref[geo_ok])], 1) / s_g[:, None]
     w_g = huber(r_g)
     i_ref = _bilinear_ref(lvl.gray.astype(np.float64), ui, vi)
     gx = _bilinear_ref(lvl.grad_x.astype(np.float64), ui, vi)
@@ -113,15 +118,17 @@ def _normal_equations_ref(p, i_cur, T, lvl, gate, s_geo, s_photo, photo_weight):
         ],
         axis=1,
     )
-    r_p = (i_ref - i_cur[idx]) / s_photo
+    r_p = (i_ref - gain * i_cur[idx]) / s_photo
     J_p = np.concatenate([a, np.cross(qi, a)], axis=1) / s_photo
-    w_p = huber(r_p) * photo_weight
+    h_p = huber(r_p)
     if lvl.dynamic is not None:
-        w_p = w_p * ~lvl.dynamic[vn, un]
+        h_p = h_p * ~lvl.dynamic[vn, un]
+    w_p = h_p * photo_weight
     Hm = (J_g * w_g[:, None]).T @ J_g + (J_p * w_p[:, None]).T @ J_p
     b = (J_g * w_g[:, None]).T @ r_g + (J_p * w_p[:, None]).T @ r_p
     edge = int(((d_ref > 0) & ~has_normal).sum())
-    return Hm, b, len(idx), int(geo_ok.sum()), edge
+    sums = float(h_p @ i_ref), float(h_p @ i_cur[idx])  # the next step's gain, as a ratio
+    return Hm, b, len(idx), int(geo_ok.sum()), edge, *sums
 
 
 def _predict_depth_ref(views, T_world_cam, camera):
@@ -177,7 +184,8 @@ def _motion_mask_ref(depth_m, T_world_cam, views, camera, cfg, slack_px):
         box = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * r + 1, 2 * r + 1))
         near = np.where(pred > 0, cv2.erode(p, box, borderType=cv2.BORDER_REPLICATE), 0)
         near = near.astype(np.float32)
-    tau = np.maximum(cfg.sigmas * np.sqrt(2.0) * motion.depth_sigma_m(near), cfg.min_margin_m)
+    tau = np.maximum(cfg.sigmas * np.sqrt(2.0) * depth_sigma_m(near), cfg.min_margin_m)
+    tau = np.maximum(tau, cfg.margin_ratio * near.astype(np.float64))
     front = (d > 0) & (near > 0) & (d < near - tau)
     front = cv2.morphologyEx(front.astype(np.uint8), cv2.MORPH_OPEN, kernel3).astype(bool)
     if cfg.seeds_in_view:
@@ -220,13 +228,14 @@ def test_the_normal_equations_match_the_numpy_reference(views, movers):
     i_cur = cur.gray[vs, us]
     # Off the true pose by 1 cm and half a degree, so residuals and weights vary.
     T = se3_exp(np.array([0.01, 0.0, -0.005, 0.005, 0.0, 0.004])) @ invert_pose(T0) @ T1
-    args = (0.1, 0.01, 0.03, 0.7)
+    args = (0.1, 0.01, 0.03, 0.7, 2.0, 1.1)  # gate, sigmas, weight, depth noise, gain
     got = odometry._normal_equations(
         p, i_cur, T, ref.depth_m, ref.normal, ref.vertex, ref.gray, ref.grad_x, ref.grad_y,
         ref.dynamic if movers else odometry._NO_MOVERS, (ref.fx, ref.fy, ref.cx, ref.cy), *args,
     )  # fmt: skip
     want = _normal_equations_ref(p, i_cur, T, ref, *args)
-    assert got[2:] == want[2:] and want[3] > 1000 and want[4] > 0
+    assert got[2:5] == want[2:5] and want[3] > 1000 and want[4] > 0
+    np.testing.assert_allclose(got[5:], want[5:], rtol=1e-6)  # float32 images
     np.testing.assert_allclose(got[0], want[0], rtol=1e-9, atol=1e-6 * np.abs(want[0]).max())
     np.testing.assert_allclose(got[1], want[1], rtol=1e-9, atol=1e-6 * np.abs(want[1]).max())
 

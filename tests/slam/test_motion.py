@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
-from nidtools.camera import PinholeCamera
+from nidtools.camera import PinholeCamera, depth_sigma_m
 from nidtools.config import MotionConfig, resolve_config
 from nidtools.slam import run_slam
-from nidtools.slam.motion import depth_sigma_m, motion_mask, predict_depth, warp_slack_px
+from nidtools.slam.motion import motion_mask, predict_depth, warp_slack_px
 from nidtools.trajectory import read_tum_trajectory
 from tests.helpers.slam_frames import FAST
 
@@ -76,6 +78,56 @@ def test_near_geometry_no_keyframe_looked_at_is_not_flagged():
     _, left, _ = _box_on_wall(slice(82, 104), 1.0)
     mover = motion_mask(left, moved, [(wall, _pose())], CAM, MotionConfig())
     assert mover[40:80, 82:104].mean() > 0.8 and not mover[:, 120:].any()
+
+
+def test_a_step_smaller_than_the_margin_floor_is_not_a_mover():
+    """Near the sensor the noise model allows millimetres, so the floor
+    ``min_margin_m`` (6 cm) decides there: a box 4 cm proud of a wall at 0.8 m (3 sigma
+    of two depths' noise is 1.1 cm) is no mover, one 9 cm proud is. Broken by dropping
+    the floor (``tau = k sigma`` alone): the 4 cm step is flagged whole."""
+    wall = np.full((120, 160), 0.8, np.float32)
+    for step, flagged in ((0.04, False), (0.09, True)):
+        frame = wall.copy()
+        frame[40:80, 60:100] = 0.8 - step
+        mask = motion_mask(frame, _pose(), [(wall, _pose())], CAM, MotionConfig())
+        assert bool(mask[40:80, 60:100].mean() > 0.9) == flagged and not mask[:, :50].any()
+
+
+def test_far_surfaces_need_a_margin_that_grows_with_their_depth():
+    """``margin_ratio`` (the ``bonn`` preset's 3% of the predicted depth): a wall at
+    3.5 m seen 8 cm nearer than a keyframe predicted (the Bonn sensor's far wall under a
+    pose 1-2 deg off) is not a mover, a person 40 cm in front of it is. Broken by
+    ``margin_ratio=0``: the wall's patch is flagged (the noise model allows 8.3 cm at
+    3.5 m, the patch 8.6)."""
+    wall = np.full((120, 160), 3.5, np.float32)
+    frame = wall.copy()
+    frame[10:50, 10:150] = 3.5 - 0.086  # a wall patch, slightly off
+    frame[60:110, 60:100] = 3.1  # a person
+    bonn = MotionConfig(margin_ratio=0.03)
+    mask = motion_mask(frame, _pose(), [(wall, _pose())], CAM, bonn)
+    assert mask[65:105, 65:95].all() and not mask[10:50].any()
+    off = motion_mask(frame, _pose(), [(wall, _pose())], CAM, MotionConfig(margin_ratio=0.0))
+    assert off[15:45, 20:140].mean() > 0.9
+
+
+def test_a_region_grows_from_its_seeds_over_the_whole_mover():
+    """A mover leaning back from its seeds: a slab 15 cm in front of a wall at 2.5 m at
+    one end, touching it at the other. Only its near 60% is in front by the threshold
+    (6 cm: the seeds); the growth goes on over its continuous depth to where it is in
+    front by ``weak_ratio`` of that (2.1 cm). Broken by ``grow_steps=0`` (the seeds
+    alone): 30% of the slab is missed."""
+    wall = np.full((120, 160), 2.5, np.float32)
+    frame = wall.copy()
+    cols = np.arange(40, 120)
+    frame[30:90, 40:120] = (2.35 + 0.15 * (cols - 40) / 80)[None, :].astype(np.float32)
+    mover = np.zeros_like(wall, dtype=bool)
+    mover[30:90, 40:108] = True  # in front by 2.1 cm or more
+    cfg = MotionConfig(margin_ratio=0.0)
+    mask = motion_mask(frame, _pose(), [(wall, _pose())], CAM, cfg)
+    seeds = motion_mask(frame, _pose(), [(wall, _pose())], CAM, replace(cfg, grow_steps=0))
+    iou = (mask & mover).sum() / (mask | mover).sum()
+    assert iou > 0.9 and not mask[:, :36].any() and not mask[:, 112:].any()
+    assert (seeds & mover).sum() < 0.75 * mover.sum()
 
 
 def _cluttered(shift_px: int = 0) -> np.ndarray:

@@ -13,9 +13,12 @@ from nidtools.slam.keyframes import Keyframe
 from nidtools.slam.odometry import AlignConfig, align, build_pyramid
 from nidtools.synth.render import Renderer
 from nidtools.synth.scene import build_scene, camera_path
-from nidtools.synth.sensor import exact_depth
+from nidtools.synth.sensor import exact_depth, kinect_depth
 
 CAM = PinholeCamera(160, 120, 131.25, 131.25, 79.5, 59.5)
+
+EXACT = TrackingConfig(depth_noise=0.0)
+"""Exact rendered depth has no sensor noise: its points weigh alike at any range."""
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +47,7 @@ def test_recovers_a_known_relative_pose(renderer, motion):
     c1, d1 = _view(renderer, T1)
     ref = build_pyramid(c0, d0, CAM, 3, first_level=0)
     cur = build_pyramid(c1, d1, CAM, 3, first_level=0)
-    res = align(ref, cur, np.eye(4))
+    res = align(ref, cur, np.eye(4), AlignConfig.from_tracking(EXACT))
     err = invert_pose(T_ref_cur_true) @ res.T_ref_cur
     assert np.linalg.norm(err[:3, 3]) < 0.002  # metres
     assert np.rad2deg(np.linalg.norm(so3_log(err[:3, :3]))) < 0.1
@@ -114,7 +117,7 @@ def test_a_pyramid_under_a_larger_mask_reuses_the_intensities_exactly(renderer, 
 def _frontend_pair(renderer, yaw_deg: float):
     """The dense front-end (160x120 from the finest level) with keyframe 0 at T0, and
     the view of a frame turned ``yaw_deg`` about its y axis (2 cm forward)."""
-    cfg = TrackingConfig(first_level=0)
+    cfg = replace(EXACT, first_level=0)
     fe = DenseFrontend(CAM, cfg)
     T0 = camera_path(SynthConfig(seed=1), np.array([0.5]))[0]
     motion = np.array([0.0, 0.0, 0.02, 0.0, np.radians(yaw_deg), 0.0])
@@ -155,3 +158,32 @@ def test_a_wide_alignment_catches_a_turn_the_configured_levels_miss(renderer, ya
         else:
             assert gap_m < 0.002
             assert np.rad2deg(np.linalg.norm(so3_log(err[:3, :3]))) < 0.1
+
+
+def _noisy_view(renderer, T, gain, seed):
+    out = renderer.render(T, 0.0)
+    color = (np.clip(out.color * gain, 0, 1) * 255).astype(np.uint8)
+    rng = np.random.default_rng(seed)
+    return color, kinect_depth(out.depth_m, out.cos_incidence, rng)
+
+
+@pytest.mark.parametrize("gain", [0.8, 1.25])
+def test_an_exposure_change_is_fitted_not_taken_for_motion(renderer, gain):
+    """The Bonn sensor's failure, reproduced: its auto-exposure moves the static
+    background's brightness by up to 40% between frames, and unfitted the photometric
+    terms turn the camera to explain it (dense pairs over-rotated 1.2x there, 1 deg of
+    error at 10 frames apart). With ``photo_gain`` the alignment finds the gain and the
+    pose. Broken by fitting no gain (``_align_level`` ignoring ``fit_gain``): 1.1-1.9 cm,
+    0.2-0.4 deg."""
+    T0 = camera_path(SynthConfig(seed=1), np.array([2.0]))[0]
+    motion = se3_exp(np.array([0.02, -0.01, 0.015, 0.01, -0.04, 0.02]))
+    c0, d0 = _noisy_view(renderer, T0, 1.0, 0)
+    c1, d1 = _noisy_view(renderer, T0 @ motion, gain, 1)
+    ref = build_pyramid(c0, d0, CAM, 3, first_level=0)
+    cur = build_pyramid(c1, d1, CAM, 3, first_level=0)
+    cfg = AlignConfig.from_tracking(TrackingConfig(photo_gain=True))  # the bonn preset's
+    res = align(ref, cur, np.eye(4), cfg)
+    err = invert_pose(motion) @ res.T_ref_cur
+    assert res.gain == pytest.approx(1 / gain, rel=0.02)
+    assert np.linalg.norm(err[:3, 3]) < 0.005
+    assert np.rad2deg(np.linalg.norm(so3_log(err[:3, :3]))) < 0.1
