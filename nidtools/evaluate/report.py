@@ -85,6 +85,9 @@ class EvaluationReport:
             "rpe": "E = (Q_i^-1 Q_j)^-1 (P_i^-1 P_j) on the aligned estimate; ||t(E)|| (m), "
             "angle of R(E) (deg)",
             "statistics": "rmse = sqrt(mean(e^2)); std is the population std",
+            "motion": f"over pairs (i, i + {cfg.motion_window}) of matched poses: sum of "
+            "estimated over sum of true rotation angles and translation lengths; drift: "
+            "RPE RMSE over pairs 1 s apart (every pose a start), per second",
         }
 
     # ------------------------------------------------------------------------ table
@@ -140,6 +143,13 @@ class EvaluationReport:
         for r in results:
             if r.rotation_degenerate:
                 out.append(f"note: {r.name}: {r.rotation_note}")
+            if r.body_rotation_deg is not None:
+                out.append(
+                    f"note: {r.name}: the ground truth's body frame is turned "
+                    f"{r.body_rotation_deg:.1f} deg from the camera (a marker frame); that "
+                    "constant rotation was fitted and removed before the rotation errors, "
+                    "RPE and drift (evaluate.body_rotation; positions untouched)"
+                )
         unit = "frames" if cfg.delta_unit == "f" else "s"
         out.append(
             f"RPE, delta {cfg.delta:g} {unit}, {resolved_pairs(cfg)} pairs: "
@@ -158,6 +168,29 @@ class EvaluationReport:
                 f"{r.name:<{w}}  {r.rpe.pairs:>7} "
                 f"{100 * t.rmse:8.3f} {100 * t.mean:8.3f} {rot.rmse:8.3f} {rot.mean:8.3f}"
             )
+        motions = [r for r in results if r.motion is not None]
+        if motions:
+            k = motions[0].motion.window_frames  # type: ignore[union-attr]
+            out.append(
+                f"motion over {k}-frame windows, estimate / ground truth (1 = as far as the "
+                "camera moved; true motion per window beside it), drift per second:"
+            )
+            out.append(
+                f"{'estimate':<{w}}  {'rotation':>8} {'true deg':>8} {'transl.':>8} "
+                f"{'true cm':>8}  {'cm/s':>7} {'deg/s':>7}"
+            )
+            for r in motions:
+                ms = r.motion
+                assert ms is not None
+                drift = (
+                    f"{100 * ms.drift_trans_m_per_s:7.3f} {ms.drift_rot_deg_per_s:7.3f}"
+                    if ms.drift_trans_m_per_s is not None and ms.drift_rot_deg_per_s is not None
+                    else f"{'-':>7} {'-':>7}"
+                )
+                out.append(
+                    f"{r.name:<{w}}  {ms.rot_ratio:7.3f}x {ms.gt_rot_deg:8.2f} "
+                    f"{ms.trans_ratio:7.3f}x {100 * ms.gt_trans_m:8.2f}  {drift}"
+                )
         return out
 
     # ------------------------------------------------------------------------- JSON

@@ -31,6 +31,12 @@ from nidtools.config import EvaluateConfig
 from nidtools.errors import ConfigError, EvaluationError
 from nidtools.evaluate.alignment import Alignment, estimate_alignment
 from nidtools.evaluate.matching import Matches, match_by_index, match_by_time
+from nidtools.evaluate.motion_scale import (
+    MotionScale,
+    fit_body_rotation,
+    is_body_rotation,
+    motion_scale,
+)
 from nidtools.geometry import check_shape, rotation_angle_deg
 from nidtools.trajectory import Trajectory
 
@@ -232,6 +238,13 @@ class TrajectoryResult:
     ate_rot_errors_deg: np.ndarray | None = None
     rotation_fit_deg: float | None = None
     """1-sigma uncertainty of the fitted rotation (:func:`rotation_fit_uncertainty_deg`)."""
+    motion: MotionScale | None = None
+    """Estimated against true motion over windows, and the drift per second
+    (:mod:`nidtools.evaluate.motion_scale`); None on too few poses."""
+    body_rotation_deg: float | None = None
+    """Angle of the constant rotation between the ground truth's body and the estimate's
+    camera that was removed from the ground truth's orientations (``evaluate.body_rotation``),
+    or None when none was."""
 
     @property
     def rotation_degenerate(self) -> bool:
@@ -264,6 +277,8 @@ class TrajectoryResult:
             "ate": {"trans_m": self.ate_trans_m.to_dict(), "rot_deg": self.ate_rot_deg.to_dict()},
             "rpe": self.rpe.to_dict() if self.rpe else None,
             **({"rpe_note": self.rpe_note} if self.rpe_note else {}),
+            "motion": self.motion.to_dict() if self.motion else None,
+            "body_rotation_deg": self.body_rotation_deg,
         }
 
 
@@ -383,6 +398,16 @@ def evaluate_trajectory(
     except EvaluationError as exc:
         raise EvaluationError(f"{name}: {exc}") from None
     T_al = alignment.apply(T_est)
+    body_deg = None
+    if cfg.body_rotation != "none":
+        R_cam_body = fit_body_rotation(T_gt, T_est, cfg.motion_window)
+        T_body = T_gt.copy()  # positions untouched: the translation ATE is the same
+        T_body[:, :3, :3] = T_gt[:, :3, :3] @ R_cam_body.T
+        if cfg.body_rotation == "fit" or is_body_rotation(
+            R_cam_body, absolute_errors(T_gt, T_al)[1], absolute_errors(T_body, T_al)[1]
+        ):
+            T_gt = T_body
+            body_deg = float(rotation_angle_deg(R_cam_body[None])[0])
     trans, rot = absolute_errors(T_gt, T_al)
 
     pairs = resolved_pairs(cfg)
@@ -397,6 +422,13 @@ def evaluate_trajectory(
             f"no RPE: {m.matched} matched poses give no pair {cfg.delta:g} {cfg.delta_unit} apart"
         )
         log.warning("%s: %s", name, note)
+    drift = None
+    if timed:  # the RPE over pairs 1 s apart, every pose a start (TUM's fixed_delta)
+        i1, j1 = rpe_pairs(stamps, 1.0, "s", "all")
+        if len(i1):
+            dt = float(np.mean(stamps[j1] - stamps[i1]))
+            dt_s, dr_deg = relative_errors(T_gt, T_al, i1, j1)
+            drift = (float(np.sqrt(np.mean(dt_s**2))) / dt, float(np.sqrt(np.mean(dr_deg**2))) / dt)
     times = gt.timestamps_s[m.idx_gt]
     return TrajectoryResult(
         name=name,
@@ -415,4 +447,6 @@ def evaluate_trajectory(
         rotation_fit_deg=rotation_fit_uncertainty_deg(
             T_gt[:, :3, 3], float(np.sqrt(np.mean(trans**2))), alignment.mode
         ),
+        motion=motion_scale(T_gt, T_al, cfg.motion_window, drift),
+        body_rotation_deg=body_deg,
     )

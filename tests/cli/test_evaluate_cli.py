@@ -48,7 +48,7 @@ def test_table_json_and_plot_for_two_estimates(capsys, files):
     assert code == 0, err
     lines = stdout.splitlines()
     rows = [ln for ln in lines if ln.startswith(str(files["a"])) or ln.startswith(str(files["b"]))]
-    assert len(rows) == 4  # an ATE and an RPE row each
+    assert len(rows) == 6  # an ATE, an RPE and a motion row each
     assert "200/200 (100.0%)" in rows[0] and "100/100 (100.0%)" in rows[1]
     assert "by timestamp within 0.02 s (evo's rule)" in lines[0]
     assert "SE(3)-aligned (Umeyama)" in stdout and "RPE, delta 1 frames" in stdout
