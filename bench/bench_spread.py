@@ -70,6 +70,7 @@ def child(frames_path: Path, start: int, overrides: list[str]) -> None:
                     sys.exit(f"{frames_path}: frame {frame.index} has no ground-truth pose")
                 gt[frame.index] = frame.T_world_cam
                 lost += bool(system.process(frame).lost)
+            system.finish_tracking()
         finally:
             system.close()
     poses = system.poses

@@ -58,6 +58,10 @@ key                        meaning
 ``next_frame``             where a resumed run starts
 ``map_rounds``             mapping rounds sent so far
 ``finalized``              whether the after-the-last-frame mapping pass ran
+``bundle``                 the bundle adjustment's landmarks (``slam.bundle``):
+                           ``landmark_ids`` (per keyframe, (N,) i64 landmark of
+                           each feature, -1 none), ``points_world`` ((L, 3) f64),
+                           ``finalized``; None without one (and in older ones)
 ``rng``                    numpy bit-generator state of tracking
 ``torch_generator``        torch generator state of tracking
 =========================  ===================================================
@@ -81,6 +85,7 @@ from nidtools.artifacts.base import atomic_output, check_format, reference, reso
 from nidtools.camera import PinholeCamera
 from nidtools.config import Config, config_from_yaml, config_to_yaml, to_dict
 from nidtools.errors import ArtifactError, ConfigError
+from nidtools.slam.bundle import BundleState
 from nidtools.slam.keyframes import Keyframe
 from nidtools.slam.maps import MAP_KINDS, SceneMap, map_class, restore_map, with_map_config
 from nidtools.slam.posegraph import Edge
@@ -139,6 +144,7 @@ class SystemState:
     finalized: bool
     rng: dict
     torch_generator: torch.Tensor
+    bundle: BundleState | None = None
 
 
 def _t(a: np.ndarray) -> torch.Tensor:
@@ -182,6 +188,13 @@ def encode_state(s: SystemState) -> dict:
         "finalized": s.finalized,
         "rng": s.rng,
         "torch_generator": s.torch_generator,
+        "bundle": None
+        if s.bundle is None
+        else {
+            "landmark_ids": [_t(ids) for ids in s.bundle.landmark_ids],
+            "points_world": _t(s.bundle.points_world),
+            "finalized": s.bundle.finalized,
+        },
     }
 
 
@@ -229,6 +242,17 @@ def decode_state(state: dict) -> SystemState:
         finalized=bool(state["finalized"]),
         rng=state["rng"],
         torch_generator=state["torch_generator"],
+        bundle=_decode_bundle(state.get("bundle")),
+    )
+
+
+def _decode_bundle(b: dict | None) -> BundleState | None:
+    if b is None:
+        return None
+    return BundleState(
+        [ids.numpy() for ids in b["landmark_ids"]],
+        b["points_world"].numpy(),
+        bool(b["finalized"]),
     )
 
 

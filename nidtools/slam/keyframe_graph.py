@@ -169,6 +169,12 @@ class KeyframeGraph:
         candidates = sorted((s for s in shares if s[0] >= gc.min_overlap), reverse=True)
         return [j for _, j in candidates[: gc.edges]]
 
+    def bundle_candidates(self, new: int, span: int) -> list[int]:
+        """Older keyframes a new one's features are matched against, newest first: the
+        last ``span`` and the loop candidates (``graph.min_overlap``)."""
+        near = set(range(max(new - span, 0), new))
+        return sorted(near | set(self.loop_candidates(new, -1)), reverse=True)
+
     def connect(
         self,
         new: int,

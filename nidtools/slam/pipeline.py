@@ -945,6 +945,8 @@ class _SlamRun:
                 break
             i = nxt
         complete = end == len(self.seq.reader) and stopped_after is None
+        if complete:
+            system.finish_tracking()
         final = system.finish_map() if complete else None
         # Waited for here, where a failing mapping process is reported as such (a stop
         # request included), not in the checkpoint after.

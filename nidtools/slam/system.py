@@ -41,6 +41,7 @@ from nidtools.artifacts.frames import PreprocessedFrame
 from nidtools.camera import PinholeCamera
 from nidtools.config import SlamConfig
 from nidtools.errors import ConfigError
+from nidtools.slam.bundle import LocalBundle
 from nidtools.slam.checkpoint import SystemState
 from nidtools.slam.frame_result import FrameResult
 from nidtools.slam.frontends import TrackResult, build_frontend
@@ -115,6 +116,11 @@ class SlamSystem:
         self.graph = KeyframeGraph(camera, cfg.keyframes, cfg.graph)
         self.extent = MapExtent(cfg.map)
         self.frontend = build_frontend(camera, cfg.tracking)
+        self.bundle = (
+            LocalBundle(camera, cfg.bundle, cfg.tracking.features)
+            if cfg.bundle.at != "none" and cfg.graph.enabled
+            else None
+        )
         self.tracker = FrameTracker(
             camera,
             cfg,
@@ -315,6 +321,12 @@ class SlamSystem:
         if self.cfg.graph.enabled:
             t1 = time.perf_counter()
             self.graph.connect(new, k, track.T_ref_cur, track.hessian, self.frontend.relative_pose)
+            if self.bundle is not None and self.cfg.bundle.at == "keyframes":
+                bc = self.cfg.bundle
+                g = self.graph
+                self.bundle.associate(new, g.keyframes, g.bundle_candidates(new, bc.span))
+                window = list(range(max(new - bc.window + 1, 0), new + 1))
+                self.bundle.adjust(window, g.keyframes, g.edges)
             T = self.graph.keyframes[new].T_world_cam
             if self._last_tracked is not None:  # the motion model in the new frame
                 self.tracker.motion.prev = self.graph.pose(self._last_tracked)
@@ -370,6 +382,21 @@ class SlamSystem:
         self.has_map = True
         mc = self.cfg.mapping
         self.map.round(self.rounds.all_keyframes(mc.first_iters + mc.iters * len(self.graph), True))
+
+    def finish_tracking(self) -> None:
+        """After the last frame: the bundle adjustment over every keyframe
+        (``slam.bundle.at`` ``end`` or ``keyframes``), once per run however often it is
+        resumed; the frames hanging from the keyframes follow them."""
+        b = self.bundle
+        if b is None or b.finalized or len(self.graph) < 2:
+            return
+        g, bc = self.graph, self.cfg.bundle
+        for k in range(b.associated, len(g)):
+            b.associate(k, g.keyframes, g.bundle_candidates(k, bc.span))
+        b.adjust(list(range(len(g))), g.keyframes, g.edges)
+        b.finalized = True
+        if self._last_tracked is not None:
+            self.tracker.motion.prev = g.pose(self._last_tracked)
 
     def finish_map(self) -> Reply | None:
         """After the last frame: ``mapping.final_iters`` steps on all keyframes at once
@@ -438,6 +465,7 @@ class SlamSystem:
             finalized=self.finalized,
             rng=dict(self.rng.bit_generator.state),
             torch_generator=self.generator.get_state(),
+            bundle=None if self.bundle is None else self.bundle.state(),
         )
 
     def restore(self, state: SystemState) -> None:
@@ -465,3 +493,5 @@ class SlamSystem:
         self.finalized = state.finalized
         self.rng.bit_generator.state = state.rng
         self.generator.set_state(state.torch_generator)
+        if self.bundle is not None and state.bundle is not None:
+            self.bundle.restore(state.bundle)
