@@ -300,7 +300,13 @@ def main() -> None:
     )
     ap.add_argument("--min-frames", type=int, default=10)
     add_check_option(ap)
-    ap.add_argument("--json", type=Path, help="also write the figures here")
+    ap.add_argument(
+        "--json",
+        type=Path,
+        help="write the figures here (default: bench/results/baselines-<UTC time>.json, with"
+        " the machine, its load and the commit; docs/benchmarks.md's tables come from them)",
+    )
+    ap.add_argument("--no-json", action="store_true", help="write no result file")
     ap.add_argument(
         "--memory-frames",
         type=int,
@@ -318,6 +324,8 @@ def main() -> None:
     for why in skipped:
         print(f"skipped {why}")
     rows = []
+    started = time.time()
+    load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as scratch:
         root = args.cache or Path(scratch)
         for seq in seqs:
@@ -342,10 +350,48 @@ def main() -> None:
         memory = None
         if args.memory_frames and (not args.only or "memory" in args.only):
             memory = memory_run(root / "memory", args.memory_frames, sets)
-    if args.json:
-        args.json.write_text(
-            json.dumps({"overrides": args.overrides, "rows": rows, "memory": memory}, indent=1)
+    if not args.no_json:
+        out = (
+            args.json
+            or RESULTS / f"baselines-{time.strftime('%Y%m%dT%H%MZ', time.gmtime(started))}.json"
         )
+        write_result(out, {"overrides": args.overrides, "rows": rows, "memory": memory},
+                     started, load_before)  # fmt: skip
+        print(f"wrote {out}")
+
+
+RESULTS = Path(__file__).resolve().parent / "results"
+"""Where the benches' result files go, one per run (``bench/results_table.py`` reads them)."""
+
+
+def write_result(path: Path, figures: dict, started: float, load_before: float) -> None:
+    """``figures`` with what makes them comparable: the commit (and whether the tree had
+    changes), the machine, its load before and after, and when the run was."""
+    import platform
+
+    def git(*a: str) -> str:
+        res = subprocess.run(["git", *a], cwd=REPO, capture_output=True, text=True)
+        return res.stdout.strip() if res.returncode == 0 else ""
+
+    record = {
+        "bench": "baselines",
+        "started_utc": _utc(started),
+        "finished_utc": _utc(time.time()),
+        "commit": git("rev-parse", "--short=12", "HEAD"),
+        "dirty": bool(git("status", "--porcelain", "--untracked-files=no")),
+        "machine": {
+            "cpus": os.cpu_count(),
+            "processor": platform.processor() or platform.machine(),
+            "python": platform.python_version(),
+        },
+        "load_before": load_before,
+        "load_after": os.getloadavg()[0],
+        **figures,
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(record, indent=1))
+    tmp.replace(path)
 
 
 def memory_run(work: Path, frames: int, sets: list[str]) -> list[dict]:
@@ -406,15 +452,22 @@ TIME_RATIO = 0.8
 """Issue 25's bar: nid's SLAM loop at most 0.8x Open3D's time per frame, same run."""
 
 MOTION_OUTSIDE_PCT = 2.0
-"""The crowds issue's bar: motion masks flag under 2% of a frame away from the segmenter's."""
+"""The crowds issue's bar, and the real sensor's (issue 43): motion masks flag under 2% of a
+frame away from the segmenter's, on every real and pasted-crowd sequence."""
+
+BONN_ATE_CM = 3.0
+BONN_ATE_RATIO = 0.5
+"""The real sensor's bars (issue 43) on Bonn RGB-D Dynamic: ATE at most 3 cm and at most
+half of Open3D's in the same run."""
 
 
 def check_bars(rows: list[dict], enforce: bool) -> None:
     """The README's claims, checked on this run: nid's ATE at most Open3D's on every
     sequence both ran, its time per frame at most :data:`TIME_RATIO` of Open3D's where
     both ran in this run, and on the crowds the motion masks' share outside the
-    segmenter's mask under :data:`MOTION_OUTSIDE_PCT`. Exits 1 when one is missed and
-    ``enforce``."""
+    segmenter's mask under :data:`MOTION_OUTSIDE_PCT` on the real and pasted crowds, and on
+    Bonn the ATE bars :data:`BONN_ATE_CM` and :data:`BONN_ATE_RATIO`. Exits 1 when one is
+    missed and ``enforce``."""
     bars = Bars()
     for r in rows:
         if r["open3d"]:
@@ -427,10 +480,18 @@ def check_bars(rows: list[dict], enforce: bool) -> None:
                     r["nid"]["s_per_frame"] / r["open3d"]["s_per_frame"],
                     TIME_RATIO,
                 )
-        if r["kind"] == "crowd":
+        if r["kind"] in ("crowd", "real"):
             bars.check(
                 f"{r['name']} motion-only %", r["nid"]["motion_outside_pct"], MOTION_OUTSIDE_PCT
             )
+        if r["name"].startswith("bonn_"):
+            bars.check(f"{r['name']} ATE cm", r["nid"]["ate_cm"], BONN_ATE_CM)
+            if r["open3d"]:
+                bars.check(
+                    f"{r['name']} ATE nid / Open3D",
+                    r["nid"]["ate_cm"] / r["open3d"]["ate_cm"],
+                    BONN_ATE_RATIO,
+                )
     bars.finish(enforce)
 
 
