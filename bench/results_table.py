@@ -29,7 +29,8 @@ def table(record: dict) -> str:
     date = record.get("started_utc", "?")[:10]
     commit = record.get("commit", "?") + ("+" if record.get("dirty") else "")
     lines = [
-        "| sequence | frames | nid ATE cm | Open3D ATE cm | ATE ratio | time ratio | date | commit |",
+        "| sequence | frames | nid ATE cm | Open3D ATE cm | ATE ratio | time ratio | date "
+        "| commit |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for r in record["rows"]:
