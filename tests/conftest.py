@@ -21,6 +21,7 @@ FR3_WALKING_XYZ = DATA / "tum" / "rgbd_dataset_freiburg3_walking_xyz_3frames"
 FR3_HALFSPHERE = DATA / "tum" / "rgbd_dataset_freiburg3_walking_halfsphere_10rgb"
 REPLICA_OFFICE0 = DATA / "replica" / "office0"
 FR3_GROUNDTRUTH = DATA / "tum" / "fr3_dynamic_groundtruth"
+BONN_CROWD = DATA / "bonn" / "rgbd_bonn_crowd_frames206-430"
 
 
 TUM_DOWNLOAD = "https://cvg.cit.tum.de/data/datasets/rgbd-dataset/download"
@@ -85,6 +86,16 @@ def fr3_groundtruth() -> Path:
     return _need(
         FR3_GROUNDTRUTH,
         _tum("fr3 sitting/walking sequences", "the groundtruth.txt and associations"),
+    )
+
+
+@pytest.fixture(scope="session")
+def bonn_crowd() -> Path:
+    """Bonn RGB-D Dynamic ``crowd``, colour frames 206-430: people on 30-65% of the view."""
+    return _need(
+        BONN_CROWD,
+        "colour frames 206-430 of Bonn RGB-D Dynamic's rgbd_bonn_crowd "
+        "(https://www.ipb.uni-bonn.de/data/rgbd-dynamic-dataset/, TUM layout kept)",
     )
 
 

@@ -476,6 +476,32 @@ def _report_progress(replies: mp.Queue, seq: int, done: int, total: int) -> None
     replies.put(("progress", seq, done, total))
 
 
+class _TestFault:
+    """The tests' hook into the mapping process (``NID_TEST_MAP_FAULT``): ``memory:N``
+    raises a real :class:`MemoryError` in the N-th mapping round, ``drop:N`` sends no
+    reply to the N-th request and goes on. Unset (every user's run) it does nothing."""
+
+    ENV = "NID_TEST_MAP_FAULT"
+
+    def __init__(self, kind: str = "", n: int = 0):
+        self.kind, self.n = kind, n
+
+    @classmethod
+    def from_env(cls) -> _TestFault:
+        spec = os.environ.get(cls.ENV, "")
+        kind, _, n = spec.partition(":")
+        if kind not in ("memory", "drop") or not n.isdigit():
+            return cls()
+        return cls(kind, int(n))
+
+    def strike(self, seq: int, round_number: int) -> None:
+        if self.kind == "memory" and round_number == self.n:
+            raise MemoryError(f"test hook {self.ENV}=memory:{self.n}")
+
+    def drops(self, seq: int) -> bool:
+        return self.kind == "drop" and seq == self.n
+
+
 def _serve(
     requests: mp.Queue,
     replies: mp.Queue,
@@ -507,6 +533,8 @@ def _serve(
 
     replies._on_queue_feeder_error = feeder_failed  # type: ignore[attr-defined]
     server = MapServer(PinholeCamera.from_dict(camera), cfg)
+    fault = _TestFault.from_env()
+    rounds = 0
     warm_up()  # while the caller reads its first frame
     parent = mp.parent_process()
     while not broken:
@@ -523,7 +551,12 @@ def _serve(
             kwargs = {}
             if want_progress:
                 kwargs["progress"] = functools.partial(_report_progress, replies, seq)
-            replies.put(("ok", seq, _REQUESTS[method](server, *args, **kwargs)))
+            rounds += method == "round"
+            fault.strike(seq, rounds if method == "round" else 0)
+            value = _REQUESTS[method](server, *args, **kwargs)
+            if fault.drops(seq):
+                continue
+            replies.put(("ok", seq, value))
         except BaseException as exc:  # reported to the parent, which raises it
             replies.put(("error", seq, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
     replies.put(("exit", -1, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024))

@@ -45,7 +45,36 @@ def test_pnp_finds_the_motion_capture_pose_between_two_real_frames(pair):
     gap_m, gap_deg = _gap(true, pnp.T_ref_cur)
     moved_m, _ = _gap(np.eye(4), true)
     assert moved_m > 0.02  # the frames are apart ...
-    assert gap_m < 0.015 and gap_deg < 0.8  # ... and PnP finds how far
+    assert gap_m < 0.006 and gap_deg < 0.8  # ... and PnP finds how far (2.7 mm, 0.46 deg)
+
+
+def test_matches_moved_off_their_point_are_no_inliers_of_the_refined_pose(pair):
+    """A third of the current frame's keypoints moved 31 px (their descriptors kept, so
+    they still match): the pose holds and the inliers the anchors get are the untouched
+    matches only (289 of the 301 untouched, measured), re-checked at the refined pose.
+    Broken by dropping the reprojection re-check in ``solve_pnp``: all 431 matches."""
+    cam, a, b = pair
+    cfg = FeatureConfig()
+    ex = FeatureExtractor(cam, cfg)
+    fa = ex.extract(a.color_rgb, a.depth_m, None)
+    fb = ex.extract(b.color_rgb, b.depth_m, None)
+    moved = np.random.default_rng(0).random(len(fb)) < 0.35
+    kp = fb.keypoints_px.copy()
+    kp[moved] += np.float32([25, -18])
+    fb = FeatureView(kp, fb.descriptors, fb.points_cam, fb.has_depth)
+    pnp = solve_pnp(fa, fb, cam, cfg)
+    assert pnp is not None
+    i_ref, i_cur = match(fa, fb, cfg.ratio)
+    i_ref, i_cur = i_ref[fa.has_depth[i_ref]], i_cur[fa.has_depth[i_ref]]
+    untouched = int((~moved[i_cur]).sum())
+    assert pnp.matches == len(i_ref) and untouched < 0.75 * pnp.matches
+    assert 0.9 * untouched <= pnp.inliers <= untouched
+    moved_ref_px = fa.keypoints_px[i_ref[moved[i_cur]]]
+    hit = (np.abs(pnp.ref_px[:, None] - moved_ref_px[None]).sum(-1) < 1e-3).any(1)
+    assert not hit.any()
+    true = invert_pose(a.T_world_cam) @ b.T_world_cam
+    gap_m, gap_deg = _gap(true, pnp.T_ref_cur)
+    assert gap_m < 0.006 and gap_deg < 0.8
 
 
 def test_no_keypoint_lies_on_or_near_the_mask(pair):

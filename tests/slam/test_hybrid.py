@@ -63,3 +63,67 @@ def test_a_guess_far_off_adds_the_features_pose_as_a_second_start(tracked, offse
     gap_m, gap_deg = _gap(T_true, res.T_world_cam)
     assert gap_m < 0.01 and gap_deg < 0.5
     assert res.T_ref_cur_features is not None
+
+
+@pytest.fixture
+def pair(fr1_xyz):
+    """fr1/xyz frames 0 (the keyframe) and 6 in a hybrid front-end, and their poses."""
+    seq = open_sequence(fr1_xyz)
+    a, b = seq[0], seq[6]
+    fe = HybridFrontend(seq.camera, TrackingConfig())
+    fe.add_keyframe(0, Keyframe(0, 0.0, a.color_rgb, a.depth_m, a.T_world_cam))
+    view = fe.view(b.color_rgb, b.depth_m, np.zeros(a.depth_m.shape, bool))
+    return fe, view, a.T_world_cam, b.T_world_cam
+
+
+def _stuck(fe, monkeypatch, T_world_ref, where: dict[str, np.ndarray], share: dict[str, float]):
+    """Make every dense alignment settle at ``where[start]`` (a world pose) with match
+    share ``share[start]``, by the start it is given (``motion`` or ``features``)."""
+    align = fe._align
+
+    def settled(view, k, T_ref_cur, anchors=None, wide=False):
+        res = align(view, k, T_ref_cur, anchors, wide)
+        name = "features" if len(settled.calls) else "motion"
+        settled.calls.append(name)
+        res.T_ref_cur = invert_pose(T_world_ref) @ where[name]
+        res.inlier_share = share[name]
+        return res
+
+    settled.calls = []
+    monkeypatch.setattr(fe, "_align", settled)
+    return settled.calls
+
+
+def test_the_start_that_matches_more_of_the_frame_wins(pair, monkeypatch):
+    """Two starts (the guess 5 cm off): each alignment's end is made up, and the one
+    with the larger match share is the track, whichever start it came from. Broken by
+    keeping the first start's (or the last's): one of the two cases fails."""
+    fe, view, T_ref, T_true = pair
+    guess = T_true @ se3_exp(np.array([0.05, 0, 0, 0, 0, 0]))
+    near = T_true @ se3_exp(np.array([0.004, 0, 0, 0, 0, 0]))
+    for winner, shares in (("motion", (0.8, 0.7)), ("features", (0.7, 0.8))):
+        where = {"motion": near if winner == "motion" else guess}
+        where["features"] = near if winner == "features" else guess
+        share = {"motion": shares[0], "features": shares[1]}
+        calls = _stuck(fe, monkeypatch, T_ref, where, share)
+        res = fe.track(view, 0, T_ref, guess)
+        assert calls == ["motion", "features"]
+        assert res.start == winner and _gap(near, res.T_world_cam)[0] < 1e-6
+        monkeypatch.undo()
+
+
+def test_a_strong_feature_pose_the_dense_terms_will_not_reach_is_the_pose_placed(pair, monkeypatch):
+    """Both dense alignments settle 15 cm from where 100+ PnP inliers agree the camera
+    is (a sensor whose depth and colour disagree): the features' pose is the track, not
+    only its reason string. Broken by keeping the dense result: 15 cm off."""
+    fe, view, T_ref, T_true = pair
+    off = T_true @ se3_exp(np.array([0.15, 0, 0, 0, 0, 0]))
+    _stuck(
+        fe, monkeypatch, T_ref, {"motion": off, "features": off}, {"motion": 0.9, "features": 0.9}
+    )
+    res = fe.track(view, 0, T_ref, T_true @ se3_exp(np.array([0.05, 0, 0, 0, 0, 0])))
+    assert res.start == "features only" and res.feature_inliers >= 100
+    np.testing.assert_allclose(res.T_ref_cur, res.T_ref_cur_features, atol=1e-12)
+    np.testing.assert_allclose(res.T_world_cam, T_ref @ res.T_ref_cur_features, atol=1e-12)
+    gap_m, gap_deg = _gap(T_true, res.T_world_cam)
+    assert gap_m < 0.015 and gap_deg < 0.5  # the features' pose: the motion capture's

@@ -69,9 +69,7 @@ def test_a_runaway_track_stays_within_the_map_budget(synth_frames, monkeypatch):
     assert used <= system.budget_bytes
     assert system.growth_refused > 0 or any("budget" in r.lost for r in results)
     lost = [r for r in results if "budget" in r.lost]
-    assert lost  # the view past the budget is not trusted ...
-    assert all(not r.keyframe and r.inpainted is None for r in lost if not r.recovered)
-    # ... and a frame that no hypothesis places inside the budget goes no further
+    assert lost  # the view past the budget is not trusted
     # Without the budget the same run grows the map past it.
     wide = _config(["slam.map.max_memory_mb=100000"])
     free = SlamSystem(cam, wide.slam)
@@ -100,3 +98,27 @@ def test_the_grids_memory_estimate_is_what_the_tables_take(extent):
     nmap = GridMap.create(cfg, lo, hi, 0)
     assert GridMap.memory_bytes(cfg, lo, hi) == _table_bytes(nmap)
     assert GridMap.memory_bytes(cfg, *nmap.bounds) == _table_bytes(nmap)  # on the lattice
+
+
+def test_a_frame_past_the_budget_that_nothing_recovers_goes_no_further(synth_frames, monkeypatch):
+    """The runaway track with recovery finding nothing (``FrameTracker._recover`` gives
+    None): each frame lost past the budget is no keyframe and is not inpainted, and the
+    map stays within budget. Broken by trusting a lost frame (``trusted = True`` in
+    ``SlamSystem.process``): it becomes a keyframe."""
+    from nidtools.slam.tracking import FrameTracker
+
+    _runaway(monkeypatch)
+    monkeypatch.setattr(FrameTracker, "_recover", lambda self, *a, **k: None)
+    with FramesReader(synth_frames) as reader:
+        frames = [reader[i] for i in range(len(reader))]
+        cam = reader.camera
+    first = SlamSystem(cam, resolve_config(overrides=FAST).slam)
+    first.process(frames[0])
+    assert first.extent.box is not None
+    budget_mb = 2 * GridMap.memory_bytes(first.cfg.map, *first.extent.box) / 1e6
+    system = SlamSystem(cam, _config([f"slam.map.max_memory_mb={budget_mb}"]).slam)
+    results = [system.process(f) for f in frames]
+    unrecovered = [r for r in results if "budget" in r.lost and not r.recovered]
+    assert unrecovered, [r.lost for r in results]
+    assert all(not r.keyframe and r.inpainted is None for r in unrecovered)
+    assert _table_bytes(system.map.scene_map()) <= system.budget_bytes

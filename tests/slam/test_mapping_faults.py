@@ -216,3 +216,47 @@ def test_sigterm_to_the_whole_process_group_checkpoints_and_ends_with_143(frames
     line = _ends_with_one_line(proc, 143, "interrupted: stopped by SIGTERM after frame ")
     assert "the checkpoint is written" in line
     _resumes(frames, out)
+
+
+def _start_with_fault(frames: Path, out: Path, fault: str, *sets: str) -> subprocess.Popen:
+    """A run whose mapping process meets ``fault`` (``NID_TEST_MAP_FAULT``, the map
+    server's test hook): ``memory:N`` raises a real MemoryError in its N-th round,
+    ``drop:N`` sends no reply to its N-th request."""
+    extra = [a for s in sets for a in ("--set", s)]
+    return subprocess.Popen(
+        [sys.executable, "-m", "nidtools.cli.main", "slam", str(frames), "-o", str(out),
+         "--threads", "2", "-q", *_sets(), *extra],
+        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, "NID_TEST_MAP_FAULT": fault},
+    )  # fmt: skip
+
+
+def test_a_memory_error_in_the_mapping_process_keeps_the_map_of_the_checkpoint_before(
+    frames, tmp_path
+):
+    """A real MemoryError in the mapping process (its 25th round, after the periodic
+    checkpoints of frames 10 and 20 stored maps): the run ends with the memory line, not
+    a generic one, and the checkpoint it leaves holds the map of frame 20's checkpoint,
+    not "no map yet"; ``--resume`` finishes the run. Broken by reporting it as any
+    mapping failure (the line), or by storing the empty map (the checkpoint)."""
+    from nidtools.slam.checkpoint import load_checkpoint
+
+    out = tmp_path / "run"
+    proc = _start_with_fault(frames, out, "memory:25", "slam.checkpoint_every=10")
+    line = _ends_with_one_line(proc, 1, "the mapping process ran out of memory (MemoryError")
+    assert "the map as of the checkpoint before, ckpt.pt" in line, line
+    state = load_checkpoint(out / "ckpt.pt")["state"]
+    assert state["map"] is not None and state["map_rounds"] >= 20
+    assert 20 <= len(state["poses"]) <= FRAMES
+    _resumes(frames, out)
+
+
+def test_a_reply_the_mapping_process_never_sent_ends_the_run_with_one_line(frames, tmp_path):
+    """The mapping process answers its 12th request not at all and goes on: the next
+    reply carries the next request's number, and the run ends saying which reply was
+    lost instead of taking it for the one it waited for (or waiting forever). Broken by
+    dropping the sequence check: the run goes on with a wrong reply."""
+    out = tmp_path / "run"
+    proc = _start_with_fault(frames, out, "drop:12")
+    line = _ends_with_one_line(proc, 1, "reply to request 12 was lost (got one to 13)")
+    assert line.startswith("error: ")
