@@ -355,8 +355,8 @@ def main() -> None:
             args.json
             or RESULTS / f"baselines-{time.strftime('%Y%m%dT%H%MZ', time.gmtime(started))}.json"
         )
-        write_result(out, {"overrides": args.overrides, "rows": rows, "memory": memory},
-                     started, load_before)  # fmt: skip
+        figures = {"overrides": args.overrides, "only": args.only, "rows": rows, "memory": memory}
+        write_result(out, figures, started, load_before)
         print(f"wrote {out}")
 
 

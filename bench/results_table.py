@@ -19,9 +19,12 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def newest(folder: Path = RESULTS) -> Path | None:
-    """The newest baselines result file in ``folder`` (by its name's UTC time)."""
-    files = sorted(folder.glob("baselines-*.json"))
-    return files[-1] if files else None
+    """The newest baselines result file in ``folder`` (by its name's UTC time) of a run
+    over every sequence (one with ``--only`` is a partial recheck, no results table)."""
+    for path in sorted(folder.glob("baselines-*.json"), reverse=True):
+        if not json.loads(path.read_text()).get("only"):
+            return path
+    return None
 
 
 def table(record: dict) -> str:
