@@ -74,8 +74,8 @@ def console() -> None:
     ends): with torch loaded it walks every object of every module only to free them
     anyway. From its last output to its end, ``nid slam`` on fr1/xyz's 9 frames took
     0.63-0.78 s, 0.14-0.25 s with it (2026-12-22, x4 alternating; fr1/rpy from 600 0.66 ->
-    0.19 s, the synthetic hand-held room 0.81 -> 0.18; the README gives the other
-    commands'). Only here, not in :func:`main`, which tests call in their own
+    0.19 s, the synthetic hand-held room 0.81 -> 0.18; git history of the README
+    gives the other commands'). Only here, not in :func:`main`, which tests call in their own
     process."""
     try:
         main()

@@ -371,22 +371,10 @@ class TrackingConfig:
     RGB-D alignment to the reference keyframe from a constant-velocity guess; ``hybrid``,
     ORB features matched to the keyframe first (RANSAC PnP on its depth), whose pose
     starts the dense alignment, whose inliers anchor it, and which wins where many
-    features agree on a pose the dense solution stays far from. Measured (ATE cm, dense ->
-    hybrid, reference ``oldest``, 2026-12-17): fr1/rpy first 200 1.77 -> 1.78, from 600
-    0.95 -> 0.95, fr1/xyz 0.40 -> 0.39; with three people pasted in (``bench/crowd.py``)
-    3.31 -> 3.53 and 2.35 -> 2.32; synthetic hand-held 0.19 -> 0.19, fast rotation 0.29 ->
-    0.29, 600-frame loop 0.32 -> 0.32; hybrid costs an ORB extraction and a PnP per frame.
-    Since ORB no longer sees masked pixels (``features._fill_masked``; before, a mover
-    moved hybrid's pose by 0.3 mm through the patches of keypoints beside it), hybrid
-    gives 1.78, 0.95 and 0.39 on the static segments and 0.29 on the synthetic fast
-    rotation (the same), 4.24 and 2.32 on the crowds (the first 0.7 cm worse: its
-    features along the people's edges changed; 4.24 again on an idle machine). Single
-    runs of the crowds say little: over five runs each with ``sigma_geo_m`` moved by 0.1%
-    (2026-12-22), the crowd on the first 200 gave 3.31-3.51 cm dense (mean 3.44) and
-    3.33-4.63 hybrid (3.85), the one from 600 2.27-2.36 (2.30) and 2.24-2.34 (2.28).
-    So ``dense`` by default; the ``bonn`` preset takes ``hybrid``, since on that sensor an
-    ORB + PnP probe held where dense alignment drifted (no Bonn frames were at hand to
-    measure it here)."""
+    features agree on a pose the dense solution stays far from. ``dense`` by default: on
+    TUM and the synthetic rooms the two agree (fr1/rpy first 200 1.77 against 1.78 cm)
+    and hybrid costs an ORB extraction and a PnP per frame; the ``bonn`` preset takes
+    ``hybrid`` (``docs/decisions/2026-12-17-tracking-frontend.md``)."""
     features: FeatureConfig = field(default_factory=FeatureConfig)
     lost: LostConfig = field(default_factory=LostConfig)
 
@@ -400,7 +388,7 @@ class TrackingConfig:
     guess is further off, and a coarser level widens the alignment's basin. Frames as
     they come at 30 Hz never use them, so offline runs are the same bit for bit.
     Measured (ATE cm, 0 -> 1, the frames a realtime run tracked replayed, and every 3rd
-    frame): see the README's realtime figures."""
+    frame): ``docs/decisions/2026-12-18-realtime-pace.md``."""
     wide_after_s: Positive = 0.05
     """Time gap past which a frame is aligned with ``wide_levels`` (1.5 frames at 30 Hz)."""
     iterations: list[Count] = field(default_factory=lambda: [12, 8, 6])
@@ -615,26 +603,10 @@ class InpaintConfig:
 @dataclass
 class MotionConfig:
     """Geometric motion masks (``nidtools/slam/motion.py``): pixels in front of the
-    static surface the last keyframes saw join the frame's dynamic mask.
-
-    ``python bench/bench_motion.py`` (120 frames at 320x240; ATE cm): without any
-    segmentation, synth-walking 55.9 without masks, 0.80 with motion masks (0.64 with
-    ground-truth masks), IoU 0.83; synth-objects 59.2 -> 0.77 (0.77), IoU 0.89; with a
-    segmenter that misses 40% of the frames and the box, 0.66 and 0.80 (IoU 0.93, 0.89);
-    the static room: nothing flagged, trajectory unchanged, 1.075x the time. Real static
-    fr1/rpy: 0.33% (first 200) and 1.39% (from 600) of the pixels flagged, ATE 1.80 vs
-    1.81 and 0.94 vs 0.93 cm without them.
-
-    Tried and not kept (2026-12-22; dense, ATE cm over all eight bench sequences): a seed
-    must also have been seen through by a keyframe (its point moved into the keyframe
-    lands where that keyframe measured a farther surface). On the static synthetic loop
-    that took the frames flagged from 240 of 599 to 0, but the crowds lost: at the nearest
-    pixel 2.27 -> 3.45 (from 600) and 3.31 -> 3.86 (first 200); within the warp's slack
-    3.31 -> 6.93 (13 lost). Over ten start frames (``bench/bench_spread.py``) at the
-    nearest pixel: from 600 mean 2.88 -> 3.55 (every start 3.35-3.88), first 200 3.74 ->
-    6.08 (one start 26.2 cm, 44 frames lost). What is kept is the weaker test,
-    ``seeds_in_view``.
-    """
+    static surface the last keyframes saw join the frame's dynamic mask. Without any
+    segmentation they take synth-walking from 55.9 to 0.80 cm ATE (0.64 with the
+    ground-truth masks) and flag nothing on the static room
+    (``docs/decisions/2026-12-22-motion-masks.md``)."""
 
     enabled: bool = True
     keyframes: AtLeastOne = 2
@@ -659,20 +631,10 @@ class MotionConfig:
     seeds_in_view: bool = True
     """A seed counts only where its point, moved into some keyframe, lands inside that
     keyframe's image: a pixel in front of a surface a keyframe saw only through parallax
-    (near geometry coming in at the image border as the camera moves, which that keyframe
-    never looked at) is no evidence of motion. On the static synthetic loop such pixels
-    were flagged on 240 of 599 frames, each then tracked again. Measured (dense, tracking
-    only, 2026-12-22): six bench sequences bit-identical; the loop 0.324 -> 0.328 cm
-    (0.316 -> 0.318 mean over start frames 0-3); over ten start frames
-    (``bench/bench_spread.py``) the crowd from 600 the same on every start, the crowd on
-    the first 200 a mean of 3.74 -> 3.58 cm and 16 -> 10 frames lost (its start at frame
-    0 alone 3.31 -> 3.52: why it was first dropped). With the ``hybrid`` front-end: six
-    sequences bit-identical, the loop 0.323 -> 0.327, the crowd on the first 200 from six
-    start frames a mean of 5.06 -> 3.58 cm (two starts had lost it at 7.4 and 7.8 cm), 19
-    -> 6 frames lost, the crowd from 600 the same on all six. Tracking the whole loop
-    (``bench/bench_tracking.py``, idle machine, alternating x2): dense 32.3 / 32.6 ->
-    27.8 / 27.5 ms a frame, hybrid 52.5 / 54.0 -> 39.2 / 40.3. False keeps the test of
-    every seed against the nearest prediction only."""
+    (near geometry coming in at the image border) is no evidence of motion. Over ten
+    start frames the pasted crowd on fr1/rpy's first 200 went 3.74 -> 3.58 cm mean, 16 ->
+    10 frames lost (``docs/decisions/2026-12-22-motion-masks.md``). False keeps the test
+    of every seed against the nearest prediction only."""
     min_region_share: Share = 0.002
     """Connected regions smaller than this share of the frame are dropped."""
     grow_steps: Count = 40

@@ -22,7 +22,7 @@ pool is made:
 * nidtools' own helper threads (reading frames ahead, deflating them, encoding PNGs)
   come from :func:`helper_pool`, and a stage gives them none at one thread: with
   ``--threads 1`` a process runs its work on one thread, helpers inline. With N >= 2
-  each stage adds at most its named helpers beside its N-thread pools (README, "Threads").
+  each stage adds at most its named helpers beside its N-thread pools (``docs/batch-runs.md``).
 """
 
 from __future__ import annotations

@@ -156,7 +156,7 @@ class MotionModel:
     motion is scaled to it, ``exp(k log(T_prev_cur))`` with ``k`` the gaps' ratio.
 
     Measured at ``slam.pace: realtime`` on fr1/rpy first 200 (where a fast turn with
-    frames dropped lost the track): see the README's realtime figures."""
+    frames dropped lost the track): ``docs/decisions/2026-12-18-realtime-pace.md``."""
 
     def __init__(self) -> None:
         self.prev: np.ndarray | None = None
