@@ -35,17 +35,38 @@ variants=(
     "no_masking            pre slam.use_masks=false"
     "neural_tracking       pre slam.tracking.prealign=false slam.tracking.neural_iters=30"
 )
-runs=()
-for line in "${variants[@]}"; do
-    read -r name frames overrides <<<"$line"
-    sets=("${common[@]}")
+# One variant: track and map, mesh, evaluate (its own folder; run beside others with JOBS).
+variant() {
+    local name=$1 frames=$2 overrides=$3
+    local sets=("${common[@]}") run="$out/$name" mesh=()
     for o in $overrides; do sets+=(--set "$o"); done
-    run="$out/$name"
     nid slam "$out/$frames/frames.h5" -o "$run" --overwrite -q "${sets[@]}"
     nid extract-mesh "$run/ckpt.pt" -o "$run/mesh.ply" -q "${common[@]}"
-    mesh=()
     if [ -f "$data/mesh_seen.ply" ]; then mesh=(--mesh "$run/mesh.ply" --gt-mesh "$data/mesh_seen.ply"); fi
     nid evaluate "$run/traj.txt" --gt "$gt" "${mesh[@]}" -o "$run/metrics.json" -q "${common[@]}"
-    runs+=("$run")
+}
+
+# JOBS=N runs N variants at once (give each `--set slam.threads=...` through SET so that
+# jobs x threads fits the cores); the default runs them one after another.
+jobs=${JOBS:-1}
+runs=()
+pids=()
+for line in "${variants[@]}"; do
+    read -r name frames overrides <<<"$line"
+    runs+=("$out/$name")
+    rm -f "$out/$name/metrics.json"  # an earlier run's must not stand for a failed one
+    if [ "$jobs" -le 1 ]; then
+        variant "$name" "$frames" "$overrides"
+        continue
+    fi
+    while [ "$(jobs -rp | wc -l)" -ge "$jobs" ]; do wait -n || true; done
+    variant "$name" "$frames" "$overrides" &
+    pids+=($!)
 done
+failed=0
+for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null || true; done
+for run in "${runs[@]}"; do
+    [ -f "$run/metrics.json" ] || { echo "error: variant $(basename "$run") failed" >&2; failed=1; }
+done
+[ "$failed" -eq 0 ] || exit 1
 nid summarize "${runs[@]}" --csv "$out/ablation.csv" --md "$out/ablation.md"

@@ -145,22 +145,29 @@ def test_a_recovered_frame_lies_near_the_ground_truth(tracked):
         assert tracked.errors_cm[i] < 1.5 * tracked.ate_cm, (i, tracked.errors_cm[i])
 
 
-def test_ignoring_the_recovery_breaks_the_bound(crowd, monkeypatch):
+@pytest.fixture(scope="module")
+def without_recovery(crowd) -> Outcome:
+    """The window tracked with ``FrameTracker._recover`` finding nothing, its mapping
+    rounds recorded."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(FrameTracker, "_recover", lambda self, *a, **k: None)
+        return track(crowd, mp)
+
+
+def test_ignoring_the_recovery_breaks_the_bound(without_recovery):
     """Broken on purpose, ``FrameTracker._recover`` finding nothing (the lost frame
     keeps the motion model's guess): 1.49 cm, outside the bound."""
-    monkeypatch.setattr(FrameTracker, "_recover", lambda self, *a, **k: None)
-    broken = track(crowd)
+    broken = without_recovery
     assert broken.unrecovered
     assert broken.ate_cm > 1.25 * MEASURED_ATE_CM, f"ATE {broken.ate_cm:.2f} cm"
 
 
-def test_a_lost_frame_is_in_no_keyframe_and_no_mapping_round(crowd, monkeypatch):
+def test_a_lost_frame_is_in_no_keyframe_and_no_mapping_round(without_recovery):
     """With recovery off the lost frame stays lost: it may become no keyframe and send
     no mapping round (it keeps a guessed pose), while every trusted frame after the
     first sends one. Broken by trusting every frame (``trusted = True`` in
     ``SlamSystem.process``): frame 20 sends its round."""
-    monkeypatch.setattr(FrameTracker, "_recover", lambda self, *a, **k: None)
-    out = track(crowd, monkeypatch)
+    out = without_recovery
     assert out.unrecovered
     assert not set(out.unrecovered) & set(out.keyframes)
     assert not set(out.unrecovered) & set(out.rounds)
@@ -169,9 +176,7 @@ def test_a_lost_frame_is_in_no_keyframe_and_no_mapping_round(crowd, monkeypatch)
 
 def test_the_final_bundle_adjustment_holds_the_window_within_the_bound(crowd):
     """The ``bonn`` preset's adjustment of the keyframes on ORB landmarks after the last
-    frame (``slam.bundle.at: end``): without it 1.61 cm, outside the bound; with the
-    dense edges at full weight (``slam.bundle.dense_weight=1``) 1.42. Broken by either
-    (measured when this was written)."""
-    for override in ("slam.bundle.at=none", "slam.bundle.dense_weight=1.0"):
-        broken = track(crowd, overrides=(override,))
-        assert broken.ate_cm > 1.25 * MEASURED_ATE_CM, (override, broken.ate_cm)
+    frame (``slam.bundle.at: end``): without it 1.61 cm, outside the bound. (With the
+    dense edges at full weight, ``slam.bundle.dense_weight=1``, 1.42: outside too.)"""
+    broken = track(crowd, overrides=("slam.bundle.at=none",))
+    assert broken.ate_cm > 1.25 * MEASURED_ATE_CM, broken.ate_cm

@@ -4,7 +4,6 @@ mapping cannot keep up with is dropped and said so."""
 from __future__ import annotations
 
 import json
-import time
 
 import numpy as np
 import pytest
@@ -109,14 +108,23 @@ def test_a_fixed_frame_choice_drops_the_others_the_same_every_run(synth_frames, 
 def test_realtime_that_keeps_up_tracks_every_frame_as_offline_does(
     synth_frames, tmp_path, monkeypatch
 ):
-    """A slow camera (a tenth of the recording's speed): no frame is dropped, and the
-    trajectory is the offline run's (tracking never reads the map, whose rounds may drop)."""
-    _with_clock_speed(monkeypatch, 0.1)
-    t0 = time.perf_counter()
+    """A camera that delivers each frame only once tracking has waited for it (its clock
+    advances in the run's waits alone, so no machine is too slow for it): no frame is
+    dropped, the run waited the recording's 15 frame periods for them, and the
+    trajectory is the offline run's (tracking never reads the map, whose rounds may
+    drop). Broken by ``SensorClock.next_frame`` skipping a frame it need not (``done +
+    2``): frames dropped."""
+    fake = _FakeTime()
+
+    class Patient(SensorClock):
+        def __init__(self, timestamps_s, start=0):
+            super().__init__(timestamps_s, start, now=fake.now, sleep=fake.sleep)
+
+    monkeypatch.setattr(pipeline, "SensorClock", Patient)
     rt = resolve_config(overrides=[*FAST, "slam.pace=realtime", "slam.threads=2"])
     summary = run_slam(synth_frames, tmp_path / "rt", rt, progress=False)
     assert summary.dropped == 0 and summary.tracked == 16
-    assert time.perf_counter() - t0 >= 15 / 30 * 10 * 0.9  # it waited for the frames
+    assert sum(fake.slept) == pytest.approx(15 / 30, rel=0.01)  # it waited for each frame
     offline = resolve_config(overrides=[*FAST, "slam.threads=2"])
     run_slam(synth_frames, tmp_path / "off", offline, progress=False)
     assert (tmp_path / "rt" / "traj.txt").read_text() == (tmp_path / "off" / "traj.txt").read_text()
