@@ -59,6 +59,23 @@ class In:
         return self.interval
 
 
+@dataclass(frozen=True)
+class Registered:
+    """The value must name an entry of a registry of :mod:`nidtools.registry`
+    (``frontends``, ``map_kinds``, ``layouts``, ``segmenters``): nidtools' own, an
+    installed plug-in's, or one registered at run time; checked where the value is read."""
+
+    registry: str
+
+    def check(self, value: Any, where: str) -> None:
+        from nidtools.registry import REGISTRIES
+
+        REGISTRIES[self.registry].check(value, where)
+
+    def __str__(self) -> str:
+        return f"a name of {self.registry}"
+
+
 Positive = Annotated[float, In("(0, inf)")]
 NonNegative = Annotated[float, In("[0, inf)")]
 Share = Annotated[float, In("[0, 1]")]
@@ -94,7 +111,7 @@ class IntrinsicsConfig:
 class DatasetConfig:
     """How a dataset folder is read."""
 
-    layout: str = "auto"
+    layout: Annotated[str, Registered("layouts")] = "auto"
     """Folder layout, one of :data:`nidtools.datasets.LAYOUTS` (``tum``, ``replica``,
     ``folder``); ``auto`` detects it from the files present."""
     start: Count = 0
@@ -159,7 +176,7 @@ class PreprocessConfig:
     keeps those sections as given (:attr:`backend_keys`) for the stage to check and fill
     in (:func:`nidtools.preprocess.segmenter.with_segmenter_configs`)."""
 
-    segmenter: str = "yolo"
+    segmenter: Annotated[str, Registered("segmenters")] = "yolo"
     """What marks dynamic objects: a name of
     :data:`nidtools.preprocess.segmenter.BACKENDS` (``yolo``, ``masks``, ``none``)."""
     depth_revision: DepthRevisionConfig = field(default_factory=DepthRevisionConfig)
@@ -244,7 +261,7 @@ class MapConfig:
     written. Stored configs hold the resolved section, every key at its value.
     """
 
-    kind: str = "grids"
+    kind: Annotated[str, Registered("map_kinds")] = "grids"
     """The representation (:data:`nidtools.slam.maps.MAP_KINDS`); ``grids``: NICE-SLAM's
     dense feature grids with MLP decoders, the paper's map."""
     bounds: list[float] | None = None
@@ -366,7 +383,7 @@ class LostConfig:
 class TrackingConfig:
     """Tracking: dense RGB-D pre-alignment, then neural refinement (paper eq. 6)."""
 
-    frontend: Literal["dense", "hybrid"] = "dense"
+    frontend: Annotated[str, Registered("frontends")] = "dense"
     """The tracker (``nidtools.slam.frontends.FRONTENDS``): ``dense``, coarse-to-fine
     RGB-D alignment to the reference keyframe from a constant-velocity guess; ``hybrid``,
     ORB features matched to the keyframe first (RANSAC PnP on its depth), whose pose
@@ -842,7 +859,7 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
         base, *meta = typing.get_args(tp)
         value = _convert(value, base, where)
         for m in meta:
-            if isinstance(m, In):
+            if isinstance(m, In | Registered):
                 m.check(value, where)
         return value
     if origin in (typing.Union, types.UnionType):

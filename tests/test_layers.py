@@ -4,7 +4,7 @@
 Layers, bottom first (the README draws them):
 
 0. utilities: errors, atomic, geometry, threads, memory, progress, timing, prefetch,
-   imageio, association (and the package root, which holds the version);
+   imageio, association, registry (and the package root, which holds the version);
 1. conventions: config, camera, trajectory;
 2. artifacts (the versioned files between stages);
 3. sources: datasets, synth;
@@ -29,6 +29,7 @@ LAYERS: list[set[str]] = [
     {
         "nidtools",
         "errors",
+        "registry",
         "atomic",
         "jit",
         "geometry",

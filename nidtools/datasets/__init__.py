@@ -7,17 +7,18 @@
 
 Each yields :class:`RGBDFrame` lazily through an :class:`RGBDSequence`. A new layout is
 one module with a :class:`DatasetLayout` (its ``LAYOUT``) plus one entry in
-:data:`LAYOUTS`, or :func:`register_layout` from the module itself.
+:data:`nidtools.registry.LAYOUTS` (from outside nidtools: an entry point in the
+``nidtools.layouts`` group, or :func:`register_layout` from the module itself).
 """
 
 from __future__ import annotations
 
-import importlib
 from pathlib import Path
 
 from nidtools.config import DatasetConfig
 from nidtools.datasets.base import DatasetLayout, FrameRecord, RGBDFrame, RGBDSequence
-from nidtools.errors import ConfigError, DatasetError
+from nidtools.errors import DatasetError
+from nidtools.registry import LAYOUTS
 
 __all__ = [
     "LAYOUTS",
@@ -32,28 +33,15 @@ __all__ = [
     "register_layout",
 ]
 
-LAYOUTS: dict[str, str] = {
-    "tum": "nidtools.datasets.tum:LAYOUT",
-    "replica": "nidtools.datasets.replica:LAYOUT",
-    "folder": "nidtools.datasets.folder:LAYOUT",
-}
-"""``dataset.layout`` -> ``module:attribute`` of its :class:`DatasetLayout`, in the order
-auto-detection tries them."""
-
 
 def register_layout(name: str, target: str) -> None:
     """Add a layout (``module:attribute`` of its :class:`DatasetLayout`); tried last."""
-    LAYOUTS[name] = target
+    LAYOUTS.register(name, target)
 
 
 def layout(name: str) -> DatasetLayout:
     """The :class:`DatasetLayout` of a ``dataset.layout`` name."""
-    if name not in LAYOUTS:
-        raise ConfigError(
-            f"dataset.layout: {name!r} is not a layout; known: auto, {', '.join(LAYOUTS)}"
-        )
-    module, attr = LAYOUTS[name].split(":")
-    return getattr(importlib.import_module(module), attr)
+    return LAYOUTS.load(name)
 
 
 def detect_layout(root: Path) -> str:

@@ -9,7 +9,9 @@ from :data:`BACKENDS`:
 Each is a callable ``segmenter(color_rgb, name) -> Segmentation``
 (:mod:`nidtools.preprocess.segmentation`). A new backend is one module with a
 :class:`~nidtools.preprocess.segmentation.SegmenterBackend` (its settings' config class,
-the section ``preprocess.<name>``, and its factory) plus one entry in :data:`BACKENDS`.
+the section ``preprocess.<name>``, and its factory) plus one entry in
+:data:`nidtools.registry.SEGMENTERS` (from outside nidtools: an entry point in the
+``nidtools.segmenters`` group); :data:`BACKENDS` is that registry.
 The config module knows no backend: :func:`with_segmenter_configs` checks each section
 against its backend's class, fills in its defaults and refuses sections no backend owns.
 """
@@ -18,7 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
-import importlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -31,6 +32,7 @@ from nidtools.config import Config, PreprocessConfig, from_dict, to_dict
 from nidtools.errors import ConfigError, DatasetError
 from nidtools.imageio import read_mask
 from nidtools.preprocess.segmentation import Segmentation, Segmenter, SegmenterBackend
+from nidtools.registry import SEGMENTERS
 
 __all__ = [
     "BACKENDS",
@@ -45,11 +47,7 @@ __all__ = [
     "with_segmenter_configs",
 ]
 
-BACKENDS: dict[str, str] = {
-    "none": "nidtools.preprocess.segmenter:NONE",
-    "masks": "nidtools.preprocess.segmenter:MASKS",
-    "yolo": "nidtools.preprocess.yolo:BACKEND",
-}
+BACKENDS = SEGMENTERS
 """Backend name -> ``module:attribute`` of its :class:`SegmenterBackend` (onnxruntime
 loads only when ``yolo`` builds its segmenter)."""
 
@@ -73,13 +71,7 @@ class NoSettings:
 
 def backend(name: str) -> SegmenterBackend:
     """The :class:`SegmenterBackend` of a ``preprocess.segmenter`` name."""
-    if name not in BACKENDS:
-        raise ConfigError(
-            f"preprocess.segmenter: {name!r} is not a segmenter; known: "
-            f"{', '.join(sorted(BACKENDS))}"
-        )
-    module, attr = BACKENDS[name].split(":")
-    return getattr(importlib.import_module(module), attr)
+    return BACKENDS.load(name)
 
 
 def segmenter_settings(cfg: PreprocessConfig, name: str) -> Any:

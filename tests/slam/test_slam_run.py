@@ -64,6 +64,10 @@ def test_tracks_maps_and_writes_its_outputs(synth_frames, fast_config, tmp_path)
     assert rec.accuracy_cm < 4.5 and rec.completion_cm < 6.5 and rec.completion_ratio_pct > 65
 
 
+BUILT_IN_ATE_M = {"dense": 0.005, "hybrid": 0.005}
+"""The built-in front-ends' accuracy on the synthetic room (about 3 mm measured)."""
+
+
 @pytest.mark.parametrize("frontend", sorted(FRONTENDS))
 def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(frontend, synth_frames, tmp_path):
     """A run killed (SIGKILL: no handler runs) once a periodic checkpoint exists, then
@@ -73,8 +77,10 @@ def test_interrupted_and_resumed_run_equals_an_uninterrupted_one(frontend, synth
     sets = [*FAST, f"slam.tracking.frontend={frontend}", "slam.checkpoint_every=4"]
     cfg = resolve_config(overrides=sets)
     run_slam(synth_frames, tmp_path / "a", cfg, deterministic=True, progress=False)
-    est = read_tum_trajectory(tmp_path / "a" / "traj.txt")
-    assert evaluate_trajectory(est, _gt(synth_frames), cfg.evaluate).ate_trans_m.rmse < 0.005
+    if frontend in BUILT_IN_ATE_M:  # an accuracy bar for nidtools' own; a plug-in's
+        est = read_tum_trajectory(tmp_path / "a" / "traj.txt")  # contract is the rest
+        ate_m = evaluate_trajectory(est, _gt(synth_frames), cfg.evaluate).ate_trans_m.rmse
+        assert ate_m < BUILT_IN_ATE_M[frontend]
 
     out = tmp_path / "b"
     args = [sys.executable, "-m", "nidtools.cli.main", "slam", str(synth_frames), "-o", str(out)]

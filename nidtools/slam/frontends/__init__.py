@@ -7,15 +7,15 @@
   (:mod:`nidtools.slam.frontends.hybrid`).
 
 Each is a :class:`~nidtools.slam.frontends.base.Frontend`; :func:`build_frontend` makes
-the configured one.
+the configured one. :data:`FRONTENDS` is :data:`nidtools.registry.FRONTENDS`: a plug-in
+package adds one through the ``nidtools.frontends`` entry point group.
 """
 
 from __future__ import annotations
 
-import importlib
-
 from nidtools.camera import PinholeCamera
 from nidtools.config import TrackingConfig
+from nidtools.registry import FRONTENDS
 from nidtools.slam.frontends.base import (
     EdgeMeasurement,
     FrameView,
@@ -36,16 +36,7 @@ __all__ = [
     "build_frontend",
 ]
 
-FRONTENDS: dict[str, str] = {
-    "dense": "nidtools.slam.frontends.dense:DenseFrontend",
-    "hybrid": "nidtools.slam.frontends.hybrid:HybridFrontend",
-}
-"""``slam.tracking.frontend`` -> ``module:class``, imported only when chosen."""
-
 
 def build_frontend(camera: PinholeCamera, cfg: TrackingConfig) -> Frontend:
     """The front-end ``cfg.frontend`` names."""
-    if cfg.frontend not in FRONTENDS:  # the config's Literal refuses this first
-        raise ValueError(f"unknown front-end {cfg.frontend!r}; known: {', '.join(FRONTENDS)}")
-    module, name = FRONTENDS[cfg.frontend].split(":")
-    return getattr(importlib.import_module(module), name)(camera, cfg)
+    return FRONTENDS.load(cfg.frontend)(camera, cfg)

@@ -6,20 +6,20 @@
 Each is a :class:`~nidtools.slam.maps.base.SceneMap` with its config class beside it
 (a :class:`~nidtools.config.MapConfig` subclass holding its own keys); build one with
 :func:`build_map`, rebuild a stored one with :func:`restore_map`. A new kind is one
-module plus one entry here (or :func:`register_map_kind` from the kind's own module, as
-a plug-in or a test does): the config, the renderer, the mapper, the map server,
+module plus one entry in :data:`nidtools.registry.MAP_KINDS` (or, from outside nidtools,
+an entry point in the ``nidtools.map_kinds`` group, or :func:`register_map_kind` from the
+kind's own module, as a test does): the config, the renderer, the mapper, the map server,
 checkpoints and ``extract-mesh`` take it as it is.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import importlib
 
 import numpy as np
 
 from nidtools.config import Config, MapConfig
-from nidtools.errors import ConfigError
+from nidtools.registry import MAP_KINDS
 from nidtools.slam.maps.base import Detail, SceneMap
 
 __all__ = [
@@ -40,27 +40,17 @@ DEFAULT_BUDGET_MAX_BYTES = 8 << 30
 """With ``slam.map.max_memory_mb: null``: this share of the memory the process may use,
 at most this much."""
 
-MAP_KINDS: dict[str, str] = {
-    "grids": "nidtools.slam.maps.grids:GridMap",
-}
-"""``slam.map.kind`` -> ``module:class``, imported only when chosen."""
-
 
 def register_map_kind(kind: str, target: str) -> None:
     """Add a kind: ``target`` is ``module:class`` of its :class:`SceneMap` subclass. A
     kind registered from its own module at import is known wherever its config is
     unpickled (the mapping process imports that module to read the config)."""
-    MAP_KINDS[kind] = target
+    MAP_KINDS.register(kind, target)
 
 
 def map_class(kind: str) -> type[SceneMap]:
     """The :class:`SceneMap` subclass of a ``slam.map.kind``."""
-    if kind not in MAP_KINDS:
-        raise ConfigError(
-            f"slam.map.kind: {kind!r} is not a map kind; known: {', '.join(sorted(MAP_KINDS))}"
-        )
-    module, name = MAP_KINDS[kind].split(":")
-    return getattr(importlib.import_module(module), name)
+    return MAP_KINDS.load(kind)
 
 
 def map_config(cfg: MapConfig) -> MapConfig:
