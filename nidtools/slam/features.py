@@ -31,7 +31,7 @@ from nidtools.camera import PinholeCamera
 from nidtools.config import FeatureConfig
 from nidtools.geometry import invert_pose, orthonormalize_pose
 from nidtools.jit import njit
-from nidtools.slam.odometry import halve_mask
+from nidtools.slam.pyramid import halve_mask
 
 
 @dataclass

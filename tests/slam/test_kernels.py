@@ -12,7 +12,7 @@ import pytest
 from nidtools.camera import PinholeCamera, depth_sigma_m
 from nidtools.config import SynthConfig
 from nidtools.geometry import invert_pose, se3_exp, transform_points
-from nidtools.slam import motion, odometry
+from nidtools.slam import motion, odometry, pyramid
 from nidtools.synth.render import Renderer
 from nidtools.synth.scene import build_scene, camera_path
 from nidtools.synth.sensor import exact_depth
@@ -206,14 +206,14 @@ def test_normals_and_halving_match_the_numpy_reference(views):
     _, depth, _ = views[0]
     depth = depth.copy()
     depth[40:60, 50:80] += 0.3  # a depth jump: no normal across it
-    vertex = odometry._vertex_map(depth, CAM.fx, CAM.fy, CAM.cx, CAM.cy)
+    vertex = pyramid._vertex_map(depth, CAM.fx, CAM.fy, CAM.cx, CAM.cy)
     np.testing.assert_allclose(
-        odometry._normal_map(vertex, depth), _normal_map_ref(vertex, depth), atol=1e-6
+        pyramid._normal_map(vertex, depth), _normal_map_ref(vertex, depth), atol=1e-6
     )
-    has = odometry._normal_map(vertex, depth).any(-1)
+    has = pyramid._normal_map(vertex, depth).any(-1)
     assert (has == _normal_map_ref(vertex, depth).any(-1)).all() and 0.5 < has.mean() < 0.99
     odd = depth[:119, :159]  # odd sizes drop the last row and column, as before
-    np.testing.assert_allclose(odometry._downsample_depth(odd), _downsample_ref(odd), rtol=1e-6)
+    np.testing.assert_allclose(pyramid._downsample_depth(odd), _downsample_ref(odd), rtol=1e-6)
 
 
 @pytest.mark.parametrize("movers", [False, True])
@@ -221,8 +221,8 @@ def test_the_normal_equations_match_the_numpy_reference(views, movers):
     (c0, d0, T0), (c1, d1, T1) = views
     dynamic = np.zeros(d0.shape, bool)
     dynamic[30:70, 60:100] = movers
-    ref = odometry.build_pyramid(c0, d0, CAM, 1, 0, dynamic if movers else None)[0]
-    cur = odometry.build_pyramid(c1, d1, CAM, 1, 0)[0]
+    ref = pyramid.build_pyramid(c0, d0, CAM, 1, 0, dynamic if movers else None)[0]
+    cur = pyramid.build_pyramid(c1, d1, CAM, 1, 0)[0]
     vs, us = np.nonzero(cur.depth_m > 0)
     p = cur.vertex[vs, us].astype(np.float64)
     i_cur = cur.gray[vs, us]
@@ -243,7 +243,7 @@ def test_the_normal_equations_match_the_numpy_reference(views, movers):
 @pytest.mark.parametrize("max_points", [1, 997, 10**6])
 def test_the_sampled_points_match_the_numpy_selection(views, max_points):
     _, depth, _ = views[0]
-    level = odometry.build_pyramid(views[0][0], depth, CAM, 1, 0)[0]
+    level = pyramid.build_pyramid(views[0][0], depth, CAM, 1, 0)[0]
     vs, us = np.nonzero(level.depth_m > 0)
     step = max(1, int(np.ceil(len(vs) / max_points)))
     vs, us = vs[::step], us[::step]

@@ -10,7 +10,8 @@ from nidtools.config import SynthConfig, TrackingConfig, resolve_config
 from nidtools.geometry import invert_pose, se3_exp, so3_log
 from nidtools.slam.frontends.dense import DenseFrontend
 from nidtools.slam.keyframes import Keyframe
-from nidtools.slam.odometry import AlignConfig, align, build_pyramid
+from nidtools.slam.odometry import AlignConfig, align
+from nidtools.slam.pyramid import build_pyramid
 from nidtools.synth.render import Renderer
 from nidtools.synth.scene import build_scene, camera_path
 from nidtools.synth.sensor import exact_depth, kinect_depth

@@ -23,7 +23,8 @@ from nidtools.config import TrackingConfig
 from nidtools.geometry import invert_pose, orthonormalize_pose
 from nidtools.slam.frontends.base import EdgeMeasurement, FrameView, Overlap, TrackResult
 from nidtools.slam.keyframes import Keyframe
-from nidtools.slam.odometry import AlignConfig, AlignResult, Anchors, Level, align, build_pyramid
+from nidtools.slam.odometry import AlignConfig, AlignResult, Anchors, align
+from nidtools.slam.pyramid import Level, build_pyramid
 
 PYRAMID_CACHE = 12
 """Keyframe pyramids kept for re-use (4.0 MB each at 640x480). A new keyframe is aligned
