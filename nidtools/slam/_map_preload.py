@@ -14,7 +14,8 @@ import atexit
 import gc
 import signal
 
-import nidtools.slam.map_server  # noqa: F401  (the mapping process's code, torch with it)
+import nidtools.slam.map_server
+import nidtools.slam.remote_map  # noqa: F401  (its serve loop)
 from nidtools.jit import start_up
 
 signal.signal(signal.SIGTERM, signal.SIG_IGN)

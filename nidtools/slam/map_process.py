@@ -1,6 +1,6 @@
 """How the mapping process starts: forked from a server that has imported torch already.
 
-A mapping process of its own (``slam.threads`` >= 2, :class:`~nidtools.slam.map_server.
+A mapping process of its own (``slam.threads`` >= 2, :class:`~nidtools.slam.remote_map.
 RemoteMap`) used to be spawned: a fresh interpreter that imported torch (2.5-3.2 s on the
 2-core development machine) before it could map the first frame, while tracking waited
 for it. Now it is forked from a multiprocessing *forkserver* whose preload

@@ -69,10 +69,11 @@ from nidtools.slam.checkpoint import (
     slam_config_differences,
 )
 from nidtools.slam.frame_result import FrameResult
-from nidtools.slam.map_server import MappingError, Reply, empty_map_state, keep_freed_memory
+from nidtools.slam.map_server import MappingError, Reply, empty_map_state
 from nidtools.slam.maps import with_map_config
 from nidtools.slam.observers import FrameObserver
 from nidtools.slam.pace import FrameChoice, SensorClock
+from nidtools.slam.remote_map import keep_freed_memory
 from nidtools.slam.system import SlamSystem
 from nidtools.threads import limit_threads, resolve_threads
 from nidtools.trajectory import format_tum_line, format_tum_lines

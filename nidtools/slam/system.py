@@ -54,11 +54,11 @@ from nidtools.slam.map_server import (
     MapClient,
     MappingError,
     Progress,
-    RemoteMap,
     Reply,
     RoundResult,
 )
 from nidtools.slam.maps import map_config
+from nidtools.slam.remote_map import RemoteMap
 from nidtools.slam.rounds import RoundPlanner
 from nidtools.slam.tracking import FrameInputs, FrameTracker, measured_depth, segmenter_mask
 

@@ -7,7 +7,8 @@ import torch
 from nidtools.camera import PinholeCamera
 from nidtools.config import resolve_config
 from nidtools.slam import map_server
-from nidtools.slam.map_server import LocalMap, MappingError, RemoteMap, RoundRequest
+from nidtools.slam.map_server import LocalMap, MappingError, RoundRequest
+from nidtools.slam.remote_map import RemoteMap
 
 CAM = PinholeCamera(64, 48, 52.5, 52.5, 31.5, 23.5)
 

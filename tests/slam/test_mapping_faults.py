@@ -166,7 +166,8 @@ def test_a_mapping_process_failing_at_the_last_checkpoint_still_keeps_one(
 
     from nidtools.slam import run_slam
     from nidtools.slam.checkpoint import load_checkpoint
-    from nidtools.slam.map_server import MappingError, RemoteMap, Reply
+    from nidtools.slam.map_server import MappingError, Reply
+    from nidtools.slam.remote_map import RemoteMap
 
     def state_fails(self):
         return Reply.failed(MappingError("the mapping process could not send its reply"))
