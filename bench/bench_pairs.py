@@ -29,6 +29,7 @@ import yaml
 
 from nidtools.artifacts.frames import FramesReader
 from nidtools.config import TrackingConfig
+from nidtools.evaluate.matching import match_by_time
 from nidtools.evaluate.motion_scale import fit_body_rotation
 from nidtools.geometry import invert_pose, rotation_angle_deg
 from nidtools.slam.odometry import AlignConfig, align
@@ -49,9 +50,8 @@ def probe(frames: Path, ks: list[int], step: int, tracking: TrackingConfig, esti
         R_cam_body = np.eye(3)
         if estimate is not None:
             est = read_tum_trajectory(estimate)
-            stamps = reader.timestamps_s
-            idx = [int(np.argmin(np.abs(est.timestamps_s - t))) for t in stamps]
-            R_cam_body = fit_body_rotation(T_gt, est.T_world_cam[idx], 10)
+            m = match_by_time(est.timestamps_s, reader.timestamps_s, 0.02, est_name=str(estimate))
+            R_cam_body = fit_body_rotation(T_gt[m.idx_gt], est.T_world_cam[m.idx_est], 10)
         X = np.eye(4)
         X[:3, :3] = R_cam_body
         cfg = AlignConfig.from_tracking(tracking)

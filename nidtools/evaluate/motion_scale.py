@@ -26,6 +26,7 @@ Poses are (N, 4, 4) ``T_world_cam``, paired and in time order (see
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,16 +60,7 @@ class MotionScale:
     drift_rot_deg_per_s: float | None = None
 
     def to_dict(self) -> dict:
-        return {
-            "window_frames": self.window_frames,
-            "windows": self.windows,
-            "rot_ratio": self.rot_ratio,
-            "trans_ratio": self.trans_ratio,
-            "gt_rot_deg": self.gt_rot_deg,
-            "gt_trans_m": self.gt_trans_m,
-            "drift_trans_m_per_s": self.drift_trans_m_per_s,
-            "drift_rot_deg_per_s": self.drift_rot_deg_per_s,
-        }
+        return dataclasses.asdict(self)
 
 
 def _relative(T: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:

@@ -398,17 +398,16 @@ def evaluate_trajectory(
     except EvaluationError as exc:
         raise EvaluationError(f"{name}: {exc}") from None
     T_al = alignment.apply(T_est)
+    trans, rot = absolute_errors(T_gt, T_al)
     body_deg = None
     if cfg.body_rotation != "none":
         R_cam_body = fit_body_rotation(T_gt, T_est, cfg.motion_window)
         T_body = T_gt.copy()  # positions untouched: the translation ATE is the same
         T_body[:, :3, :3] = T_gt[:, :3, :3] @ R_cam_body.T
-        if cfg.body_rotation == "fit" or is_body_rotation(
-            R_cam_body, absolute_errors(T_gt, T_al)[1], absolute_errors(T_body, T_al)[1]
-        ):
-            T_gt = T_body
+        rot_body = absolute_errors(T_body, T_al)[1]
+        if cfg.body_rotation == "fit" or is_body_rotation(R_cam_body, rot, rot_body):
+            T_gt, rot = T_body, rot_body
             body_deg = float(rotation_angle_deg(R_cam_body[None])[0])
-    trans, rot = absolute_errors(T_gt, T_al)
 
     pairs = resolved_pairs(cfg)
     stamps = est.timestamps_s[m.idx_est]

@@ -44,13 +44,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-import cv2
 import numpy as np
 
 from nidtools.camera import PinholeCamera, depth_sigma_m
 from nidtools.config import BundleConfig, FeatureConfig
 from nidtools.geometry import invert_pose, rotation_angle_deg
-from nidtools.slam.features import FeatureExtractor, FeatureView, match
+from nidtools.slam.features import FeatureExtractor, FeatureView, pose_from_rvec, ransac_pnp
 from nidtools.slam.posegraph import Edge
 
 CHI2_2DOF, CHI2_3DOF = 5.991, 7.815
@@ -159,28 +158,11 @@ class LocalBundle:
         """Join the PnP inliers of keyframe ``new`` against keyframe ``j`` to landmarks."""
         fc, cam = self.feature_cfg, self.camera
         fj, fn = self.features(j, keyframes), self.features(new, keyframes)
-        i_j, i_n = match(fj, fn, fc.ratio)
-        use = fj.has_depth[i_j]
-        i_j, i_n = i_j[use], i_n[use]
-        if len(i_j) < max(fc.min_inliers, 6):
+        pnp = ransac_pnp(fj, fn, cam, fc)
+        if pnp is None:
             return
-        obj = fj.points_cam[i_j].astype(np.float64)
-        img = fn.keypoints_px[i_n].astype(np.float64)
-        ok, rvec, tvec, inl = cv2.solvePnPRansac(
-            obj,
-            img,
-            cam.K,
-            None,
-            iterationsCount=fc.ransac_iterations,
-            reprojectionError=fc.reproj_px,
-            confidence=0.999,
-            flags=cv2.SOLVEPNP_EPNP,
-        )
-        if not ok or inl is None or len(inl) < fc.min_inliers:
-            return
-        T_new_j = np.eye(4)
-        T_new_j[:3, :3] = cv2.Rodrigues(rvec)[0]
-        T_new_j[:3, 3] = tvec[:, 0]
+        i_j, i_n, inl = pnp.i_ref, pnp.i_cur, pnp.inliers
+        T_new_j = pose_from_rvec(pnp.rvec, pnp.tvec)
         T_graph = invert_pose(keyframes[new].T_world_cam) @ keyframes[j].T_world_cam
         d = invert_pose(T_graph) @ T_new_j
         if (
@@ -192,7 +174,7 @@ class LocalBundle:
         ids_j, ids_n = self.landmark_ids[j], self.landmark_ids[new]
         seen_in_new = set(ids_n[ids_n >= 0].tolist())
         fresh = []
-        for a, b in zip(i_j[inl[:, 0]], i_n[inl[:, 0]], strict=True):
+        for a, b in zip(i_j[inl], i_n[inl], strict=True):
             lj, ln = int(ids_j[a]), int(ids_n[b])
             if lj >= 0:
                 if ln < 0 and lj not in seen_in_new:

@@ -250,12 +250,42 @@ def _nearest_two(query: np.ndarray, train: np.ndarray) -> tuple[np.ndarray, np.n
     return dist, idx, back
 
 
-def solve_pnp(
+@dataclass
+class RansacPnP:
+    """RANSAC PnP of a current frame against a reference (:func:`ransac_pnp`).
+
+    Attributes:
+        i_ref, i_cur: (M,) the matches tried: feature indices in the reference (each with
+            depth) and in the current frame.
+        points_ref: (M, 3) float64 the reference's back-projected keypoints, camera frame.
+        px_cur: (M, 2) float64 the current frame's keypoints, pixels.
+        rvec, tvec: (3, 1) RANSAC's ``T_cur_ref`` (EPnP, not refined), OpenCV's form.
+        inliers: (K,) indices into the matches of RANSAC's inliers.
+    """
+
+    i_ref: np.ndarray
+    i_cur: np.ndarray
+    points_ref: np.ndarray
+    px_cur: np.ndarray
+    rvec: np.ndarray
+    tvec: np.ndarray
+    inliers: np.ndarray
+
+
+def pose_from_rvec(rvec: np.ndarray, tvec: np.ndarray) -> np.ndarray:
+    """(4, 4) the pose OpenCV's ``rvec`` (Rodrigues) and ``tvec`` describe."""
+    T = np.eye(4)
+    T[:3, :3] = cv2.Rodrigues(rvec)[0]
+    T[:3, 3] = tvec[:, 0]
+    return T
+
+
+def ransac_pnp(
     ref: FeatureView, cur: FeatureView, camera: PinholeCamera, cfg: FeatureConfig
-) -> PnPResult | None:
-    """``T_ref_cur`` from the matches whose reference keypoint has depth (RANSAC PnP,
-    refined on the inliers by Levenberg-Marquardt); None with fewer than
-    ``cfg.min_inliers`` inliers."""
+) -> RansacPnP | None:
+    """Match ``cur`` to ``ref`` (:func:`match`), keep the matches whose reference
+    keypoint has depth, and solve RANSAC PnP (EPnP) on them; None with fewer than
+    ``cfg.min_inliers`` matches or inliers."""
     i_ref, i_cur = match(ref, cur, cfg.ratio)
     use = ref.has_depth[i_ref]
     i_ref, i_cur = i_ref[use], i_cur[use]
@@ -275,11 +305,21 @@ def solve_pnp(
     )
     if not ok or inl is None or len(inl) < cfg.min_inliers:
         return None
-    inl = inl[:, 0]
-    rvec, tvec = cv2.solvePnPRefineLM(obj[inl], img[inl], camera.K, None, rvec, tvec)
-    T_cur_ref = np.eye(4)
-    T_cur_ref[:3, :3] = cv2.Rodrigues(rvec)[0]
-    T_cur_ref[:3, 3] = tvec[:, 0]
+    return RansacPnP(i_ref, i_cur, obj, img, rvec, tvec, inl[:, 0])
+
+
+def solve_pnp(
+    ref: FeatureView, cur: FeatureView, camera: PinholeCamera, cfg: FeatureConfig
+) -> PnPResult | None:
+    """``T_ref_cur`` from the matches whose reference keypoint has depth (RANSAC PnP,
+    refined on the inliers by Levenberg-Marquardt); None with fewer than
+    ``cfg.min_inliers`` inliers."""
+    r = ransac_pnp(ref, cur, camera, cfg)
+    if r is None:
+        return None
+    i_ref, i_cur, obj, img, inl = r.i_ref, r.i_cur, r.points_ref, r.px_cur, r.inliers
+    rvec, tvec = cv2.solvePnPRefineLM(obj[inl], img[inl], camera.K, None, r.rvec, r.tvec)
+    T_cur_ref = pose_from_rvec(rvec, tvec)
     if not np.all(np.isfinite(T_cur_ref)):
         return None
     T_ref_cur = orthonormalize_pose(invert_pose(T_cur_ref))

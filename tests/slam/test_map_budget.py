@@ -51,16 +51,21 @@ def _config(overrides: list[str]):
     )
 
 
-def test_a_runaway_track_stays_within_the_map_budget(synth_frames, monkeypatch):
-    _runaway(monkeypatch)
+def _frames_and_budget(synth_frames) -> tuple[list, object, float]:
+    """The frames, their camera and a budget (MB) of twice what the first frame's box
+    takes."""
     with FramesReader(synth_frames) as reader:
         frames = [reader[i] for i in range(len(reader))]
         cam = reader.camera
-    # A budget of twice what the first frame's box takes.
     first = SlamSystem(cam, resolve_config(overrides=FAST).slam)
     first.process(frames[0])
     assert first.extent.box is not None
-    budget_mb = 2 * GridMap.memory_bytes(first.cfg.map, *first.extent.box) / 1e6
+    return frames, cam, 2 * GridMap.memory_bytes(first.cfg.map, *first.extent.box) / 1e6
+
+
+def test_a_runaway_track_stays_within_the_map_budget(synth_frames, monkeypatch):
+    _runaway(monkeypatch)
+    frames, cam, budget_mb = _frames_and_budget(synth_frames)
     cfg = _config([f"slam.map.max_memory_mb={budget_mb}"])
     system = SlamSystem(cam, cfg.slam)
     assert system.budget_bytes == int(budget_mb * 1e6)
@@ -109,13 +114,7 @@ def test_a_frame_past_the_budget_that_nothing_recovers_goes_no_further(synth_fra
 
     _runaway(monkeypatch)
     monkeypatch.setattr(FrameTracker, "_recover", lambda self, *a, **k: None)
-    with FramesReader(synth_frames) as reader:
-        frames = [reader[i] for i in range(len(reader))]
-        cam = reader.camera
-    first = SlamSystem(cam, resolve_config(overrides=FAST).slam)
-    first.process(frames[0])
-    assert first.extent.box is not None
-    budget_mb = 2 * GridMap.memory_bytes(first.cfg.map, *first.extent.box) / 1e6
+    frames, cam, budget_mb = _frames_and_budget(synth_frames)
     system = SlamSystem(cam, _config([f"slam.map.max_memory_mb={budget_mb}"]).slam)
     results = [system.process(f) for f in frames]
     unrecovered = [r for r in results if "budget" in r.lost and not r.recovered]
