@@ -37,7 +37,7 @@ def test_each_switch_moves_what_the_readme_says(tmp_path):
     env["SET"] = (
         "slam.threads=1 slam.tracking.lost.hypotheses=1 mesh.voxel_m=0.05 evaluate.samples=20000"
     )
-    env["JOBS"] = "2"  # two one-thread variants at once on two cores: 132 -> about 70 s
+    env["JOBS"] = "2"  # two one-thread variants at once on two cores: 132 -> 88-108 s
     seq = tmp_path / "seq"
     subprocess.run(
         [nid, "synth", seq, "--config", "synth-walking", "--frames", "8", "--width", "128",
