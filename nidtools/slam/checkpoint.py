@@ -37,11 +37,15 @@ key                        meaning
 ``optimizer``              the mapping optimiser's state dict (or None)
 ``map_rng``                numpy bit-generator state of the mapping side
 ``map_generator``          torch generator state (u8 tensor) of the mapping side
-``keyframes``              list of dicts: ``frame``, ``timestamp_s``,
-                           ``dynamic_share``, ``dynamic`` ((H, W) bool or None),
-                           ``voxels`` ((K,) i64 coverage keys), ``color_rgb``
-                           ((H, W, 3) u8), ``depth_m`` ((H, W) f32, 0 = not
-                           learnt from), ``T_world_cam``
+``keyframes``              list of dicts: ``frame`` (its index in the frames
+                           file), ``timestamp_s``, ``dynamic_share``,
+                           ``dynamic`` (its mask, segmenter and motion parts,
+                           bit-packed: :func:`pack_mask`; None: none),
+                           ``voxels`` ((K,) i64 coverage keys), ``T_world_cam``.
+                           Its pixels are not stored: they are the frame's in
+                           the fingerprinted frames file (:func:`keyframe_pixels`;
+                           version 2 stored ``color_rgb`` and ``depth_m``, 2.4 MB
+                           a keyframe at 640x480, 45% of a Bonn crowd part's file)
 ``poses``                  frame index -> ``T_world_cam``, every tracked frame
                            (what ``traj.txt`` holds, before ``T_out_world``)
 ``frame_refs``             frame index -> (keyframe index, ``T_kf_frame``)
@@ -72,6 +76,7 @@ from __future__ import annotations
 import hashlib
 import io
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -82,17 +87,20 @@ import yaml
 
 from nidtools import __version__
 from nidtools.artifacts.base import atomic_output, check_format, reference, resolve_reference
+from nidtools.artifacts.frames import FramesReader
 from nidtools.camera import PinholeCamera
 from nidtools.config import Config, config_from_yaml, config_to_yaml, to_dict
 from nidtools.errors import ArtifactError, ConfigError
 from nidtools.slam.bundle import BundleState
+from nidtools.slam.frame_depth import static_depth
 from nidtools.slam.keyframes import Keyframe
 from nidtools.slam.maps import MAP_KINDS, SceneMap, map_class, restore_map, with_map_config
 from nidtools.slam.posegraph import Edge
 
 CKPT_FORMAT = "nidtools.slam-checkpoint"
-CKPT_VERSION = 2
-"""2: poses relative to keyframes, the pose graph's edges, the map's own generators.
+CKPT_VERSION = 3
+"""3: keyframes by frame index, their masks bit-packed (pixels from the frames file).
+2: poses relative to keyframes, the pose graph's edges, the map's own generators.
 Version 1 is still read by extract-mesh and info, but cannot be resumed."""
 RESUMABLE_VERSION = 2
 
@@ -151,6 +159,38 @@ def _t(a: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(a.copy())  # a copy: the live arrays may change after saving
 
 
+def pack_mask(mask: np.ndarray) -> torch.Tensor:
+    """(H, W) bool -> (2 + ceil(H * W / 8),) int64-headed u8: height, width, then the bits
+    (``np.packbits``, row-major): an eighth of the bool array's bytes."""
+    H, W = mask.shape
+    header = np.array([H, W], dtype=">u4").view(np.uint8)
+    return torch.from_numpy(np.concatenate([header, np.packbits(mask.ravel())]))
+
+
+def unpack_mask(packed: torch.Tensor) -> np.ndarray:
+    """The inverse of :func:`pack_mask`."""
+    raw = packed.numpy()
+    H, W = (int(x) for x in raw[:8].view(">u4"))
+    return np.unpackbits(raw[8:], count=H * W).astype(bool).reshape(H, W)
+
+
+KeyframePixels = Callable[[int, "np.ndarray | None"], tuple[np.ndarray, np.ndarray]]
+"""Frame index, its dynamic mask (or None) -> the keyframe's ``color_rgb`` and ``depth_m``
+(:func:`keyframe_pixels`)."""
+
+
+def keyframe_pixels(reader: FramesReader) -> KeyframePixels:
+    """A keyframe's pixels from the frames file it was made from: its colour, and its
+    depth as tracking left it (measured, the mask's pixels 0: :class:`FrameInputs
+    <nidtools.slam.tracking.FrameInputs>`), the same arrays bit for bit."""
+
+    def pixels(index: int, dynamic: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        frame = reader.read(index, raw=False)
+        return frame.color_rgb, static_depth(frame.depth_m, dynamic)
+
+    return pixels
+
+
 def encode_state(s: SystemState) -> dict:
     """The checkpoint's ``state`` entry (tensors and plain data) of a system state."""
     return {
@@ -160,10 +200,8 @@ def encode_state(s: SystemState) -> dict:
                 "frame": k.frame,
                 "timestamp_s": k.timestamp_s,
                 "dynamic_share": k.dynamic_share,
-                "dynamic": None if k.dynamic is None else _t(k.dynamic),
+                "dynamic": None if k.dynamic is None else pack_mask(k.dynamic),
                 "voxels": _t(k.voxels),
-                "color_rgb": _t(k.color_rgb),
-                "depth_m": _t(k.depth_m),
                 "T_world_cam": _t(k.T_world_cam),
             }
             for k in s.keyframes
@@ -198,15 +236,25 @@ def encode_state(s: SystemState) -> dict:
     }
 
 
-def _decode_keyframe(k: dict) -> Keyframe:
+def _decode_keyframe(k: dict, pixels: KeyframePixels | None) -> Keyframe:
+    """A stored keyframe; its pixels from ``pixels`` (version 3) or as stored (2)."""
+    dynamic = k["dynamic"]
+    if dynamic is not None:  # version 2: the (H, W) bool mask itself
+        dynamic = unpack_mask(dynamic) if dynamic.dtype == torch.uint8 else dynamic.numpy()
+    if "color_rgb" in k:
+        color_rgb, depth_m = k["color_rgb"].numpy(), k["depth_m"].numpy()
+    elif pixels is None:
+        raise ValueError("keyframes stored by frame index need their frames file's pixels")
+    else:
+        color_rgb, depth_m = pixels(int(k["frame"]), dynamic)
     kf = Keyframe(
         k["frame"],
         k["timestamp_s"],
-        k["color_rgb"].numpy(),
-        k["depth_m"].numpy(),
+        color_rgb,
+        depth_m,
         k["T_world_cam"].numpy(),
         k["dynamic_share"],
-        None if k["dynamic"] is None else k["dynamic"].numpy(),
+        dynamic,
     )
     kf.voxels = k["voxels"].numpy()
     return kf
@@ -216,12 +264,14 @@ def _decode_poses(poses: dict) -> dict[int, np.ndarray]:
     return {int(i): T.numpy() for i, T in poses.items()}
 
 
-def decode_state(state: dict) -> SystemState:
-    """The inverse of :func:`encode_state` (for a resumable version's ``state``)."""
+def decode_state(state: dict, pixels: KeyframePixels | None) -> SystemState:
+    """The inverse of :func:`encode_state` (for a resumable version's ``state``), the
+    keyframes' pixels from ``pixels`` (:func:`keyframe_pixels` of the frames file the
+    checkpoint's fingerprint names)."""
     tr = state["tracker"]
     return SystemState(
         map={k: state[k] for k in MAP_STATE_KEYS},
-        keyframes=[_decode_keyframe(k) for k in state["keyframes"]],
+        keyframes=[_decode_keyframe(k, pixels) for k in state["keyframes"]],
         poses=_decode_poses(state["poses"]),
         frame_refs={int(i): (int(k), T.numpy()) for i, (k, T) in state["frame_refs"].items()},
         edges=[Edge(int(i), int(j), T.numpy(), info.numpy()) for i, j, T, info in state["edges"]],
@@ -274,6 +324,14 @@ def frames_fingerprint(
     return h.hexdigest()
 
 
+def reader_fingerprint(reader: FramesReader) -> str:
+    """:func:`frames_fingerprint` of an open frames file."""
+    cam = reader.camera
+    return frames_fingerprint(
+        reader.timestamps_s, len(reader), cam.width, cam.height, reader.content_hashes
+    )
+
+
 def save_checkpoint(
     path: Path,
     state: SystemState,
@@ -321,14 +379,17 @@ def _check_archive(path: Path) -> None:
         )
 
 
-def load_checkpoint(path: Path) -> dict[str, Any]:
-    """The checkpoint's payload; refuses foreign, newer and unreadable files."""
+def load_checkpoint(path: Path, mmap: bool = False) -> dict[str, Any]:
+    """The checkpoint's payload; refuses foreign, newer and unreadable files.
+
+    ``mmap``: tensors are views of the file, read from disk only where used (what reads
+    only the map, as ``extract-mesh`` does, leaves the optimiser's state on disk)."""
     path = Path(path)
     if not path.is_file():
         raise ArtifactError(f"checkpoint {path} does not exist")
     _check_archive(path)
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
+        payload = torch.load(path, map_location="cpu", weights_only=True, mmap=mmap)
     except Exception as exc:  # torch raises many kinds on junk
         raise ArtifactError(
             f"{path} is not a readable nidtools checkpoint ({type(exc).__name__})"
@@ -349,7 +410,7 @@ class SlamCheckpoint:
 
     def __init__(self, path: Path):
         self.path = Path(path)
-        self.payload = load_checkpoint(self.path)
+        self.payload = load_checkpoint(self.path, mmap=True)
         self._state: dict[str, Any] = self.payload["state"]
 
     # ------------------------------------------------------------- about it
@@ -407,8 +468,16 @@ class SlamCheckpoint:
         """Frame index -> ``T_world_cam`` (4, 4) of every tracked frame."""
         return _decode_poses(self._state["poses"])
 
-    def keyframes(self) -> list[Keyframe]:
-        return [_decode_keyframe(k) for k in self._state["keyframes"]]
+    def keyframes(self, reader: FramesReader | None) -> list[Keyframe]:
+        """Its keyframes, their pixels from ``reader`` (its frames file; None: a version 2
+        checkpoint's own)."""
+        if reader is not None and reader_fingerprint(reader) != self.payload["frames_fingerprint"]:
+            raise ArtifactError(
+                f"{reader.path} is not the frames file {self.path} was made from "
+                f"({self.stored_frames_path}): its keyframes' pixels are that file's"
+            )
+        pixels = None if reader is None else keyframe_pixels(reader)
+        return [_decode_keyframe(k, pixels) for k in self._state["keyframes"]]
 
     def view_depths(self) -> tuple[dict[int, np.ndarray], int]:
         """Frame index -> its depth (float16 metres, subsampled), and the subsampling."""

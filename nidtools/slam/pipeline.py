@@ -63,8 +63,9 @@ from nidtools.slam.checkpoint import (
     SystemState,
     checkpoint_frames,
     decode_state,
-    frames_fingerprint,
+    keyframe_pixels,
     load_checkpoint,
+    reader_fingerprint,
     save_checkpoint,
     slam_config_differences,
 )
@@ -787,9 +788,7 @@ class _Sequence:
         if n == 0:
             raise ArtifactError(f"{path} holds no frames")
         cam = _slam_camera(reader)
-        fingerprint = frames_fingerprint(
-            reader.timestamps_s, n, cam.width, cam.height, reader.content_hashes
-        )
+        fingerprint = reader_fingerprint(reader)  # (undistorting keeps the image size)
         has_gt = reader.has_gt
         return cls(reader, path, cam, fingerprint, int(np.argmax(has_gt)) if has_gt.any() else None)
 
@@ -1016,7 +1015,7 @@ def _start_system(
     cleanup.callback(system.close)
     if ckpt is None:
         return system, np.eye(4)
-    system.restore(decode_state(ckpt["state"]))
+    system.restore(decode_state(ckpt["state"], keyframe_pixels(seq.reader)))
     return system, ckpt["T_out_world"].numpy()
 
 

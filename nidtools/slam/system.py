@@ -43,6 +43,7 @@ from nidtools.config import SlamConfig
 from nidtools.errors import ConfigError
 from nidtools.slam.bundle import LocalBundle
 from nidtools.slam.checkpoint import SystemState
+from nidtools.slam.frame_depth import measured_depth
 from nidtools.slam.frame_result import FrameResult
 from nidtools.slam.frontends import TrackResult, build_frontend
 from nidtools.slam.inpaint import InpaintResult, inpaint
@@ -60,7 +61,7 @@ from nidtools.slam.map_server import (
 from nidtools.slam.maps import map_config
 from nidtools.slam.remote_map import RemoteMap
 from nidtools.slam.rounds import RoundPlanner
-from nidtools.slam.tracking import FrameInputs, FrameTracker, measured_depth, segmenter_mask
+from nidtools.slam.tracking import FrameInputs, FrameTracker, segmenter_mask
 
 __all__ = ["FrameResult", "SlamSystem"]
 

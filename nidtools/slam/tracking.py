@@ -29,8 +29,8 @@ from nidtools.artifacts.frames import PreprocessedFrame
 from nidtools.camera import PinholeCamera
 from nidtools.config import SlamConfig
 from nidtools.geometry import invert_pose, orthonormalize_pose
-from nidtools.jit import njit
 from nidtools.slam.checkpoint import TrackerState
+from nidtools.slam.frame_depth import kernel_dtype, measured_and_masked, measured_and_masked_numpy
 from nidtools.slam.frame_result import FrameResult
 from nidtools.slam.frontends import FrameView, Frontend, MotionModel, TrackResult
 from nidtools.slam.keyframe_graph import KeyframeGraph
@@ -39,53 +39,6 @@ from nidtools.slam.map_extent import MapExtent
 from nidtools.slam.maps import SceneMap
 from nidtools.slam.motion import load_compiled, motion_mask, warp_slack_px
 from nidtools.slam.neural_tracking import refine_pose
-
-
-def measured_depth(frame: PreprocessedFrame) -> np.ndarray:
-    """(H, W) float32 revised depth, every pixel, with non-finite and negative values 0."""
-    return _measured_and_masked(_kernel_dtype(frame.depth_m), _NO_MASK)[0]
-
-
-_NO_MASK = np.zeros((0, 0), dtype=bool)
-
-
-def _kernel_dtype(depth_m: np.ndarray) -> np.ndarray:
-    """``depth_m`` as float32 or float64 (the compiled loop's; other dtypes convert
-    exactly to float64)."""
-    if depth_m.dtype in (np.float32, np.float64):
-        return depth_m
-    return depth_m.astype(np.float64)
-
-
-@njit
-def _measured_and_masked(depth_m: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The (H, W) float32 measured depth (non-finite values 0, then negative ones: a
-    float64 too large for float32 stays inf, as numpy's cast makes it) and the same with
-    ``mask``'s pixels 0 (``mask`` (H, W) bool, or (0, 0) for none: then the same array)."""
-    H, W = depth_m.shape
-    measured = np.empty((H, W), np.float32)
-    masked = mask.shape[0] > 0
-    depth = np.empty((H, W), np.float32) if masked else measured
-    for v in range(H):
-        for u in range(W):
-            x = depth_m[v, u]
-            y = np.float32(x) if np.isfinite(x) else np.float32(0.0)
-            if y < 0:
-                y = np.float32(0.0)
-            measured[v, u] = y
-            if masked:
-                depth[v, u] = np.float32(0.0) if mask[v, u] else y
-    return measured, depth
-
-
-def _measured_and_masked_numpy(
-    depth_m: np.ndarray, mask: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_measured_and_masked` in numpy's whole-array passes (``mask`` (H, W))."""
-    with np.errstate(over="ignore"):  # a float64 too large for float32: inf, as the loop's
-        measured = np.where(np.isfinite(depth_m), depth_m, 0).astype(np.float32)
-    measured[measured < 0] = 0
-    return measured, np.where(mask, np.float32(0), measured)
 
 
 def segmenter_mask(frame: PreprocessedFrame, use_masks: bool) -> np.ndarray:
@@ -131,8 +84,8 @@ class FrameInputs:
         arrays; a few ms more at 640x480), where a process's first compiled loop and
         numba's start-up with it (:mod:`nidtools.jit`) would hold up what waits for it."""
         mask = segmenter_mask(frame, use_masks)
-        split = _measured_and_masked if compiled else _measured_and_masked_numpy
-        measured, depth = split(_kernel_dtype(frame.depth_m), mask)
+        split = measured_and_masked if compiled else measured_and_masked_numpy
+        measured, depth = split(kernel_dtype(frame.depth_m), mask)
         return cls(measured, mask, depth, mask, depth)
 
 

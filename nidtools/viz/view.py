@@ -62,19 +62,21 @@ def build_recording(
     T_out_world = np.eye(4)
     poses: dict[int, np.ndarray] = {}
     keyframes: list[Keyframe] = []
+    ckpt = None
     ckpt_frames = None
     if (run / "ckpt.pt").is_file():
         from nidtools.slam.checkpoint import SlamCheckpoint
 
         ckpt = SlamCheckpoint(run / "ckpt.pt")
         poses = ckpt.poses()
-        keyframes = ckpt.keyframes()
         T_out_world = ckpt.T_out_world
         ckpt_frames = ckpt.frames_path()
         sources.append("ckpt.pt")
     frames_path = _frames_path(run, frames_path, ckpt_frames)
     sources.append(str(frames_path))
     with FramesReader(frames_path) as reader:
+        if ckpt is not None:  # its keyframes' pixels are the frames file's
+            keyframes = ckpt.keyframes(reader)
         if not poses:
             poses = _poses_from_trajectory(run / "traj.txt", reader.timestamps_s)
             sources.append("traj.txt")

@@ -58,14 +58,67 @@ def _state() -> SystemState:
     )
 
 
+def _pixels_of(s: SystemState):
+    """The keyframes' pixels as a frames file would give them, by frame index."""
+    by_frame = {kf.frame: kf for kf in s.keyframes}
+
+    def pixels(index: int, dynamic):
+        kf = by_frame[index]
+        np.testing.assert_array_equal(dynamic, kf.dynamic)  # the mask comes back first
+        return kf.color_rgb, kf.depth_m
+
+    return pixels
+
+
 def test_the_state_codec_round_trips():
     s = _state()
-    assert_same_state(s, decode_state(encode_state(s)))
+    assert_same_state(s, decode_state(encode_state(s), _pixels_of(s)))
+
+
+def test_keyframes_are_stored_by_frame_index_with_packed_masks():
+    s = _state()
+    (kf,) = encode_state(s)["keyframes"]
+    assert "color_rgb" not in kf and "depth_m" not in kf
+    assert kf["dynamic"].dtype == torch.uint8 and kf["dynamic"].numel() == 8 + 6
+    with pytest.raises(ValueError, match="frames file"):
+        decode_state(encode_state(s), None)
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (3, 5), (480, 640), (7, 9)])
+def test_a_packed_mask_unpacks_to_itself(shape):
+    mask = np.random.default_rng(0).random(shape) > 0.5
+    back = checkpoint.unpack_mask(checkpoint.pack_mask(mask))
+    assert back.dtype == bool
+    np.testing.assert_array_equal(back, mask)
+
+
+def test_keyframes_come_back_from_the_frames_file_bit_for_bit(tmp_path):
+    """Decoded from the frames file, every keyframe's colour, depth (measured, its mask's
+    pixels 0) and mask are the live system's, on a sequence with people in it."""
+    from nidtools.artifacts.frames import FramesReader
+    from nidtools.slam.system import SlamSystem
+    from tests.helpers.slam_frames import FAST, make_frames
+
+    frames = make_frames(tmp_path, frames=8, actors=2)
+    cfg = resolve_config(
+        overrides=[*FAST, "slam.keyframes.strategy=every", "slam.keyframes.every_n=2"]
+    )
+    with FramesReader(frames) as reader:
+        system = SlamSystem(reader.camera, cfg.slam)
+        try:
+            for i in range(8):
+                system.process(reader[i])
+            live = system.state()
+        finally:
+            system.close()
+        back = decode_state(encode_state(live), checkpoint.keyframe_pixels(reader))
+    assert len(live.keyframes) >= 3 and any(kf.dynamic is not None for kf in live.keyframes)
+    assert_same_state(live.keyframes, back.keyframes)
 
 
 def test_the_comparison_sees_a_swapped_field():
     s = _state()
-    back = decode_state(encode_state(s))
+    back = decode_state(encode_state(s), _pixels_of(s))
     back.tracker = TrackerState(0, s.tracker.velocity, s.tracker.prev)
     with pytest.raises(AssertionError):
         assert_same_state(s, back)

@@ -443,7 +443,7 @@ def test_anchor_terms_twist_exponential_and_solve_match_numpy():
 @pytest.mark.parametrize("dtype", [np.float32, np.float64, np.float16])
 def test_the_measured_depth_matches_the_numpy_reference(dtype):
     """Non-finite then negative values 0, the segmenter's pixels 0 in the masked copy."""
-    from nidtools.slam import tracking
+    from nidtools.slam import frame_depth
 
     rng = np.random.default_rng(1)
     depth = (rng.normal(size=(48, 64)) * 3).astype(dtype)
@@ -454,7 +454,7 @@ def test_the_measured_depth_matches_the_numpy_reference(dtype):
     with np.errstate(over="ignore"):
         want = np.nan_to_num(depth, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
     want[want < 0] = 0
-    measured, masked = tracking._measured_and_masked(tracking._kernel_dtype(depth), mask)
+    measured, masked = frame_depth.measured_and_masked(frame_depth.kernel_dtype(depth), mask)
     assert measured.dtype == masked.dtype == np.float32
     np.testing.assert_array_equal(measured, want)
     np.testing.assert_array_equal(np.signbit(measured), np.signbit(want))  # -0.0 kept

@@ -11,7 +11,7 @@ import pytest
 
 from nidtools.artifacts.frames import FramesReader
 from nidtools.config import resolve_config
-from nidtools.slam import tracking
+from nidtools.slam import frame_depth, tracking
 from nidtools.slam.system import SlamSystem
 from tests.helpers.slam_frames import FAST, make_frames
 
@@ -32,9 +32,9 @@ def test_the_first_frames_numpy_inputs_equal_the_compiled_loops(dtype):
     if dtype == np.float64:
         depth[0, 4] = 1e300
     mask = rng.random(depth.shape) < 0.3
-    kernel_depth = tracking._kernel_dtype(depth)
-    want = tracking._measured_and_masked(kernel_depth, mask)
-    got = tracking._measured_and_masked_numpy(kernel_depth, mask)
+    kernel_depth = frame_depth.kernel_dtype(depth)
+    want = frame_depth.measured_and_masked(kernel_depth, mask)
+    got = frame_depth.measured_and_masked_numpy(kernel_depth, mask)
     for a, b in zip(got, want, strict=True):
         assert a.dtype == b.dtype == np.float32
         np.testing.assert_array_equal(a, b)
