@@ -20,15 +20,25 @@ Conventions (every module, artifact and file follows them):
 
 Shapes in docstrings use ``N`` for a batch of points or poses and ``H, W`` for image
 height and width.
+
+SO(3) and SE(3) live here and nowhere else: exp and log (one, batched, compiled for the
+alignment loops, and in torch for optimising poses), adjoints. A twist is
+``xi = (rho, phi)``, translation part first; ``se3_exp(xi) @ T`` perturbs ``T`` on the
+left.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from nidtools.errors import ShapeError
+from nidtools.jit import njit
+
+if TYPE_CHECKING:
+    import torch
 
 __all__ = [
     "check_shape",
@@ -340,6 +350,110 @@ def se3_log(T: np.ndarray) -> np.ndarray:
         half = theta / 2
         V_inv = np.eye(3) - 0.5 * K + (1 - half / np.tan(half)) / theta**2 * K @ K
     return np.concatenate([V_inv @ T[:3, 3], phi])
+
+
+def se3_log_many(T: np.ndarray) -> np.ndarray:
+    """(N, 6) :func:`se3_log` of (N, 4, 4) transforms, batched (the pose graph's edge
+    errors, every step): the same formulas; the few rotations near pi (where the axis
+    comes from the symmetric part) go through ``se3_log`` itself."""
+    R = T[:, :3, :3]
+    cos = np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)
+    theta = np.arccos(cos)
+    w = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], 1)
+    small = theta < 1e-6
+    scale = np.where(small, 0.5, theta / (2 * np.sin(np.where(small, 1.0, theta))))
+    phi = scale[:, None] * w
+    th = np.linalg.norm(phi, axis=1)
+    K = skew_many(phi)
+    tiny = th < 1e-8
+    half = np.where(tiny, 1.0, th / 2)
+    c = np.where(tiny, 0.0, (1 - half / np.tan(half)) / np.where(tiny, 1.0, th) ** 2)
+    V_inv = np.eye(3) - 0.5 * K + c[:, None, None] * (K @ K)
+    out = np.concatenate([(V_inv @ T[:, :3, 3:])[..., 0], phi], axis=1)
+    for e in np.flatnonzero(np.pi - theta < 1e-4):
+        out[e] = se3_log(T[e])
+    return out
+
+
+def adjoint_many(T: np.ndarray) -> np.ndarray:
+    """(N, 6, 6) :func:`adjoint` of (N, 4, 4) transforms."""
+    R, t = T[:, :3, :3], T[:, :3, 3]
+    A = np.zeros((len(T), 6, 6))
+    A[:, :3, :3] = R
+    A[:, :3, 3:] = skew_many(t) @ R
+    A[:, 3:, 3:] = R
+    return A
+
+
+def adjoint(T: np.ndarray) -> np.ndarray:
+    """(6, 6) adjoint of a rigid transform for twists ``(rho, phi)``:
+    ``T exp(xi) T^-1 = exp(Ad(T) xi)``."""
+    R, t = T[:3, :3], T[:3, 3]
+    A = np.zeros((6, 6))
+    A[:3, :3] = R
+    A[:3, 3:] = skew(t) @ R
+    A[3:, 3:] = R
+    return A
+
+
+@njit
+def se3_exp_left(xi: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """``se3_exp(xi) @ T`` for a (6,) twist and a (4, 4) transform: the same formulas as
+    :func:`se3_exp` (Rodrigues; its V matrix), compiled for the loop."""
+    phi0, phi1, phi2 = xi[3], xi[4], xi[5]
+    theta = np.sqrt(phi0 * phi0 + phi1 * phi1 + phi2 * phi2)
+    K = np.array([[0.0, -phi2, phi1], [phi2, 0.0, -phi0], [-phi1, phi0, 0.0]])
+    K2 = K @ K
+    eye = np.eye(3)
+    if theta < 1e-8:
+        R = eye + K + 0.5 * K2
+        V = eye + 0.5 * K
+    else:
+        R = eye + np.sin(theta) / theta * K + (1 - np.cos(theta)) / theta**2 * K2
+        V = eye + (1 - np.cos(theta)) / theta**2 * K + (theta - np.sin(theta)) / theta**3 * K2
+    E = np.eye(4)
+    E[:3, :3] = R
+    E[:3, 3] = V @ xi[:3]
+    return E @ T
+
+
+def _skew_torch(v: torch.Tensor) -> torch.Tensor:
+    """(B, 3, 3) cross-product matrices of (B, 3) tensors."""
+    import torch
+
+    z = torch.zeros_like(v[:, 0])
+    x, y, w = v[:, 0], v[:, 1], v[:, 2]
+    return torch.stack(
+        [torch.stack([z, -w, y], -1), torch.stack([w, z, -x], -1), torch.stack([-y, x, z], -1)], -2
+    )
+
+
+def se3_exp_torch(xi: torch.Tensor) -> torch.Tensor:
+    """(B, 4, 4) transforms of twists (B, 6) in torch, differentiable, for optimising
+    poses by a left perturbation ``exp(xi) @ T0`` (mapping's keyframe refinement, neural
+    tracking): :func:`se3_exp`'s formulas with Taylor series near zero, so the gradients
+    stay finite there."""
+    import torch  # here: the stages that use only numpy do not load torch
+
+    rho, phi = xi[:, :3], xi[:, 3:]
+    theta2 = (phi * phi).sum(-1, keepdim=True)[..., None]  # (B, 1, 1)
+    theta = torch.sqrt(theta2 + 1e-24)
+    K = _skew_torch(phi)
+    K2 = K @ K
+    small = theta2 < 1e-8
+    a = torch.where(small, 1 - theta2 / 6, torch.sin(theta) / theta)
+    b = torch.where(small, 0.5 - theta2 / 24, (1 - torch.cos(theta)) / theta2.clamp(min=1e-24))
+    c = torch.where(
+        small, 1 / 6 - theta2 / 120, (theta - torch.sin(theta)) / (theta2 * theta).clamp(min=1e-36)
+    )
+    eye = torch.eye(3, dtype=xi.dtype).expand_as(K)
+    R = eye + a * K + b * K2
+    V = eye + b * K + c * K2
+    T = torch.zeros(xi.shape[0], 4, 4, dtype=xi.dtype)
+    T[:, :3, :3] = R
+    T[:, :3, 3] = (V @ rho[..., None])[..., 0]
+    T[:, 3, 3] = 1
+    return T
 
 
 def orthonormalize_pose(T: np.ndarray) -> np.ndarray:

@@ -95,6 +95,7 @@ from nidtools.slam.bundle import BundleState
 from nidtools.slam.frame_depth import static_depth
 from nidtools.slam.keyframes import Keyframe
 from nidtools.slam.maps import MAP_KINDS, SceneMap, map_class, restore_map, with_map_config
+from nidtools.slam.motion_model import TrackerState
 from nidtools.slam.posegraph import Edge
 
 CKPT_FORMAT = "nidtools.slam-checkpoint"
@@ -111,24 +112,6 @@ RESUMABLE_DIFFERENCES = {"checkpoint_every", "threads", "pace"}
 MAP_STATE_KEYS = ("map", "map_geometry", "optimizer", "map_rng", "map_generator")
 """The state entries the map server owns (:meth:`MapServer.state
 <nidtools.slam.map_server.MapServer.state>`)."""
-
-
-@dataclass
-class TrackerState:
-    ref_keyframe: int
-    prev: np.ndarray | None
-    """The last tracked pose (4, 4), or None."""
-    velocity: np.ndarray
-    """(4, 4) relative motion of the last two poses (the constant-velocity model)."""
-    prev_timestamp_s: float | None = None
-    """Timestamp of the last tracked frame (the lost check's speed); None in
-    checkpoints that predate it."""
-    velocity_gap_s: float | None = None
-    """Seconds ``velocity`` spans (the motion model's time scaling); None in checkpoints
-    that predate it."""
-    lost_run: int = 0
-    """Frames lost in a row up to ``prev`` (the motion model holds from the second); 0
-    in checkpoints that predate it."""
 
 
 @dataclass

@@ -23,9 +23,9 @@ import torch
 
 from nidtools.camera import PinholeCamera
 from nidtools.config import MappingConfig, RenderConfig
+from nidtools.geometry import se3_exp_torch
 from nidtools.jit import njit
 from nidtools.slam.adam import FusedAdam
-from nidtools.slam.lie import se3_exp
 from nidtools.slam.maps import SceneMap
 from nidtools.slam.rays import pixel_rays
 from nidtools.slam.render import RayBatch, render, sample_depths
@@ -171,7 +171,7 @@ class Mapper:
                 progress(step, iterations)
             u, v, depth, color, owner = self._sample(sources, cfg.n_rays, rng)
             if use_poses:
-                delta = se3_exp(xi * refine[:, None].float())
+                delta = se3_exp_torch(xi * refine[:, None].float())
                 T = (delta @ poses0)[owner]
             else:
                 T = poses0[owner]
@@ -207,7 +207,7 @@ class Mapper:
         updates = []
         if use_poses:
             with torch.no_grad():
-                delta_np = se3_exp(xi * refine[:, None].float()).double().numpy()
+                delta_np = se3_exp_torch(xi * refine[:, None].float()).double().numpy()
             # Apply the small update in float64, so poses do not lose precision per round.
             updates = [delta_np[k] @ s.T_world_cam for k, s in enumerate(sources) if s.refine]
         return MapRoundStats(

@@ -14,8 +14,7 @@ import torch
 
 from nidtools.camera import PinholeCamera
 from nidtools.config import RenderConfig, TrackingConfig
-from nidtools.geometry import orthonormalize_pose
-from nidtools.slam.lie import se3_exp
+from nidtools.geometry import orthonormalize_pose, se3_exp_torch
 from nidtools.slam.maps import SceneMap
 from nidtools.slam.rays import pixel_rays
 from nidtools.slam.render import RayBatch, render, sample_depths
@@ -49,7 +48,7 @@ def refine_pose(
         for _ in range(cfg.neural_iters):
             pick = valid[rng.integers(0, valid.size, cfg.n_rays)]
             v, u = np.divmod(pick, W)
-            T = se3_exp(xi)[0] @ T0_t
+            T = se3_exp_torch(xi)[0] @ T0_t
             o, d = pixel_rays(
                 camera,
                 T,
@@ -69,7 +68,7 @@ def refine_pose(
                 break
             loss_value = float(loss.detach())
             if loss_value < best[0]:
-                best = (loss_value, (se3_exp(xi.detach())[0] @ T0_t).double().numpy())
+                best = (loss_value, (se3_exp_torch(xi.detach())[0] @ T0_t).double().numpy())
             opt.zero_grad()
             loss.backward()
             opt.step()

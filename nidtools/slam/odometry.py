@@ -23,7 +23,7 @@ import numpy as np
 
 from nidtools.camera import DEPTH_NOISE_MODEL
 from nidtools.config import TrackingConfig
-from nidtools.geometry import orthonormalize_pose
+from nidtools.geometry import orthonormalize_pose, se3_exp_left
 from nidtools.jit import njit
 from nidtools.slam.pyramid import Level
 
@@ -353,27 +353,6 @@ def _add_anchor_terms(
 
 
 @njit
-def _se3_exp_left(xi: np.ndarray, T: np.ndarray) -> np.ndarray:
-    """``se3_exp(xi) @ T`` for a (6,) twist and a (4, 4) transform: the same formulas as
-    :func:`nidtools.geometry.se3_exp` (Rodrigues; its V matrix), compiled for the loop."""
-    phi0, phi1, phi2 = xi[3], xi[4], xi[5]
-    theta = np.sqrt(phi0 * phi0 + phi1 * phi1 + phi2 * phi2)
-    K = np.array([[0.0, -phi2, phi1], [phi2, 0.0, -phi0], [-phi1, phi0, 0.0]])
-    K2 = K @ K
-    eye = np.eye(3)
-    if theta < 1e-8:
-        R = eye + K + 0.5 * K2
-        V = eye + 0.5 * K
-    else:
-        R = eye + np.sin(theta) / theta * K + (1 - np.cos(theta)) / theta**2 * K2
-        V = eye + (1 - np.cos(theta)) / theta**2 * K + (theta - np.sin(theta)) / theta**3 * K2
-    E = np.eye(4)
-    E[:3, :3] = R
-    E[:3, 3] = V @ xi[:3]
-    return E @ T
-
-
-@njit
 def _solve(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, bool]:
     """``A x = b`` by Gaussian elimination with partial pivoting (LAPACK's gesv
     algorithm); ``(x, False)`` for a singular ``A``."""
@@ -462,7 +441,7 @@ def _align_level(
         xi = -xi
         if not np.all(np.isfinite(xi)) or np.sqrt(np.sum(xi * xi)) > 0.5:
             break  # diverging: keep the last good estimate
-        T = _se3_exp_left(xi, T)
+        T = se3_exp_left(xi, T)
         hessian, stepped = Hm, True
         inlier_share = matched / max(n, 1)
         comparable = n - edge

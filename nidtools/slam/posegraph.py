@@ -28,26 +28,16 @@ from scipy import sparse
 from scipy.sparse import linalg as sparse_linalg
 
 from nidtools.geometry import (
+    adjoint,
+    adjoint_many,
     invert_pose,
     orthonormalize_poses,
     se3_exp_many,
     se3_log,
-    skew,
-    skew_many,
+    se3_log_many,
 )
 
 _SIX = np.arange(6)
-
-
-def adjoint(T: np.ndarray) -> np.ndarray:
-    """(6, 6) adjoint of a rigid transform for twists ``(rho, phi)``:
-    ``T exp(xi) T^-1 = exp(Ad(T) xi)``."""
-    R, t = T[:3, :3], T[:3, 3]
-    A = np.zeros((6, 6))
-    A[:3, :3] = R
-    A[:3, 3:] = skew(t) @ R
-    A[3:, 3:] = R
-    return A
 
 
 def information_from_hessian(hessian: np.ndarray, T_ref_cur: np.ndarray) -> np.ndarray:
@@ -59,6 +49,21 @@ def information_from_hessian(hessian: np.ndarray, T_ref_cur: np.ndarray) -> np.n
     """
     A = adjoint(T_ref_cur)
     return A.T @ hessian @ A
+
+
+@dataclass
+class EdgeMeasurement:
+    """The relative pose of two keyframes, measured for the pose graph.
+
+    Attributes:
+        T_a_b: (4, 4) keyframe b in keyframe a's frame.
+        hessian: (6, 6) its information (as :attr:`TrackResult.hessian`).
+        inlier_share: share of b's valid pixels matched in a.
+    """
+
+    T_a_b: np.ndarray
+    hessian: np.ndarray
+    inlier_share: float
 
 
 @dataclass
@@ -75,39 +80,6 @@ class Edge:
         return se3_log(invert_pose(self.T_i_j) @ invert_pose(T_world_i) @ T_world_j)
 
 
-def _twists(T: np.ndarray) -> np.ndarray:
-    """(E, 6) :func:`~nidtools.geometry.se3_log` of (E, 4, 4) transforms, batched: the
-    same formulas; the few rotations near pi (where the axis comes from the symmetric
-    part) go through ``se3_log`` itself."""
-    R = T[:, :3, :3]
-    cos = np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)
-    theta = np.arccos(cos)
-    w = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], 1)
-    small = theta < 1e-6
-    scale = np.where(small, 0.5, theta / (2 * np.sin(np.where(small, 1.0, theta))))
-    phi = scale[:, None] * w
-    th = np.linalg.norm(phi, axis=1)
-    K = skew_many(phi)
-    tiny = th < 1e-8
-    half = np.where(tiny, 1.0, th / 2)
-    c = np.where(tiny, 0.0, (1 - half / np.tan(half)) / np.where(tiny, 1.0, th) ** 2)
-    V_inv = np.eye(3) - 0.5 * K + c[:, None, None] * (K @ K)
-    out = np.concatenate([(V_inv @ T[:, :3, 3:])[..., 0], phi], axis=1)
-    for e in np.flatnonzero(np.pi - theta < 1e-4):
-        out[e] = se3_log(T[e])
-    return out
-
-
-def _adjoints(T: np.ndarray) -> np.ndarray:
-    """(E, 6, 6) :func:`adjoint` of (E, 4, 4) transforms."""
-    R, t = T[:, :3, :3], T[:, :3, 3]
-    A = np.zeros((len(T), 6, 6))
-    A[:, :3, :3] = R
-    A[:, :3, 3:] = skew_many(t) @ R
-    A[:, 3:, 3:] = R
-    return A
-
-
 class _Edges:
     """The used edges as arrays: endpoints, inverse measurements, informations."""
 
@@ -119,7 +91,7 @@ class _Edges:
 
     def errors(self, poses: np.ndarray) -> np.ndarray:
         """(E, 6) :meth:`Edge.error` of every edge at (N, 4, 4) poses."""
-        return _twists(self.inv_T_i_j @ invert_pose(poses[self.i]) @ poses[self.j])
+        return se3_log_many(self.inv_T_i_j @ invert_pose(poses[self.i]) @ poses[self.j])
 
     def cost(self, poses: np.ndarray) -> float:
         r = self.errors(poses)
@@ -187,7 +159,7 @@ def optimize(
     F = len(free)
     for _ in range(iterations):
         r = graph.errors(cur)
-        Jj = _adjoints(invert_pose(cur[graph.j]))  # d e / d delta_j; -Jj for delta_i
+        Jj = adjoint_many(invert_pose(cur[graph.j]))  # d e / d delta_j; -Jj for delta_i
         JtO = np.swapaxes(Jj, 1, 2) @ graph.information
         M = JtO @ Jj  # (E, 6, 6): Jj^T Omega Jj
         g = (JtO @ r[:, :, None])[..., 0]  # (E, 6): Jj^T Omega e

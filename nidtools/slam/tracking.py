@@ -29,15 +29,15 @@ from nidtools.artifacts.frames import PreprocessedFrame
 from nidtools.camera import PinholeCamera
 from nidtools.config import SlamConfig
 from nidtools.geometry import invert_pose, orthonormalize_pose
-from nidtools.slam.checkpoint import TrackerState
 from nidtools.slam.frame_depth import kernel_dtype, measured_and_masked, measured_and_masked_numpy
 from nidtools.slam.frame_result import FrameResult
-from nidtools.slam.frontends import FrameView, Frontend, MotionModel, TrackResult
+from nidtools.slam.frontends import FrameView, Frontend, TrackResult
 from nidtools.slam.keyframe_graph import KeyframeGraph
 from nidtools.slam.lost import lost_reason
 from nidtools.slam.map_extent import MapExtent
 from nidtools.slam.maps import SceneMap
 from nidtools.slam.motion import load_compiled, motion_mask, warp_slack_px
+from nidtools.slam.motion_model import MotionModel, TrackerState
 from nidtools.slam.neural_tracking import refine_pose
 
 

@@ -15,12 +15,12 @@ from nidtools.config import config_to_yaml, resolve_config
 from nidtools.slam.checkpoint import (
     MAP_STATE_KEYS,
     SystemState,
-    TrackerState,
     decode_state,
     encode_state,
     slam_config_differences,
 )
 from nidtools.slam.keyframes import Keyframe
+from nidtools.slam.motion_model import TrackerState
 from nidtools.slam.posegraph import Edge
 from tests.helpers.state import assert_same_state
 

@@ -11,7 +11,7 @@ import pytest
 
 from nidtools.camera import PinholeCamera, depth_sigma_m
 from nidtools.config import SynthConfig
-from nidtools.geometry import invert_pose, se3_exp, transform_points
+from nidtools.geometry import invert_pose, se3_exp, se3_exp_left, transform_points
 from nidtools.slam import motion, odometry, pyramid
 from nidtools.synth.render import Renderer
 from nidtools.synth.scene import build_scene, camera_path
@@ -433,7 +433,7 @@ def test_anchor_terms_twist_exponential_and_solve_match_numpy():
     odometry._add_anchor_terms(T, points[:7], xy[:7], 0.005, 4.0, few, np.zeros(6))
     assert not few.any()  # 2 in front of the camera: no terms
     for xi in (np.array([0.1, 0.2, -0.3, 0.4, -0.2, 0.3]), np.array([1e-3, 0, 0, 1e-10, 0, 0])):
-        np.testing.assert_allclose(odometry._se3_exp_left(xi, T), se3_exp(xi) @ T, atol=1e-14)
+        np.testing.assert_allclose(se3_exp_left(xi, T), se3_exp(xi) @ T, atol=1e-14)
     A = want_H + np.eye(6)
     x, ok = odometry._solve(A, want_b)
     assert ok and np.allclose(x, np.linalg.solve(A, want_b), rtol=1e-10)

@@ -7,8 +7,8 @@ import torch.nn.functional as F
 
 from nidtools.config import MapConfig
 from nidtools.geometry import se3_exp as se3_exp_np
+from nidtools.geometry import se3_exp_torch as se3_exp
 from nidtools.geometry import se3_log
-from nidtools.slam.lie import se3_exp
 from nidtools.slam.maps import build_map, restore_map
 from nidtools.slam.maps.feature_grid import FeatureGrid, interpolate
 from nidtools.slam.maps.grids import GridMap, GridMapConfig

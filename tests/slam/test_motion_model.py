@@ -4,7 +4,7 @@
 import numpy as np
 
 from nidtools.geometry import se3_exp
-from nidtools.slam.frontends import MotionModel
+from nidtools.slam.motion_model import MotionModel
 
 XI = np.array([0.02, -0.01, 0.015, 0.03, -0.05, 0.02])  # (translation, rotation) per frame
 DT = 1 / 30

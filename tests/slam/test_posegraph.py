@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from nidtools.geometry import invert_pose, se3_exp, se3_log
-from nidtools.slam.posegraph import Edge, adjoint, edge_cost, information_from_hessian, optimize
+from nidtools.geometry import adjoint, invert_pose, se3_exp, se3_log
+from nidtools.slam.posegraph import Edge, edge_cost, information_from_hessian, optimize
 
 twists = st.lists(st.floats(-0.5, 0.5, allow_nan=False), min_size=6, max_size=6).map(
     lambda v: np.asarray(v)
@@ -104,14 +104,14 @@ def test_edges_to_nodes_outside_the_graph_are_ignored():
 
 
 def test_batched_twists_and_adjoints_match_the_single_ones():
-    from nidtools.slam.posegraph import _adjoints, _twists
+    from nidtools.geometry import adjoint_many, se3_log_many
 
     rng = np.random.default_rng(2)
     xis = [rng.normal(0, s, 6) for s in (1e-9, 1e-4, 0.1, 1.0) for _ in range(5)]
     near_pi = np.array([0.1, 0.2, 0.3, np.pi - 1e-5, 0.0, 0.0])  # the symmetric-part branch
     T = np.stack([se3_exp(x) for x in [*xis, near_pi]])
-    np.testing.assert_allclose(_twists(T), np.stack([se3_log(t) for t in T]), atol=1e-12)
-    np.testing.assert_allclose(_adjoints(T), np.stack([adjoint(t) for t in T]), atol=1e-15)
+    np.testing.assert_allclose(se3_log_many(T), np.stack([se3_log(t) for t in T]), atol=1e-12)
+    np.testing.assert_allclose(adjoint_many(T), np.stack([adjoint(t) for t in T]), atol=1e-15)
 
 
 def test_a_long_graph_with_loops_gives_the_true_poses_back():

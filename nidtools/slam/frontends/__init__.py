@@ -17,20 +17,18 @@ from nidtools.camera import PinholeCamera
 from nidtools.config import TrackingConfig
 from nidtools.registry import FRONTENDS
 from nidtools.slam.frontends.base import (
-    EdgeMeasurement,
     FrameView,
     Frontend,
-    MotionModel,
     Overlap,
     TrackResult,
 )
+from nidtools.slam.posegraph import EdgeMeasurement
 
 __all__ = [
     "FRONTENDS",
     "EdgeMeasurement",
     "FrameView",
     "Frontend",
-    "MotionModel",
     "Overlap",
     "TrackResult",
     "build_frontend",
