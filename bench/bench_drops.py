@@ -7,7 +7,7 @@
 At ``--pace realtime`` which frames are dropped depends on this machine's speed at that
 moment, so a tracking change measured there is noise-bound: the same code on fr1/rpy ends
 anywhere from 1.7 to 100+ cm run to run. This bench runs ``slam.pace: realtime`` with the
-frames to track fixed in advance (:class:`nidtools.slam.pace.FrameChoice`): every n-th
+frames to track fixed in advance (:class:`nidtools.slam.run.pace.FrameChoice`): every n-th
 frame (``--stride``), or those a realtime run's ``log.jsonl`` says it tracked (``--log``,
 for the first FRAMES; that run's own ATE is reproduced bit for bit by the same code). The
 default tracking never reads the map, so the poses do not depend on how far mapping got.
@@ -41,8 +41,8 @@ def _taken(log: Path) -> list[int]:
 def _run(frames: Path, taken: list[int], overrides: list[str], out: Path) -> dict:
     from nidtools.config import resolve_config
     from nidtools.slam import run_slam
-    from nidtools.slam.pace import FrameChoice
-    from nidtools.slam.pipeline import frames_presets
+    from nidtools.slam.run.pace import FrameChoice
+    from nidtools.slam.run.pipeline import frames_presets
 
     cfg = resolve_config(frames_presets(frames), overrides=["slam.pace=realtime", *overrides])
     summary = run_slam(frames, out, cfg, progress=False, frame_choice=FrameChoice(taken))
@@ -69,7 +69,7 @@ def main() -> None:
     args = ap.parse_args()
 
     from nidtools.artifacts.frames import FramesReader
-    from nidtools.slam.map_process import start_early
+    from nidtools.slam.mapping.map_process import start_early
 
     start_early(2)
     print(f"{'sequence':<28} {'frames':<30} tracked  kf  lost (rec)  ATE cm  RPE deg", flush=True)

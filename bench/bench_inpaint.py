@@ -30,8 +30,8 @@ def child(frames_h5: Path, every: int) -> None:
     import numpy as np
 
     from nidtools.artifacts import FramesReader
-    from nidtools.slam.inpaint import inpaint
-    from nidtools.slam.keyframes import Keyframe
+    from nidtools.slam.graph.keyframes import Keyframe
+    from nidtools.slam.mapping.inpaint import inpaint
 
     with FramesReader(frames_h5) as reader:
         keyframes: list[Keyframe] = []

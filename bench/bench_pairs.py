@@ -32,8 +32,8 @@ from nidtools.config import TrackingConfig
 from nidtools.evaluate.matching import match_by_time
 from nidtools.evaluate.motion_scale import fit_body_rotation
 from nidtools.geometry import invert_pose, rotation_angle_deg
-from nidtools.slam.odometry import AlignConfig, align
-from nidtools.slam.pyramid import build_pyramid
+from nidtools.slam.alignment.odometry import AlignConfig, align
+from nidtools.slam.alignment.pyramid import build_pyramid
 from nidtools.trajectory import read_tum_trajectory
 
 

@@ -34,7 +34,7 @@ def _graph(n: int, seed: int = 0):
     import numpy as np
 
     from nidtools.geometry import invert_pose, se3_exp
-    from nidtools.slam.posegraph import Edge
+    from nidtools.slam.graph.posegraph import Edge
 
     rng = np.random.default_rng(seed)
     true = [np.eye(4)]
@@ -55,7 +55,7 @@ def _graph(n: int, seed: int = 0):
 
 def child(keyframes: list[int], repeat: int) -> None:
     """Solve each graph with this process's nidtools; print JSON."""
-    from nidtools.slam.posegraph import edge_cost, optimize
+    from nidtools.slam.graph.posegraph import edge_cost, optimize
     from nidtools.threads import limit_threads
 
     limit_threads(1)

@@ -105,7 +105,7 @@ def slam(
     # First, while this process is light: the mapping process's server imports torch
     # on another core while this process does (not when one thread is asked for: mapping
     # then runs here, and the import would only take the core of a job beside this one).
-    from nidtools.slam.map_process import start_early
+    from nidtools.slam.mapping.map_process import start_early
 
     if 1 not in [threads, *(_threads_set(item) for item in overrides)]:
         start_early(threads)
@@ -119,8 +119,8 @@ def slam(
         require_rerun()  # before any work: one line that says what to install
         check_writable(record)
 
-    from nidtools.slam.observers import FrameObserver
-    from nidtools.slam.pipeline import plan_run
+    from nidtools.slam.run.observers import FrameObserver
+    from nidtools.slam.run.pipeline import plan_run
 
     plan = plan_run(frames, out_dir, resume, configs)
     config = resolve_config(

@@ -253,16 +253,16 @@ class MapConfig:
 
     Each kind's own keys (the grids' resolutions, say) are in its config class, a
     subclass of this one that lives beside the map class
-    (:data:`nidtools.slam.maps.MAP_KINDS`; ``grids``: :class:`GridMapConfig
-    <nidtools.slam.maps.grids.GridMapConfig>`). This module knows no kind: it keeps the
+    (:data:`nidtools.slam.mapping.maps.MAP_KINDS`; ``grids``: :class:`GridMapConfig
+    <nidtools.slam.mapping.maps.grids.GridMapConfig>`). This module knows no kind: it keeps the
     section's other keys as given (:attr:`kind_keys`), and the slam stage resolves the
-    section into the kind's class (:func:`nidtools.slam.maps.map_config`), which checks
+    section into the kind's class (:func:`nidtools.slam.mapping.maps.map_config`), which checks
     them, fills in its defaults and refuses keys it does not know, before any output is
     written. Stored configs hold the resolved section, every key at its value.
     """
 
     kind: Annotated[str, Registered("map_kinds")] = "grids"
-    """The representation (:data:`nidtools.slam.maps.MAP_KINDS`); ``grids``: NICE-SLAM's
+    """The representation (:data:`nidtools.slam.mapping.maps.MAP_KINDS`); ``grids``: NICE-SLAM's
     dense feature grids with MLP decoders, the paper's map."""
     bounds: list[float] | None = None
     """[xmin, ymin, zmin, xmax, ymax, zmax] in metres (the output frame); None derives the
@@ -310,7 +310,7 @@ class RenderConfig:
 
 @dataclass
 class FeatureConfig:
-    """ORB features of the ``hybrid`` front-end (``nidtools/slam/features.py``): matched
+    """ORB features of the ``hybrid`` front-end (``nidtools/slam/alignment/features.py``): matched
     against the reference keyframe, solved by RANSAC PnP on its depth; the pose guides
     and anchors the dense alignment."""
 
@@ -356,7 +356,7 @@ class FeatureConfig:
 
 @dataclass
 class LostConfig:
-    """When a tracked frame counts as lost (``nidtools/slam/lost.py``): it is then
+    """When a tracked frame counts as lost (``nidtools/slam/tracking/lost.py``): it is then
     re-tracked from other hypotheses, and if none holds it is logged as lost and kept out
     of the keyframes and the map."""
 
@@ -384,7 +384,7 @@ class TrackingConfig:
     """Tracking: dense RGB-D pre-alignment, then neural refinement (paper eq. 6)."""
 
     frontend: Annotated[str, Registered("frontends")] = "dense"
-    """The tracker (``nidtools.slam.frontends.FRONTENDS``): ``dense``, coarse-to-fine
+    """The tracker (``nidtools.slam.tracking.frontends.FRONTENDS``): ``dense``, coarse-to-fine
     RGB-D alignment to the reference keyframe from a constant-velocity guess; ``hybrid``,
     ORB features matched to the keyframe first (RANSAC PnP on its depth), whose pose
     starts the dense alignment, whose inliers anchor it, and which wins where many
@@ -428,7 +428,7 @@ class TrackingConfig:
     """Fit the exposure ratio of the two frames in the photometric terms (ours): the
     reference's intensity is compared with ``gain`` times the current one, ``gain`` the
     ratio of the Huber-weighted intensities the last step compared (:func:`odometry.align
-    <nidtools.slam.odometry.align>`). Auto-exposure moved the Bonn crowd's static
+    <nidtools.slam.alignment.odometry.align>`). Auto-exposure moved the Bonn crowd's static
     background 114-163 of 255 as people passed; unfitted, dense alignment turned the
     camera to explain it (photometric pairs 1.5x over-rotated, the issue's 1.2x on a
     static part), fitted 1.02x. Set by the ``bonn`` preset; not the default: on fr1/rpy
@@ -548,7 +548,7 @@ class GraphConfig:
 @dataclass
 class BundleConfig:
     """Local bundle adjustment of keyframe poses on ORB landmarks after each new keyframe
-    (``nidtools/slam/bundle.py``, GTSAM's Levenberg-Marquardt)."""
+    (``nidtools/slam/graph/bundle.py``, GTSAM's Levenberg-Marquardt)."""
 
     at: Literal["none", "end", "keyframes"] = "none"
     """When: ``end``, once over every keyframe after the last frame (the trajectory and
@@ -619,7 +619,7 @@ class InpaintConfig:
 
 @dataclass
 class MotionConfig:
-    """Geometric motion masks (``nidtools/slam/motion.py``): pixels in front of the
+    """Geometric motion masks (``nidtools/slam/tracking/motion_masks.py``): pixels in front of the
     static surface the last keyframes saw join the frame's dynamic mask. Without any
     segmentation they take synth-walking from 55.9 to 0.80 cm ATE (0.64 with the
     ground-truth masks) and flag nothing on the static room

@@ -119,7 +119,7 @@ def describe_mesh(path: Path) -> list[str]:
 
 def describe_checkpoint(path: Path) -> list[str]:
     """Summary lines of a slam ``ckpt.pt``."""
-    from nidtools.slam.checkpoint import SlamCheckpoint
+    from nidtools.slam.run.checkpoint import SlamCheckpoint
 
     ckpt = SlamCheckpoint(path)
     frames = ckpt.frames_path()
@@ -370,7 +370,7 @@ def stored_config(path: Path) -> str:
         if text is not None:
             return text.decode() if isinstance(text, bytes) else str(text)
     if path.suffix.lower() == ".pt":
-        from nidtools.slam.checkpoint import SlamCheckpoint
+        from nidtools.slam.run.checkpoint import SlamCheckpoint
 
         return SlamCheckpoint(path).config_yaml
     if path.suffix.lower() == ".json":

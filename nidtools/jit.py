@@ -20,7 +20,7 @@ A process's first compiled loop also pays numba's own start-up, once: its code
 generator's registries and, with them, scipy's BLAS (0.4-0.6 s on the 2-core
 development machine, against about 10 ms to load one loop's cached code).
 :func:`start_up` pays it where nothing waits for it: the mapping process's forkserver
-pays it beside the tracking process's imports (:mod:`nidtools.slam._map_preload`), and
+pays it beside the tracking process's imports (:mod:`nidtools.slam.mapping._map_preload`), and
 the tracking process pays its own while the first frame's map is built
 (:meth:`SlamSystem._start_map <nidtools.slam.system.SlamSystem._start_map>`).
 """

@@ -128,20 +128,20 @@ FRONTENDS = Registry(
     "slam.tracking.frontend",
     "nidtools.frontends",
     {
-        "dense": "nidtools.slam.frontends.dense:DenseFrontend",
-        "hybrid": "nidtools.slam.frontends.hybrid:HybridFrontend",
+        "dense": "nidtools.slam.tracking.frontends.dense:DenseFrontend",
+        "hybrid": "nidtools.slam.tracking.frontends.hybrid:HybridFrontend",
     },
 )
 """``slam.tracking.frontend`` -> ``module:class`` of a
-:class:`~nidtools.slam.frontends.base.Frontend`."""
+:class:`~nidtools.slam.tracking.frontends.base.Frontend`."""
 
 MAP_KINDS = Registry(
     "map kind",
     "slam.map.kind",
     "nidtools.map_kinds",
-    {"grids": "nidtools.slam.maps.grids:GridMap"},
+    {"grids": "nidtools.slam.mapping.maps.grids:GridMap"},
 )
-"""``slam.map.kind`` -> ``module:class`` of a :class:`~nidtools.slam.maps.base.SceneMap`."""
+"""``slam.map.kind`` -> ``module:class`` of a :class:`~nidtools.slam.mapping.maps.base.SceneMap`."""
 
 LAYOUTS = Registry(
     "layout",

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from bench.bench_tracking import measure
-from nidtools.slam import tracking
+from nidtools.slam.tracking import tracker as tracking
 
 
 def test_the_tracking_bench_times_every_part_and_puts_the_library_back(synth_frames):

@@ -14,6 +14,10 @@ Layers, bottom first (the README draws them):
 7. presentation: viz, info, demo;
 8. cli (the commands).
 
+Within slam, its rooms, bottom first: alignment, graph, mapping, tracking, the state a
+checkpoint carries, the system that ties them, then run (a ``nid slam`` call's files); the
+package root re-exports ``run_slam``.
+
 Function-level (lazy) imports count too: they are arrows all the same.
 """
 
@@ -50,6 +54,30 @@ LAYERS: list[set[str]] = [
     {"viz", "info", "demo"},
     {"cli"},
 ]
+
+
+SLAM_ROOMS = ["alignment", "graph", "mapping", "tracking", "state", "system", "run"]
+
+
+def _slam_room(module: str) -> int | None:
+    """The rank of a ``nidtools.slam`` module's room (None outside slam)."""
+    parts = module.split(".")
+    if parts[:2] != ["nidtools", "slam"]:
+        return None
+    if len(parts) == 2:  # the package root: the lazy run_slam
+        return len(SLAM_ROOMS)
+    if parts[2] not in SLAM_ROOMS:
+        raise AssertionError(f"{module} is in no room of slam: add it to SLAM_ROOMS")
+    return SLAM_ROOMS.index(parts[2])
+
+
+def _upward_in_slam(graph: dict[str, set[str]]) -> list[str]:
+    return sorted(
+        f"{src} -> {dst}"
+        for src, dsts in graph.items()
+        for dst in dsts
+        if (a := _slam_room(src)) is not None and (b := _slam_room(dst)) is not None and b > a
+    )
 
 
 def _modules() -> dict[str, Path]:
@@ -108,6 +136,11 @@ def test_every_import_runs_down_the_house():
     assert not upward, "imports that run back up:\n" + "\n".join(upward)
 
 
+def test_slam_rooms_import_only_the_rooms_below():
+    upward = _upward_in_slam(_imports(_modules()))
+    assert not upward, "slam imports that run back up:\n" + "\n".join(upward)
+
+
 def test_no_circle_between_modules_or_packages():
     graph = _imports(_modules())
     packages: dict[str, set[str]] = defaultdict(set)
@@ -145,3 +178,8 @@ def test_the_checker_sees_an_upward_import_and_a_circle():
     assert _layer("viz") > _layer("slam")
     assert _find_cycle({"a": {"b"}, "b": {"a"}}) == ["a", "b", "a"]
     assert _find_cycle({"a": {"b"}, "b": set()}) is None
+    graph_to_tracking = {"nidtools.slam.graph.bundle": {"nidtools.slam.tracking.tracker"}}
+    assert _upward_in_slam(graph_to_tracking) == [
+        "nidtools.slam.graph.bundle -> nidtools.slam.tracking.tracker"
+    ]
+    assert not _upward_in_slam({"nidtools.slam.run.pipeline": {"nidtools.slam.system"}})

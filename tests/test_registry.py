@@ -22,7 +22,7 @@ REPO = Path(__file__).resolve().parents[1]
 PLUGIN = '''
 from nidtools.datasets.base import DatasetLayout
 from nidtools.preprocess.segmenter import NONE
-from nidtools.slam.frontends.dense import DenseFrontend
+from nidtools.slam.tracking.frontends.dense import DenseFrontend
 
 
 class StillFrontend(DenseFrontend):
@@ -42,7 +42,7 @@ ENTRY_POINTS = """\
 still = nid_plugin_demo:StillFrontend
 
 [nidtools.map_kinds]
-grids2 = nidtools.slam.maps.grids:GridMap
+grids2 = nidtools.slam.mapping.maps.grids:GridMap
 
 [nidtools.layouts]
 never = nid_plugin_demo:LAYOUT
@@ -72,13 +72,13 @@ def test_a_plugin_package_adds_one_of_each_kind_through_entry_points(plugin, mon
     assert list(LAYOUTS)[-1] == "never" and "nothing" in SEGMENTERS  # after the built-ins
     cfg = resolve_config(overrides=["slam.tracking.frontend=still"]).slam.tracking
     from nidtools.camera import PinholeCamera
-    from nidtools.slam.frontends import build_frontend
+    from nidtools.slam.tracking.frontends import build_frontend
 
     frontend = build_frontend(PinholeCamera(64, 48, 50.0, 50.0, 31.5, 23.5), cfg)
     assert type(frontend).__name__ == "StillFrontend" and frontend.name == "still"
     assert SEGMENTERS.load("nothing") is SEGMENTERS.load("none")
-    from nidtools.slam.maps import map_class
-    from nidtools.slam.maps.grids import GridMap
+    from nidtools.slam.mapping.maps import map_class
+    from nidtools.slam.mapping.maps.grids import GridMap
 
     assert map_class("grids2") is GridMap
 

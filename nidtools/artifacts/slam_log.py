@@ -1,6 +1,6 @@
 """``log.jsonl``: what ``nid slam`` logs, one JSON object per line, and reading it back.
 
-Records (written by :mod:`nidtools.slam.pipeline`):
+Records (written by :mod:`nidtools.slam.run.pipeline`):
 
 * one per frame, with ``frame`` (its index), ``t_wall_s`` and the frame's figures;
 * ``{"resumed_at_frame": N}`` where a resumed call begins (the frames it redoes had

@@ -77,7 +77,7 @@ def _ground_truth_in_run(run: Path) -> Path | None:
         if (run / name).is_file():
             return run / name
     if (run / "ckpt.pt").is_file():
-        from nidtools.slam.checkpoint import SlamCheckpoint
+        from nidtools.slam.run.checkpoint import SlamCheckpoint
 
         return SlamCheckpoint(run / "ckpt.pt").frames_path()
     return None

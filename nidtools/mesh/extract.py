@@ -1,7 +1,7 @@
 """``nid extract-mesh``: marching cubes on the learnt occupancy, culled to what was seen.
 
 1. The map's occupancy (:meth:`SceneMap.occupancy
-   <nidtools.slam.maps.base.SceneMap.occupancy>`, whatever the ``slam.map.kind``) is
+   <nidtools.slam.mapping.maps.base.SceneMap.occupancy>`, whatever the ``slam.map.kind``) is
    decoded on a regular lattice of ``mesh.voxel_m`` over the map's box,
    in chunks of ``mesh.chunk`` points (memory stays bounded), and the ``mesh.level``
    iso-surface is extracted with scikit-image's marching cubes.
@@ -33,8 +33,8 @@ from nidtools.camera import PinholeCamera
 from nidtools.config import MeshConfig
 from nidtools.errors import ArtifactError
 from nidtools.progress import Progress
-from nidtools.slam.checkpoint import SlamCheckpoint
-from nidtools.slam.maps import SceneMap
+from nidtools.slam.mapping.maps import SceneMap
+from nidtools.slam.run.checkpoint import SlamCheckpoint
 from nidtools.threads import limit_threads, resolve_threads
 
 MESH_SUFFIXES = (".ply", ".obj", ".glb")

@@ -2,7 +2,7 @@
 
 The loop per frame (paper, Algorithm 1, with our tracking):
 
-1.-3. mask, track and check the frame (:mod:`nidtools.slam.tracking`: the segmenter's
+1.-3. mask, track and check the frame (:mod:`nidtools.slam.tracking.tracker`: the segmenter's
    and the motion masks, the front-end's alignment to the reference keyframe, the lost
    check and recovery); a frame no hypothesis holds keeps the motion model's guess and
    goes no further (no keyframe, no inpainting, no mapping), and from the second such
@@ -10,20 +10,20 @@ The loop per frame (paper, Algorithm 1, with our tracking):
 4. insert it as a keyframe when its dynamic share plus its overlap with the reference
    is low, when its static overlap falls below a floor (a crowd), or when too long
    passed; a new keyframe is joined to older keyframes that overlap it and all
-   keyframe poses are solved as a pose graph (:mod:`nidtools.slam.keyframe_graph`),
-   and the map's box grows to it (:mod:`nidtools.slam.map_extent`);
+   keyframe poses are solved as a pose graph (:mod:`nidtools.slam.graph.keyframe_graph`),
+   and the map's box grows to it (:mod:`nidtools.slam.mapping.map_extent`);
 5. inpaint the frame's dynamic regions from the keyframes (after 4, so a new keyframe
    is stored unrepaired, with only what it measured);
 6. every ``mapping.every`` frames, send a mapping round (the current frame and
    keyframes overlapping it, at their current poses) to the map, which may run in a
-   process of its own (:mod:`nidtools.slam.map_server`): tracking does not wait for it;
+   process of its own (:mod:`nidtools.slam.mapping.map_server`): tracking does not wait for it;
    the map refines keyframe poses only with ``mapping.refine_poses`` (off by default).
 
 A frame's pose is stored relative to its reference keyframe, so when the graph
 moves keyframes, the frames tracked against them follow; :attr:`SlamSystem.poses` gives
 the current estimate of all of them, which is what ``traj.txt`` ends up holding.
 :class:`SlamSystem` only coordinates: the map is reached through one typed client
-(:class:`~nidtools.slam.map_server.MapClient`), and callers talk to the system alone.
+(:class:`~nidtools.slam.mapping.map_server.MapClient`), and callers talk to the system alone.
 Everything the loop depends on is in :meth:`SlamSystem.state`, so a resumed run
 continues exactly where the checkpoint was taken.
 """
@@ -41,16 +41,13 @@ from nidtools.artifacts.frames import PreprocessedFrame
 from nidtools.camera import PinholeCamera
 from nidtools.config import SlamConfig
 from nidtools.errors import ConfigError
-from nidtools.slam.bundle import LocalBundle
-from nidtools.slam.checkpoint import SystemState
-from nidtools.slam.frame_depth import measured_depth
-from nidtools.slam.frame_result import FrameResult
-from nidtools.slam.frontends import TrackResult, build_frontend
-from nidtools.slam.inpaint import InpaintResult, inpaint
-from nidtools.slam.keyframe_graph import KeyframeGraph
-from nidtools.slam.keyframes import Keyframe, backproject
-from nidtools.slam.map_extent import MapExtent
-from nidtools.slam.map_server import (
+from nidtools.slam.alignment.frame_depth import measured_depth
+from nidtools.slam.graph.bundle import LocalBundle
+from nidtools.slam.graph.keyframe_graph import KeyframeGraph
+from nidtools.slam.graph.keyframes import Keyframe, backproject
+from nidtools.slam.mapping.inpaint import InpaintResult, inpaint
+from nidtools.slam.mapping.map_extent import MapExtent
+from nidtools.slam.mapping.map_server import (
     LocalMap,
     MapClient,
     MappingError,
@@ -58,10 +55,13 @@ from nidtools.slam.map_server import (
     Reply,
     RoundResult,
 )
-from nidtools.slam.maps import map_config
-from nidtools.slam.remote_map import RemoteMap
-from nidtools.slam.rounds import RoundPlanner
-from nidtools.slam.tracking import FrameInputs, FrameTracker, segmenter_mask
+from nidtools.slam.mapping.maps import map_config
+from nidtools.slam.mapping.remote_map import RemoteMap
+from nidtools.slam.mapping.rounds import RoundPlanner
+from nidtools.slam.state import SystemState
+from nidtools.slam.tracking.frame_result import FrameResult
+from nidtools.slam.tracking.frontends import TrackResult, build_frontend
+from nidtools.slam.tracking.tracker import FrameInputs, FrameTracker, segmenter_mask
 
 __all__ = ["FrameResult", "SlamSystem"]
 
@@ -87,7 +87,7 @@ class SlamSystem:
         """
         Args:
             mapping_process: map in a process of its own beside tracking (see
-                :mod:`nidtools.slam.map_server`); ignored when the map feeds back into
+                :mod:`nidtools.slam.mapping.map_server`); ignored when the map feeds back into
                 tracking (neural tracking steps, keyframe poses refined by the map),
                 which needs each round finished before the next frame.
             mapping_threads: torch threads of that process.
@@ -419,7 +419,7 @@ class SlamSystem:
     # --------------------------------------------------------------- state
     def state(self, map_state: dict | None = None) -> SystemState:
         """Everything needed to continue exactly: map, optimiser, keyframes, poses, RNGs
-        (arrays shared with the live system; :func:`~nidtools.slam.checkpoint.encode_state`
+        (arrays shared with the live system; :func:`~nidtools.slam.run.checkpoint.encode_state`
         copies them). Waits for the mapping rounds still running.
 
         Args:

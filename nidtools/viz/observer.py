@@ -1,6 +1,6 @@
-"""``nid slam --record``: a :class:`~nidtools.slam.observers.FrameObserver` that feeds a
+"""``nid slam --record``: a :class:`~nidtools.slam.run.observers.FrameObserver` that feeds a
 :class:`~nidtools.viz.recording.SlamRecording` as the run goes (the command line hands
-it to :func:`~nidtools.slam.pipeline.run_slam`; slam itself never imports this)."""
+it to :func:`~nidtools.slam.run.pipeline.run_slam`; slam itself never imports this)."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ import numpy as np
 from nidtools.artifacts.frames import PreprocessedFrame
 from nidtools.camera import PinholeCamera
 from nidtools.config import VizConfig
-from nidtools.slam.frame_result import FrameResult
-from nidtools.slam.keyframes import Keyframe
+from nidtools.slam.graph.keyframes import Keyframe
+from nidtools.slam.tracking.frame_result import FrameResult
 from nidtools.viz.recording import SlamRecording, keyframe_points
 
 

@@ -18,7 +18,7 @@ import numpy as np
 from nidtools.config import VizConfig
 from nidtools.errors import ArtifactError
 from nidtools.progress import Progress
-from nidtools.slam.keyframes import Keyframe
+from nidtools.slam.graph.keyframes import Keyframe
 
 
 @dataclass
@@ -65,7 +65,7 @@ def build_recording(
     ckpt = None
     ckpt_frames = None
     if (run / "ckpt.pt").is_file():
-        from nidtools.slam.checkpoint import SlamCheckpoint
+        from nidtools.slam.run.checkpoint import SlamCheckpoint
 
         ckpt = SlamCheckpoint(run / "ckpt.pt")
         poses = ckpt.poses()

@@ -3,7 +3,7 @@
 import pytest
 
 from nidtools.config import config_from_yaml
-from nidtools.slam.checkpoint import load_checkpoint
+from nidtools.slam.run.checkpoint import load_checkpoint
 from nidtools.trajectory import read_tum_trajectory
 from tests.helpers.cli import assert_one_line_error, run_nid
 from tests.helpers.slam_frames import FAST

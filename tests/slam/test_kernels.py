@@ -12,7 +12,8 @@ import pytest
 from nidtools.camera import PinholeCamera, depth_sigma_m
 from nidtools.config import SynthConfig
 from nidtools.geometry import invert_pose, se3_exp, se3_exp_left, transform_points
-from nidtools.slam import motion, odometry, pyramid
+from nidtools.slam.alignment import odometry, pyramid
+from nidtools.slam.tracking import motion_masks as motion
 from nidtools.synth.render import Renderer
 from nidtools.synth.scene import build_scene, camera_path
 from nidtools.synth.sensor import exact_depth
@@ -345,7 +346,7 @@ def test_grid_corners_and_their_scatter_match_the_tensor_versions():
     replace for points without gradients (mapping)."""
     import torch
 
-    from nidtools.slam.maps.feature_grid import FeatureGrid, interpolate
+    from nidtools.slam.mapping.maps.feature_grid import FeatureGrid, interpolate
 
     grid = FeatureGrid(np.array([-1.0, -0.5, 0.2]), 0.16, (20, 12, 9), 16)
     rng = np.random.default_rng(0)
@@ -369,7 +370,7 @@ def test_grid_contains_matches_the_tensor_comparisons():
     ulp past them, and NaN; and any leading shape."""
     import torch
 
-    from nidtools.slam.maps.feature_grid import FeatureGrid
+    from nidtools.slam.mapping.maps.feature_grid import FeatureGrid
 
     grid = FeatureGrid(np.array([-1.03, -0.5, 0.2]), 0.16, (20, 12, 9), 4)
     lo = torch.as_tensor(grid.origin, dtype=torch.float32)
@@ -443,7 +444,7 @@ def test_anchor_terms_twist_exponential_and_solve_match_numpy():
 @pytest.mark.parametrize("dtype", [np.float32, np.float64, np.float16])
 def test_the_measured_depth_matches_the_numpy_reference(dtype):
     """Non-finite then negative values 0, the segmenter's pixels 0 in the masked copy."""
-    from nidtools.slam import frame_depth
+    from nidtools.slam.alignment import frame_depth
 
     rng = np.random.default_rng(1)
     depth = (rng.normal(size=(48, 64)) * 3).astype(dtype)

@@ -165,9 +165,9 @@ def test_a_mapping_process_failing_at_the_last_checkpoint_still_keeps_one(
     import dataclasses
 
     from nidtools.slam import run_slam
-    from nidtools.slam.checkpoint import load_checkpoint
-    from nidtools.slam.map_server import MappingError, Reply
-    from nidtools.slam.remote_map import RemoteMap
+    from nidtools.slam.mapping.map_server import MappingError, Reply
+    from nidtools.slam.mapping.remote_map import RemoteMap
+    from nidtools.slam.run.checkpoint import load_checkpoint
 
     def state_fails(self):
         return Reply.failed(MappingError("the mapping process could not send its reply"))
@@ -240,7 +240,7 @@ def test_a_memory_error_in_the_mapping_process_keeps_the_map_of_the_checkpoint_b
     a generic one, and the checkpoint it leaves holds the map of frame 20's checkpoint,
     not "no map yet"; ``--resume`` finishes the run. Broken by reporting it as any
     mapping failure (the line), or by storing the empty map (the checkpoint)."""
-    from nidtools.slam.checkpoint import load_checkpoint
+    from nidtools.slam.run.checkpoint import load_checkpoint
 
     out = tmp_path / "run"
     proc = _start_with_fault(frames, out, "memory:25", "slam.checkpoint_every=10")

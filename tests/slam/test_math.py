@@ -9,10 +9,10 @@ from nidtools.config import MapConfig
 from nidtools.geometry import se3_exp as se3_exp_np
 from nidtools.geometry import se3_exp_torch as se3_exp
 from nidtools.geometry import se3_log
-from nidtools.slam.maps import build_map, restore_map
-from nidtools.slam.maps.feature_grid import FeatureGrid, interpolate
-from nidtools.slam.maps.grids import GridMap, GridMapConfig
-from nidtools.slam.render import RayBatch, render, sample_depths
+from nidtools.slam.mapping.maps import build_map, restore_map
+from nidtools.slam.mapping.maps.feature_grid import FeatureGrid, interpolate
+from nidtools.slam.mapping.maps.grids import GridMap, GridMapConfig
+from nidtools.slam.mapping.render import RayBatch, render, sample_depths
 
 
 def test_torch_se3_matches_numpy_and_log_inverts_it():

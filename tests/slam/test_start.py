@@ -11,8 +11,9 @@ import pytest
 
 from nidtools.artifacts.frames import FramesReader
 from nidtools.config import resolve_config
-from nidtools.slam import frame_depth, tracking
+from nidtools.slam.alignment import frame_depth
 from nidtools.slam.system import SlamSystem
+from nidtools.slam.tracking import tracker as tracking
 from tests.helpers.slam_frames import FAST, make_frames
 
 

@@ -13,7 +13,7 @@ import yaml
 
 from nidtools.config import config_from_yaml
 from nidtools.evaluate.summary import read_csv
-from nidtools.slam.checkpoint import load_checkpoint
+from nidtools.slam.run.checkpoint import load_checkpoint
 from tests.helpers.workflow import nid_command
 
 pytest.importorskip("snakemake")
