@@ -42,7 +42,7 @@ def _run(frames: Path, taken: list[int], overrides: list[str], out: Path) -> dic
     from nidtools.config import resolve_config
     from nidtools.slam import run_slam
     from nidtools.slam.run.pace import FrameChoice
-    from nidtools.slam.run.pipeline import frames_presets
+    from nidtools.slam.run.plan import frames_presets
 
     cfg = resolve_config(frames_presets(frames), overrides=["slam.pace=realtime", *overrides])
     summary = run_slam(frames, out, cfg, progress=False, frame_choice=FrameChoice(taken))

@@ -50,7 +50,7 @@ def child(frames_path: Path, start: int, overrides: list[str]) -> None:
     from nidtools.config import resolve_config
     from nidtools.evaluate.alignment import estimate_alignment
     from nidtools.evaluate.trajectory_metrics import absolute_errors
-    from nidtools.slam.run.pipeline import frames_presets
+    from nidtools.slam.run.plan import frames_presets
     from nidtools.slam.system import SlamSystem
     from nidtools.threads import limit_threads
 

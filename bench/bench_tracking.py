@@ -65,7 +65,7 @@ def measure(frames_path: Path, n_frames: int, overrides: Sequence[str] = ()) -> 
     from nidtools.artifacts.frames import FramesReader
     from nidtools.config import resolve_config
     from nidtools.slam import system as system_module
-    from nidtools.slam.run.pipeline import frames_presets
+    from nidtools.slam.run.plan import frames_presets
     from nidtools.slam.tracking import tracker as tracking
     from nidtools.threads import limit_threads
 

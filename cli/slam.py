@@ -120,7 +120,7 @@ def slam(
         check_writable(record)
 
     from nidtools.slam.run.observers import FrameObserver
-    from nidtools.slam.run.pipeline import plan_run
+    from nidtools.slam.run.plan import plan_run
 
     plan = plan_run(frames, out_dir, resume, configs)
     config = resolve_config(

@@ -34,16 +34,16 @@ def test_every_local_link_of_the_readme_and_docs_leads_to_a_file():
 def test_no_config_docstring_is_a_measurement_diary():
     """Broken by putting a decision's figures back into a field's docstring (the
     front-end's ran to 20 lines, the motion masks' to 21)."""
-    tree = ast.parse((REPO / "nidtools" / "config.py").read_text())
     long = [
-        (node.lineno, node.end_lineno - node.lineno + 1)
-        for node in ast.walk(tree)
+        (path.name, node.lineno, node.end_lineno - node.lineno + 1)
+        for path in sorted((REPO / "nidtools" / "config").glob("*.py"))
+        for node in ast.walk(ast.parse(path.read_text()))
         if isinstance(node, ast.Expr)
         and isinstance(node.value, ast.Constant)
         and isinstance(node.value.value, str)
         and node.end_lineno - node.lineno + 1 > DOCSTRING_MAX_LINES
     ]
-    assert not long, f"docstrings over {DOCSTRING_MAX_LINES} lines at (line, length): {long}"
+    assert not long, f"docstrings over {DOCSTRING_MAX_LINES} lines at (file, line, length): {long}"
 
 
 def test_the_results_table_is_made_from_a_result_file(tmp_path):

@@ -173,6 +173,20 @@ def _find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
     return None
 
 
+MODULE_MAX_LINES = 700
+"""A module past this holds more than one job (slam/pipeline.py had grown to 1131
+lines and about 15 concerns, config.py to 1196)."""
+
+
+def test_no_module_is_over_700_lines():
+    long = {
+        name: n
+        for name, path in _modules().items()
+        if (n := len(path.read_text().splitlines())) > MODULE_MAX_LINES
+    }
+    assert not long, f"modules over {MODULE_MAX_LINES} lines: split them by concern: {long}"
+
+
 def test_the_checker_sees_an_upward_import_and_a_circle():
     """A broken house is caught: slam importing viz runs up; a -> b -> a is a circle."""
     assert _layer("viz") > _layer("slam")

@@ -27,7 +27,7 @@ from nidtools.config import resolve_config
 from nidtools.evaluate.alignment import estimate_alignment
 from nidtools.evaluate.trajectory_metrics import absolute_errors
 from nidtools.preprocess import run_preprocess
-from nidtools.slam.run.pipeline import frames_presets
+from nidtools.slam.run.plan import frames_presets
 from nidtools.slam.system import SlamSystem
 from nidtools.slam.tracking.tracker import FrameTracker
 from nidtools.threads import limit_threads
