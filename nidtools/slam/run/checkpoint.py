@@ -45,7 +45,8 @@ key                        meaning
                            Its pixels are not stored: they are the frame's in
                            the fingerprinted frames file (:func:`keyframe_pixels`;
                            version 2 stored ``color_rgb`` and ``depth_m``, 2.4 MB
-                           a keyframe at 640x480, 45% of a Bonn crowd part's file)
+                           a keyframe at 640x480: docs/decisions/
+                           2026-12-25-checkpoint-keyframes.md)
 ``poses``                  frame index -> ``T_world_cam``, every tracked frame
                            (what ``traj.txt`` holds, before ``T_out_world``)
 ``frame_refs``             frame index -> (keyframe index, ``T_kf_frame``)
