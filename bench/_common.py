@@ -30,12 +30,14 @@ FR1_RPY_200 = TUM / "rgbd_dataset_freiburg1_rpy_first200"
 
 
 _RUN_CLI = (
-    "import runpy, sys; "
+    "import sys; "
     # An editable install's finder would map nidtools.cli to this checkout's cli/ even
     # when another checkout's nidtools is measured (the working directory's): drop it.
     "sys.meta_path[:] = [f for f in sys.meta_path"
     " if 'editable' not in str(getattr(f, '__module__', ''))]; "
-    "runpy.run_module('nidtools.cli.main', run_name='__main__', alter_sys=True)"
+    # Called, not run as __main__: a mapping process's forkserver would import __main__
+    # again by name, in a fresh interpreter where the editable finder is back.
+    "from nidtools.cli.main import console; sys.argv[0] = 'nid'; console()"
 )
 
 

@@ -31,6 +31,7 @@ def nid() -> None:
 def _register() -> None:
     from .demo import demo
     from .evaluate import evaluate
+    from .export import export
     from .extract_mesh import extract_mesh
     from .info import info
     from .preprocess import preprocess
@@ -42,6 +43,7 @@ def _register() -> None:
     nid.add_command(preprocess)
     nid.add_command(slam)
     nid.add_command(extract_mesh)
+    nid.add_command(export)
     nid.add_command(info)
     nid.add_command(evaluate)
     nid.add_command(summarize)

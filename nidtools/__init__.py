@@ -32,7 +32,9 @@ def _source_checkout_cli() -> None:
                 name, cli / "__init__.py", submodule_search_locations=[str(cli)]
             )
 
-    sys.meta_path.append(_Finder())
+    # First, before an editable install's finder, which maps nidtools.cli to the cli/ of
+    # the checkout it was installed from (another one, when this is a bench's worktree).
+    sys.meta_path.insert(0, _Finder())
 
 
 _source_checkout_cli()

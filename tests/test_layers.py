@@ -10,7 +10,7 @@ Layers, bottom first (the README draws them):
 3. sources: datasets, synth;
 4. preprocess;
 5. slam;
-6. after slam: mesh, evaluate;
+6. after slam: mesh, evaluate, export;
 7. presentation: viz, info, demo;
 8. cli (the commands).
 
@@ -50,7 +50,7 @@ LAYERS: list[set[str]] = [
     {"datasets", "synth"},
     {"preprocess"},
     {"slam"},
-    {"mesh", "evaluate"},
+    {"mesh", "evaluate", "export"},
     {"viz", "info", "demo"},
     {"cli"},
 ]

@@ -24,6 +24,7 @@ from nidtools.config.slam import (
 from nidtools.config.stages import (
     DatasetConfig,
     EvaluateConfig,
+    ExportConfig,
     MeshConfig,
     PreprocessConfig,
     SynthConfig,
@@ -48,6 +49,7 @@ class Config:
     synth: SynthConfig = field(default_factory=SynthConfig)
     slam: SlamConfig = field(default_factory=SlamConfig)
     mesh: MeshConfig = field(default_factory=MeshConfig)
+    export: ExportConfig = field(default_factory=ExportConfig)
     viz: VizConfig = field(default_factory=VizConfig)
 
 

@@ -278,3 +278,26 @@ class EvaluateConfig:
     depth_l1_views: Count = 0
     """Depth L1: render depth of both meshes at this many ground-truth views, evenly
     spaced along ``--gt-traj``, at the intrinsics' resolution; 0 skips it."""
+
+
+@dataclass
+class ExportConfig:
+    """``nid export``: a run as a training set for a splatting or NeRF trainer."""
+
+    format: Literal["nerfstudio", "colmap"] = "nerfstudio"
+    """``nerfstudio``: ``transforms.json``; ``colmap``: a text model in ``sparse/0``."""
+    frames: Literal["keyframes", "every", "all"] = "keyframes"
+    """Which tracked frames: the keyframes, every ``every_n``-th, or all; frames whose
+    track was lost and not recovered never."""
+    every_n: AtLeastOne = 10
+    images: Literal["original", "inpainted"] = "original"
+    """``inpainted``: inpainting's repairs (``nid slam --save-inpainted``), the trainer
+    told to ignore only what it could not fill; ``original``: every masked pixel."""
+    points: bool = True
+    """Points from the exported frames' static depth, for splat initialisation."""
+    point_stride: AtLeastOne = 8
+    """Every n-th pixel of each frame, in both directions."""
+    point_voxel_m: Positive = 0.02
+    """At most one point per voxel of this size."""
+    threads: Count = 0
+    """Threads writing the images (0: the CPUs this process may use)."""

@@ -423,16 +423,33 @@ class SlamCheckpoint:
         """Frame index -> ``T_world_cam`` (4, 4) of every tracked frame."""
         return _decode_poses(self._state["poses"])
 
+    def check_frames(self, reader: FramesReader) -> None:
+        """ArtifactError unless ``reader`` is the frames file this checkpoint was made from
+        (its fingerprint: timestamps, image size, content hashes)."""
+        if reader_fingerprint(reader) != self.payload["frames_fingerprint"]:
+            raise ArtifactError(
+                f"{reader.path} is not the frames file {self.path} was made from "
+                f"({self.stored_frames_path})"
+            )
+
     def keyframes(self, reader: FramesReader | None) -> list[Keyframe]:
         """Its keyframes, their pixels from ``reader`` (its frames file; None: a version 2
         checkpoint's own)."""
-        if reader is not None and reader_fingerprint(reader) != self.payload["frames_fingerprint"]:
-            raise ArtifactError(
-                f"{reader.path} is not the frames file {self.path} was made from "
-                f"({self.stored_frames_path}): its keyframes' pixels are that file's"
-            )
+        if reader is not None:
+            self.check_frames(reader)
         pixels = None if reader is None else keyframe_pixels(reader)
         return [_decode_keyframe(k, pixels) for k in self._state["keyframes"]]
+
+    def keyframe_masks(self) -> dict[int, np.ndarray | None]:
+        """Keyframe frame index -> its (H, W) bool dynamic mask (segmenter and motion
+        masks; None: nothing masked), without reading any pixels."""
+        out: dict[int, np.ndarray | None] = {}
+        for k in self._state["keyframes"]:
+            dynamic = k["dynamic"]
+            if dynamic is not None:
+                dynamic = unpack_mask(dynamic) if dynamic.dtype == torch.uint8 else dynamic.numpy()
+            out[int(k["frame"])] = dynamic
+        return out
 
     def view_depths(self) -> tuple[dict[int, np.ndarray], int]:
         """Frame index -> its depth (float16 metres, subsampled), and the subsampling."""

@@ -1,0 +1,177 @@
+"""The frames of an export, read from a run's artifacts: which are exported, their poses
+in ``traj.txt``'s frame, their images, depth and the pixels a trainer must ignore."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from nidtools.artifacts.frames import FramesReader
+from nidtools.artifacts.masks import MASKS_FILENAME, read_masks
+from nidtools.artifacts.slam_log import LOG_FILENAME, frame_records, read_records
+from nidtools.config import ExportConfig
+from nidtools.errors import ArtifactError
+from nidtools.slam.run.checkpoint import SlamCheckpoint
+
+INPAINTED_FILENAME = "inpainted.h5"
+
+
+@dataclass
+class ExportFrame:
+    """One exported image.
+
+    Attributes:
+        index: the frame's index in ``frames.h5``.
+        name: file stem of its image, mask and depth (``frame_00012``).
+        T_out_cam: (4, 4) float64 camera-to-world in ``traj.txt``'s frame, OpenCV axes.
+        color_rgb: (H, W, 3) uint8, as stored or as inpainting repaired it.
+        depth_m: (H, W) float32 metres, 0 where invalid or ignored.
+        ignore: (H, W) bool, the pixels a trainer must not learn from.
+    """
+
+    index: int
+    name: str
+    T_out_cam: np.ndarray
+    color_rgb: np.ndarray
+    depth_m: np.ndarray
+    ignore: np.ndarray
+
+
+@dataclass
+class Selection:
+    """The frames an export takes, and why the others are left out."""
+
+    frames: list[int]
+    """Indices in ``frames.h5``, in order."""
+    tracked: int
+    lost: int
+    """Tracked frames whose track was lost and not recovered (never exported)."""
+    mask_source: str
+    """Where the masks come from: ``masks.h5``, ``ckpt.pt`` or the segmenter's alone."""
+
+
+def lost_frames(run_dir: Path) -> set[int]:
+    """Frames ``log.jsonl`` marks lost and not recovered (their pose is the motion
+    model's guess); ArtifactError without a readable log."""
+    path = run_dir / LOG_FILENAME
+    try:
+        records = frame_records(read_records(path))
+    except OSError as exc:
+        raise ArtifactError(
+            f"{path} cannot be read ({exc.strerror or exc}): without it the lost frames are unknown"
+        ) from None
+    return {int(r["frame"]) for r in records if r.get("lost") and not r.get("recovered")}
+
+
+def select(
+    ckpt: SlamCheckpoint, keyframes: list[int], lost: set[int], cfg: ExportConfig
+) -> list[int]:
+    """The frames ``cfg.frames`` names, tracked and not lost, in order."""
+    usable = sorted(i for i in ckpt.poses() if i not in lost)
+    if cfg.frames == "all":
+        return usable
+    if cfg.frames == "every":
+        return usable[:: cfg.every_n]
+    kept = set(usable)
+    return [i for i in sorted(keyframes) if i in kept]
+
+
+class FrameSource:
+    """Reads each exported frame from the artifacts: colour and depth from ``frames.h5``
+    (or ``inpainted.h5``), the dynamic mask from ``masks.h5``, else the keyframe's in
+    ``ckpt.pt``, else the segmenter's in ``frames.h5``."""
+
+    def __init__(
+        self, run_dir: Path, ckpt: SlamCheckpoint, reader: FramesReader, cfg: ExportConfig
+    ):
+        self.reader, self.cfg = reader, cfg
+        self.poses = ckpt.poses()
+        self.T_out_world = ckpt.T_out_world
+        self.keyframe_masks = ckpt.keyframe_masks()
+        self.keyframe_frames = sorted(self.keyframe_masks)
+        self.shape = (reader.camera.height, reader.camera.width)
+        self.masks: dict[int, np.ndarray] = {}
+        if (run_dir / MASKS_FILENAME).is_file():
+            frames, codes = read_masks(run_dir / MASKS_FILENAME)
+            self.masks = {int(i): codes[k] for k, i in enumerate(frames)}
+        self.inpainted: FramesReader | None = None
+        self._inpainted_at: dict[float, int] = {}
+        if cfg.images == "inpainted":
+            path = run_dir / INPAINTED_FILENAME
+            if not path.is_file():
+                raise ArtifactError(
+                    f"--images inpainted needs {path}: run slam with --save-inpainted, or "
+                    "export the original images (the trainer then ignores every masked pixel)"
+                )
+            self.inpainted = FramesReader(path)
+            stamps = self.inpainted.timestamps_s
+            self._inpainted_at = {round(float(t), 6): k for k, t in enumerate(stamps)}
+
+    def mask_source(self, frames: list[int]) -> str:
+        if self.masks and all(i in self.masks for i in frames):
+            return f"{MASKS_FILENAME} (segmenter and motion masks)"
+        if all(i in self.keyframe_masks for i in frames):
+            return "ckpt.pt's keyframes (segmenter and motion masks)"
+        return "frames.h5's segmenter masks (run slam with --save-masks for its motion masks)"
+
+    def dynamic(self, index: int, segmenter: np.ndarray | None) -> np.ndarray:
+        """(H, W) bool: the frame's dynamic mask as slam used it, where it is known."""
+        if index in self.masks:
+            return self.masks[index] > 0
+        if index in self.keyframe_masks:
+            kf = self.keyframe_masks[index]
+            return np.zeros(self.shape, bool) if kf is None else kf
+        return np.zeros(self.shape, bool) if segmenter is None else segmenter
+
+    def frame(self, index: int) -> ExportFrame:
+        f = self.reader.read(index, raw=False)
+        dynamic = self.dynamic(index, f.mask)
+        color, depth, ignore = f.color_rgb, f.depth_m, dynamic
+        if self.inpainted is not None:
+            k = self._inpainted_at.get(round(f.timestamp_s, 6))
+            if k is None:
+                raise ArtifactError(f"{self.inpainted.path} has no repair of frame {index}")
+            rep = self.inpainted.read(k, raw=False)
+            color, depth, ignore = rep.color_rgb, rep.depth_m, rep.mask  # mask: not filled
+        depth = np.where(ignore | ~np.isfinite(depth) | (depth < 0), 0, depth).astype(np.float32)
+        return ExportFrame(index, f"frame_{index:05d}", self.pose(index), color, depth, ignore)
+
+    def pose(self, index: int) -> np.ndarray:
+        """(4, 4) ``T_out_cam`` of a tracked frame, in ``traj.txt``'s frame."""
+        return self.T_out_world @ self.poses[index]
+
+    def frames(self, indices: list[int]) -> Iterator[ExportFrame]:
+        for i in indices:
+            yield self.frame(i)
+
+    def close(self) -> None:
+        if self.inpainted is not None:
+            self.inpainted.close()
+
+
+def frame_points(
+    f: ExportFrame, fx: float, fy: float, cx: float, cy: float, stride: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 3) float64 points in ``traj.txt``'s frame and (N, 3) uint8 colours of every
+    ``stride``-th pixel of a frame's valid, not ignored depth."""
+    d = f.depth_m[::stride, ::stride]
+    v, u = np.nonzero(d > 0)
+    z = d[v, u].astype(np.float64)
+    p_cam = np.stack([(u * stride - cx) / fx * z, (v * stride - cy) / fy * z, z], 1)
+    points = p_cam @ f.T_out_cam[:3, :3].T + f.T_out_cam[:3, 3]
+    return points, f.color_rgb[::stride, ::stride][v, u]
+
+
+def one_per_voxel(
+    points: np.ndarray, colors: np.ndarray, voxel_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The first point (in order) of each ``voxel_m`` voxel, and its colour."""
+    if len(points) == 0:
+        return points.reshape(0, 3), colors.reshape(0, 3)
+    keys = np.floor(points / voxel_m).astype(np.int64)
+    _, first = np.unique(keys, axis=0, return_index=True)
+    first.sort()
+    return points[first], colors[first]
