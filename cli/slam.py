@@ -102,6 +102,15 @@ def slam(
     the frames carry a ground truth, OUT/groundtruth.txt (so that `nid evaluate
     traj.txt --gt groundtruth.txt` works in OUT).
     """
+    from nidtools.artifacts.base import frames_in
+    from nidtools.artifacts.lock import check_free
+
+    # A dataset folder or a busy output folder is refused before the heavy imports.
+    if resume is not None:
+        check_free(Path(out_dir or Path(resume).parent))
+    elif frames is not None:
+        frames = frames_in(frames)
+        check_free(Path(out_dir or frames.parent))
     # First, while this process is light: the mapping process's server imports torch
     # on another core while this process does (not when one thread is asked for: mapping
     # then runs here, and the import would only take the core of a job beside this one).
@@ -120,9 +129,13 @@ def slam(
         check_writable(record)
 
     from nidtools.slam.run.observers import FrameObserver
-    from nidtools.slam.run.plan import plan_run
+    from nidtools.slam.run.plan import RunComplete, plan_run
 
-    plan = plan_run(frames, out_dir, resume, configs)
+    try:
+        plan = plan_run(frames, out_dir, resume, configs)
+    except RunComplete as done:
+        report([str(done)], quiet)
+        return
     config = resolve_config(
         plan.presets,
         {"slam.threads": threads, "slam.pace": pace},

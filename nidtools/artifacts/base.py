@@ -109,3 +109,23 @@ def sha256_file(path: Path, chunk_bytes: int = 1 << 20) -> str:
         while chunk := fh.read(chunk_bytes):
             digest.update(chunk)
     return digest.hexdigest()
+
+
+DATASET_MARKERS = ("rgb.txt", "depth.txt", "rgb", "depth", "results")
+"""What a dataset folder holds and a run folder does not (TUM and Bonn: rgb.txt,
+depth.txt, rgb/, depth/; Replica: results/)."""
+
+
+def frames_in(path: Path) -> Path:
+    """The frames file a FRAMES argument names: the file itself, or a run folder's
+    ``frames.h5``; a dataset folder is refused with the command that makes one."""
+    if not path.is_dir():
+        return path
+    if (path / "frames.h5").is_file():
+        return path / "frames.h5"
+    if any((path / m).exists() for m in DATASET_MARKERS):
+        raise ArtifactError(
+            f"{path} is a dataset folder, not a frames file: run `nid preprocess {path}` "
+            f"first, then `nid slam run/{path.name}/frames.h5`"
+        )
+    raise ArtifactError(f"{path} is a folder without frames.h5: give a frames.h5 or its folder")

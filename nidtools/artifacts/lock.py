@@ -139,6 +139,31 @@ def output_lock(folder: Path, command: str) -> Iterator[Path]:
         os.close(fd)
 
 
+def _in_use(folder: Path, lock_path: Path) -> ArtifactError:
+    pid, command = _holder(lock_path)
+    who = f"process {pid}" + (f" ({command})" if command else "") if pid else "another process"
+    return ArtifactError(
+        f"{folder}/ is in use by {who}; wait for it to finish or write elsewhere (-o)"
+    )
+
+
+def check_free(folder: Path) -> None:
+    """Refuse at once a folder another live process holds (:func:`output_lock` takes it
+    later): a command checks this before its heavy imports, so a refusal comes in well
+    under a second rather than after them."""
+    lock_path = Path(folder) / LOCK_FILENAME
+    try:
+        fd = os.open(lock_path, os.O_RDONLY)
+    except OSError:
+        return  # no lock file (or none readable): nobody holds it, or output_lock says
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        raise _in_use(Path(folder), lock_path) from None
+    finally:
+        os.close(fd)
+
+
 def _acquire(folder: Path, lock_path: Path) -> int:
     for _ in range(20):
         try:
@@ -149,15 +174,7 @@ def _acquire(folder: Path, lock_path: Path) -> int:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(fd)
-            pid, command = _holder(lock_path)
-            who = (
-                f"process {pid}" + (f" ({command})" if command else "")
-                if pid
-                else "another process"
-            )
-            raise ArtifactError(
-                f"{folder}/ is in use by {who}; wait for it to finish or write elsewhere (-o)"
-            ) from None
+            raise _in_use(folder, lock_path) from None
         try:
             same = os.fstat(fd).st_ino == os.stat(lock_path).st_ino
         except FileNotFoundError:

@@ -94,16 +94,22 @@ class _StopRequest:
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
-    def __init__(self):
+    def __init__(self, ckpt_path: Path | None = None):
         self.signum: int | None = None
+        self.ckpt_path = ckpt_path
         self._previous: dict[int, Any] = {}  # what signal.signal returned
 
     def _handle(self, signum, frame) -> None:
         if self.signum is not None:
+            ckpt = self.ckpt_path
+            after = (
+                f"{ckpt} is the last periodic checkpoint: `{resume_command(ckpt)}` goes on"
+                if ckpt is not None and ckpt.is_file()
+                else "no checkpoint was written yet: rerun with --overwrite"
+            )
             raise StopNow(
                 f"stopped at once by a second {signal.Signals(signum).name}: traj.txt and "
-                "log.jsonl hold the frames tracked so far, ckpt.pt is the last periodic "
-                "checkpoint (if any)",
+                f"log.jsonl hold the frames tracked so far; {after}",
                 128 + signum,
             )
         self.signum = signum
@@ -397,7 +403,7 @@ def _open_run(
     ckpt = None
     if resume is not None:
         ckpt = resumable_checkpoint(resume, seq.fingerprint, seq.path, config)
-    stop = cleanup.enter_context(_StopRequest())
+    stop = cleanup.enter_context(_StopRequest(out / CKPT_FILENAME))
     bar: Progress | None = None
 
     def first_map_progress(done: int, total: int) -> None:

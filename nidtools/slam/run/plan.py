@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from nidtools.artifacts.base import frames_in
 from nidtools.artifacts.frames import FramesReader
 from nidtools.artifacts.masks import MASKS_FILENAME
 from nidtools.artifacts.slam_log import LOG_FILENAME
@@ -81,12 +82,20 @@ def plan_run(
             raise ArtifactError(
                 "give FRAMES (a frames.h5 from nid preprocess), or --resume CKPT to continue a run"
             )
-        frames_path = Path(frames_path)
+        frames_path = frames_in(Path(frames_path))
         presets = tuple(configs) or frames_presets(frames_path)
         return RunPlan(frames_path, Path(out_dir or frames_path.parent), presets, None)
     from nidtools.config import config_from_yaml
 
     resume = Path(resume)
+    if not resume.is_file():
+        raise ArtifactError(f"checkpoint {resume} does not exist")
+    if out_dir is not None and Path(out_dir).resolve() != resume.parent.resolve():
+        raise ArtifactError(
+            f"a resumed run goes on in its own folder, {resume.parent}, not {out_dir} (its "
+            f"log and trajectory are there): drop -o, or copy the folder to {out_dir} first "
+            "and resume the copy"
+        )
     if frames_path is not None and configs:  # nothing to read from it here
         return RunPlan(Path(frames_path), Path(out_dir or resume.parent), tuple(configs), None)
     payload = load_checkpoint(resume)
@@ -99,7 +108,38 @@ def plan_run(
                 f"give the frames file, `nid slam FRAMES --resume {resume}`"
             )
     base = None if configs else config_from_yaml(payload["config_yaml"])
-    return RunPlan(Path(frames_path), Path(out_dir or resume.parent), tuple(configs), base)
+    plan = RunPlan(Path(frames_path), Path(out_dir or resume.parent), tuple(configs), base)
+    if _finished(payload, config_from_yaml(payload["config_yaml"]), plan):
+        state = payload["state"]
+        raise RunComplete(
+            f"{resume} is of a finished run (all {int(state['next_frame'])} frames, and the "
+            "passes after the last): nothing to resume; pass FRAMES --overwrite to run it again"
+        )
+    return plan
+
+
+class RunComplete(ArtifactError):
+    """``--resume`` of a run that has nothing left to do (its message says so)."""
+
+
+def _finished(payload: dict, stored: Config, plan: RunPlan) -> bool:
+    """Whether a checkpoint's run tracked every frame and ran what follows the last (the
+    final mapping pass, the bundle adjustment), so a resume would have nothing to do."""
+    state = payload["state"]
+    if int(state.get("next_frame", 0)) < _frames_count(plan):
+        return False
+    mapped = bool(state.get("finalized")) or stored.slam.mapping.final_iters <= 0
+    bundle = state.get("bundle")
+    adjusted = bundle is None or bool(bundle.get("finalized"))
+    return mapped and adjusted
+
+
+def _frames_count(plan: RunPlan) -> int:
+    try:
+        with FramesReader(plan.frames_path) as reader:
+            return len(reader)
+    except NidError:
+        return 1 << 62  # the run itself reports the frames file's problem
 
 
 def resume_command(ckpt_path: Path, end: int | None = None) -> str:
@@ -157,9 +197,14 @@ def clear_earlier_run(out: Path, overwrite: bool) -> None:
     if not earlier:
         return
     if not overwrite:
+        go_on = (
+            f", `{resume_command(out / CKPT_FILENAME)}` to continue it"
+            if (out / CKPT_FILENAME).is_file()
+            else " (no checkpoint was written: it cannot be continued)"
+        )
         raise ArtifactError(
             f"{out} holds an earlier run ({', '.join(earlier)}): pass --overwrite to replace "
-            f"it, `{resume_command(out / CKPT_FILENAME)}` to continue it, or another -o"
+            f"it{go_on}, or another -o"
         )
     if written_by_slam(out / GT_FILENAME):
         earlier.append(GT_FILENAME)
