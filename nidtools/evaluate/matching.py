@@ -115,11 +115,32 @@ def match_by_time(
             f"no pose of {est_name} within {max_diff_s:g} s of a ground-truth pose: "
             f"nearest {nearest:.3g} s (estimate stamps {est[0]:.3f}..{est[-1]:.3f} s"
             f"{f' + offset {offset_s:g} s' if offset_s else ''}, ground truth "
-            f"{gt[0]:.3f}..{gt[-1]:.3f} s); check the time base, --offset or --max-diff, "
-            f"or use --match index"
+            f"{gt[0]:.3f}..{gt[-1]:.3f} s); {_no_match_hint(est + offset_s, gt)}"
         )
     dt = np.abs(est[idx_est] + offset_s - gt[idx_gt])
     return Matches(idx_est, idx_gt, "time", len(est), len(gt), float(dt.max()))
+
+
+CLOCK_TIME_S = 1e6
+"""Stamps past this are clock times (TUM and Bonn files hold Unix seconds, ~1.3e9); below
+it, seconds from the start or frame numbers."""
+
+
+def _no_match_hint(est_s: np.ndarray, gt_s: np.ndarray) -> str:
+    """What to try when no pose pairs up: ``--match index`` only where one side's stamps
+    are not clock times (pairing by order then means something); two clock-time spans
+    apart are two recordings, where pairing by order would give numbers against the
+    wrong sequence."""
+    clock = est_s[0] > CLOCK_TIME_S, gt_s[0] > CLOCK_TIME_S
+    apart = est_s[-1] < gt_s[0] or gt_s[-1] < est_s[0]
+    if all(clock) and apart:
+        return (
+            "both are clock times that never overlap: is the ground truth of this "
+            "recording? (pairing by order would compare two sequences)"
+        )
+    if all(clock):
+        return "check --offset or --max-diff"
+    return "check the time base, --offset or --max-diff, or use --match index"
 
 
 def match_by_index(n_est: int, n_gt: int, est_name: str = "estimate") -> Matches:

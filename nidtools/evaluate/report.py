@@ -143,6 +143,8 @@ class EvaluationReport:
         for r in results:
             if r.rotation_degenerate:
                 out.append(f"note: {r.name}: {r.rotation_note}")
+            if r.rotation_turn_note:
+                out.append(f"note: {r.name}: {r.rotation_turn_note}")
             if r.body_rotation_deg is not None:
                 out.append(
                     f"note: {r.name}: the ground truth's body frame is turned "

@@ -241,6 +241,10 @@ class TrajectoryResult:
     motion: MotionScale | None = None
     """Estimated against true motion over windows, and the drift per second
     (:mod:`nidtools.evaluate.motion_scale`); None on too few poses."""
+    rotation_at_first_deg: float | None = None
+    """Rotation ATE RMSE with the estimate aligned at its first pose instead (the
+    orientations' own error, no fit on positions), for :attr:`rotation_turn_note`; None
+    for the alignments that fit no rotation to positions."""
     body_rotation_deg: float | None = None
     """Angle of the constant rotation between the ground truth's body and the estimate's
     camera that was removed from the ground truth's orientations (``evaluate.body_rotation``),
@@ -260,6 +264,23 @@ class TrajectoryResult:
             f"{self.alignment.mode} fit leaves the roll about the path free (it pins the "
             f"angle to +-{self.rotation_fit_deg:.0f} deg only); read the RPE rotation, or use "
             "--align origin or none"
+        )
+
+    @property
+    def rotation_turn_note(self) -> str:
+        """Where the position fit's turn, not the tracker, makes the rotation ATE: it is
+        large, and several times what the estimate's orientations show aligned at the first
+        pose. Empty otherwise (and for the degenerate case, :attr:`rotation_note`)."""
+        rot, first = self.ate_rot_deg.rmse, self.rotation_at_first_deg
+        if self.rotation_degenerate or first is None or rot < LARGE_ROTATION_ATE_DEG:
+            return ""
+        if rot < TURN_RATIO * first:
+            return ""
+        return (
+            f"the rotation ATE ({rot:.1f} deg) is mostly the {self.alignment.mode} fit's turn: "
+            f"aligned at the first pose the orientations are off by {first:.1f} deg (RMSE); a "
+            "fit on positions sets the turn poorly where the camera mostly rotates in place; "
+            "read the RPE rotation, or use --align origin"
         )
 
     def to_dict(self) -> dict:
@@ -284,6 +305,11 @@ class TrajectoryResult:
 
 #: A position fit leaves a rotation free beyond this (degrees): its rotation ATE misleads.
 DEGENERATE_ROTATION_DEG = 5.0
+#: A rotation ATE past this (degrees), at least TURN_RATIO times the rotation RMSE aligned
+#: at the first pose, gets a note: the position fit's turn made it (fr1/rpy first 200:
+#: 15.7 deg SE(3)-aligned, 2.6 deg at the first pose, 2.3 deg not aligned at all).
+LARGE_ROTATION_ATE_DEG = 5.0
+TURN_RATIO = 3.0
 
 
 def rotation_fit_uncertainty_deg(
@@ -409,6 +435,10 @@ def evaluate_trajectory(
             T_gt, rot = T_body, rot_body
             body_deg = float(rotation_angle_deg(R_cam_body[None])[0])
 
+    at_first = None
+    if alignment.mode in ("se3", "sim3"):
+        T_first = estimate_alignment(T_est, T_gt, "origin", cfg.align_first).apply(T_est)
+        at_first = float(np.sqrt(np.mean(absolute_errors(T_gt, T_first)[1] ** 2)))
     pairs = resolved_pairs(cfg)
     stamps = est.timestamps_s[m.idx_est]
     i, j = rpe_pairs(stamps, cfg.delta, cfg.delta_unit, pairs)
@@ -443,6 +473,7 @@ def evaluate_trajectory(
         positions_est=T_al[:, :3, 3].copy(),
         ate_errors_m=trans,
         ate_rot_errors_deg=rot,
+        rotation_at_first_deg=at_first,
         rotation_fit_deg=rotation_fit_uncertainty_deg(
             T_gt[:, :3, 3], float(np.sqrt(np.mean(trans**2))), alignment.mode
         ),

@@ -93,6 +93,21 @@ def test_no_match_says_how_far_and_why():
         match_by_time(np.array([0.0, 1.0]), gt, 0.02)
 
 
+def test_pairing_by_order_is_offered_only_where_it_means_something():
+    """Two clock-time spans apart are two recordings: --match index would give numbers
+    against the wrong sequence, so it is not offered there."""
+    other = np.arange(1305031229.0, 1305031239.0, 0.03)  # a TUM recording's Unix seconds
+    this = np.arange(1311868164.0, 1311868170.0, 0.03)  # another's, weeks later
+    with pytest.raises(EvaluationError, match="never overlap") as exc:
+        match_by_time(this, other, 0.02)
+    assert "--match index" not in str(exc.value)
+    with pytest.raises(EvaluationError, match="--match index"):
+        match_by_time(np.arange(0.0, 6.0, 0.03), other, 0.02)  # seconds from the start
+    with pytest.raises(EvaluationError, match="--offset or --max-diff") as exc:
+        match_by_time(other[::5] + 0.015, other[1::5] + 0.012, 0.001)  # overlapping clocks
+    assert "--match index" not in str(exc.value)
+
+
 def test_by_index_warns_on_length_mismatch(caplog):
     with caplog.at_level(logging.WARNING, logger="nidtools"):
         m = match_by_index(5, 7, "est.txt")

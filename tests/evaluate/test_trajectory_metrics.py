@@ -240,3 +240,33 @@ def test_too_few_pairs_to_align():
     with pytest.raises(EvaluationError, match="est: cannot fit an alignment to 2 matched"):
         _run(few, gt)
     assert _run(few, gt, align="origin").ate_trans_m.max < 1e-9
+
+
+def test_a_rotation_ate_made_by_the_fit_s_turn_is_called_so():
+    """A camera turning in place whose positions are off by a turn about the centre:
+    the SE(3) fit turns the exact orientations by as much, and the note says that the
+    rotation ATE is the fit's, not the tracker's (fr1/rpy: 15.7 deg against 2.6 deg
+    aligned at the first pose). A walk with a small error gets no note."""
+    from nidtools.config import EvaluateConfig
+    from nidtools.evaluate.trajectory_metrics import evaluate_trajectory
+    from nidtools.geometry import so3_exp
+    from nidtools.trajectory import Trajectory
+
+    n = 120
+    t = np.arange(n) * 0.033 + 1e9
+    T_gt = np.tile(np.eye(4), (n, 1, 1))
+    for k in range(n):  # looking around, the head 1-2 cm off a fixed point
+        T_gt[k, :3, :3] = so3_exp(np.array([0.3 * np.sin(k / 9), 0.8 * np.sin(k / 15), 0.0]))
+        T_gt[k, :3, 3] = 0.02 * np.array([np.cos(k / 7), np.sin(k / 11), 0.3 * np.sin(k / 5)])
+    T_est = T_gt.copy()
+    turn = so3_exp(np.array([0.0, 0.0, np.radians(20.0)]))
+    T_est[:, :3, 3] = T_gt[:, :3, 3] @ turn.T  # positions off by a turn, orientations exact
+    result = evaluate_trajectory(Trajectory(t, T_est), Trajectory(t, T_gt), EvaluateConfig())
+    assert result.ate_rot_deg.rmse > 15 and result.rotation_at_first_deg < 1e-6
+    assert "fit's turn" in result.rotation_turn_note
+    walk = T_gt.copy()
+    walk[:, :3, 3] += np.linspace(0, 2.0, n)[:, None] * np.array([1.0, 0.3, 0.0])
+    noisy = walk.copy()
+    noisy[:, :3, 3] += np.random.default_rng(0).normal(0, 0.005, (n, 3))
+    plain = evaluate_trajectory(Trajectory(t, noisy), Trajectory(t, walk), EvaluateConfig())
+    assert plain.rotation_turn_note == ""
