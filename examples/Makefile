@@ -30,7 +30,7 @@ SET     ?=
 
 SEQS := $(sort $(notdir $(patsubst %/,%,$(wildcard $(DATA)/$(PATTERN)/))))
 ifeq ($(strip $(SEQS)),)
-$(error no sequence folder matches $(DATA)/$(PATTERN); set DATA=FOLDER (a folder of sequence folders) and PATTERN)
+$(error no sequence folder matches $(DATA)/$(PATTERN) (DATA is relative to $(CURDIR)); set DATA=FOLDER, a folder of sequence folders such as ../shared/data/tum, and PATTERN)
 endif
 
 ifneq ($(strip $(MODEL)),)
