@@ -5,7 +5,9 @@ first frame with ground truth), ``groundtruth.txt`` beside it, and the optional
 from __future__ import annotations
 
 import contextlib
+import errno
 import logging
+import os
 from pathlib import Path
 
 import numpy as np
@@ -32,34 +34,53 @@ GT_HEADER = "# nid slam: ground truth of "
 
 
 class TrajectoryWriter:
-    """Appends TUM lines as frames are tracked, in the output frame."""
+    """Appends TUM lines as frames are tracked, in the output frame; each line goes in one
+    unbuffered write and a failed one (a full disk) is cut back off, so the file only
+    ever holds whole rows."""
 
     def __init__(self, path: Path, header: str):
         self.path = path
         self._header = header
         with atomic_output(path) as tmp:
             tmp.write_text(header)
-        self._fh = open(path, "a")
+        self._fd = self._open()
+
+    def _open(self) -> int:
+        return os.open(self.path, os.O_WRONLY | os.O_APPEND)
 
     def write(self, timestamp_s: float, T_out_cam: np.ndarray) -> None:
         if not np.all(np.isfinite(T_out_cam)):
             return  # a NaN never reaches the trajectory
-        self._fh.write(format_tum_line(timestamp_s, T_out_cam) + "\n")
-        self._fh.flush()
+        row = (format_tum_line(timestamp_s, T_out_cam) + "\n").encode()
+        end = os.lseek(self._fd, 0, os.SEEK_END)
+        try:
+            written = os.write(self._fd, row)
+            if written != len(row):  # a short write: the disk is full
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        except OSError as exc:
+            with contextlib.suppress(OSError):
+                os.ftruncate(self._fd, end)  # back to the last whole row
+            raise ArtifactError(
+                f"cannot write {self.path}: {exc.strerror or exc}; it holds whole rows up "
+                "to the last frame written"
+            ) from None
 
     def rewrite(self, lines: list[tuple[float, np.ndarray]]) -> None:
         """Replace the file atomically with these (timestamp, pose) lines, e.g. once
         the pose graph has moved the keyframes the earlier lines were relative to."""
-        self._fh.close()
+        self.close()
         kept = [(ts, T) for ts, T in lines if np.all(np.isfinite(T))]
         stamps, poses = np.array([ts for ts, _ in kept]), np.array([T for _, T in kept])
         body = "".join(line + "\n" for line in format_tum_lines(stamps, poses))
         with atomic_output(self.path) as tmp:
             tmp.write_text(self._header + body)
-        self._fh = open(self.path, "a")
+        self._fd = self._open()
 
     def close(self) -> None:
-        self._fh.close()
+        if self._fd >= 0:  # once: a closed descriptor's number may be another file's
+            fd, self._fd = self._fd, -1
+            with contextlib.suppress(OSError):
+                os.close(fd)
 
 
 INPAINTED_FILENAME = "inpainted.h5"
