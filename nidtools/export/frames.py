@@ -12,8 +12,11 @@ import numpy as np
 from nidtools.artifacts.frames import FramesReader
 from nidtools.artifacts.masks import MASKS_FILENAME, read_masks
 from nidtools.artifacts.slam_log import LOG_FILENAME, frame_records, read_records
+from nidtools.camera import PinholeCamera
 from nidtools.config import ExportConfig
 from nidtools.errors import ArtifactError
+from nidtools.slam.alignment.frame_depth import static_depth
+from nidtools.slam.graph.keyframes import backproject
 from nidtools.slam.run.checkpoint import SlamCheckpoint
 
 INPAINTED_FILENAME = "inpainted.h5"
@@ -67,10 +70,11 @@ def lost_frames(run_dir: Path) -> set[int]:
 
 
 def select(
-    ckpt: SlamCheckpoint, keyframes: list[int], lost: set[int], cfg: ExportConfig
+    poses: dict[int, np.ndarray], keyframes: list[int], lost: set[int], cfg: ExportConfig
 ) -> list[int]:
-    """The frames ``cfg.frames`` names, tracked and not lost, in order."""
-    usable = sorted(i for i in ckpt.poses() if i not in lost)
+    """The frames ``cfg.frames`` names among the tracked ones (``poses``' keys), not lost,
+    in order."""
+    usable = sorted(i for i in poses if i not in lost)
     if cfg.frames == "all":
         return usable
     if cfg.frames == "every":
@@ -136,7 +140,7 @@ class FrameSource:
                 raise ArtifactError(f"{self.inpainted.path} has no repair of frame {index}")
             rep = self.inpainted.read(k, raw=False)
             color, depth, ignore = rep.color_rgb, rep.depth_m, rep.mask  # mask: not filled
-        depth = np.where(ignore | ~np.isfinite(depth) | (depth < 0), 0, depth).astype(np.float32)
+        depth = static_depth(depth, ignore)
         return ExportFrame(index, f"frame_{index:05d}", self.pose(index), color, depth, ignore)
 
     def pose(self, index: int) -> np.ndarray:
@@ -153,16 +157,12 @@ class FrameSource:
 
 
 def frame_points(
-    f: ExportFrame, fx: float, fy: float, cx: float, cy: float, stride: int
+    f: ExportFrame, camera: PinholeCamera, stride: int
 ) -> tuple[np.ndarray, np.ndarray]:
     """(N, 3) float64 points in ``traj.txt``'s frame and (N, 3) uint8 colours of every
     ``stride``-th pixel of a frame's valid, not ignored depth."""
-    d = f.depth_m[::stride, ::stride]
-    v, u = np.nonzero(d > 0)
-    z = d[v, u].astype(np.float64)
-    p_cam = np.stack([(u * stride - cx) / fx * z, (v * stride - cy) / fy * z, z], 1)
-    points = p_cam @ f.T_out_cam[:3, :3].T + f.T_out_cam[:3, 3]
-    return points, f.color_rgb[::stride, ::stride][v, u]
+    colors = f.color_rgb[::stride, ::stride][f.depth_m[::stride, ::stride] > 0]
+    return backproject(f.depth_m, camera, f.T_out_cam, stride), colors
 
 
 def one_per_voxel(

@@ -132,7 +132,7 @@ def export_run(
         ckpt.check_frames(reader)
         source = FrameSource(run_dir, ckpt, reader, cfg)
         try:
-            chosen = select(ckpt, source.keyframe_frames, lost, cfg)
+            chosen = select(source.poses, source.keyframe_frames, lost, cfg)
             if not chosen:
                 raise ArtifactError(f"{run_dir} has no tracked frame to export")
             out.parent.mkdir(parents=True, exist_ok=True)
@@ -141,19 +141,18 @@ def export_run(
             for sub in ("images", "masks", "depth"):
                 (tmp / sub).mkdir(parents=True)
             try:
-                summary = _write(tmp, source, chosen, reader, config, progress)
+                ignored, n_points, written = _write(tmp, source, chosen, reader, config, progress)
                 _replace_folder(tmp, out, overwrite)
             except BaseException:
                 shutil.rmtree(tmp, ignore_errors=True)
                 raise
         finally:
             source.close()
-    summary.out_dir = out
-    summary.tracked, summary.lost = len(ckpt.poses()), len(lost)
-    summary.mask_source = source.mask_source(chosen)
-    summary.written = [out / p.relative_to(tmp) for p in summary.written]
-    summary.seconds = time.perf_counter() - t0
-    return summary
+    return ExportSummary(
+        out, cfg.format, len(chosen), len(source.poses), len(lost), cfg.frames, cfg.images,
+        source.mask_source(chosen), ignored, n_points, time.perf_counter() - t0,
+        [out / name for name in written],
+    )  # fmt: skip
 
 
 def _write(
@@ -163,8 +162,9 @@ def _write(
     reader: FramesReader,
     config: Config,
     progress: bool,
-) -> ExportSummary:
-    """Every file of the export into ``tmp``."""
+) -> tuple[tuple[float, float, float], int, list[str]]:
+    """Every file of the export into ``tmp``; returns the share of each image ignored
+    (mean, min, max), the number of points, and what was written (relative to ``tmp``)."""
     cfg = config.export
     camera = reader.camera
     pts: list[np.ndarray] = []
@@ -180,7 +180,7 @@ def _write(
             shares.append(float(f.ignore.mean()))
             pending.append(pool.submit(_write_images, tmp, f))
             if cfg.points:
-                p, c = frame_points(f, camera.fx, camera.fy, camera.cx, camera.cy, cfg.point_stride)
+                p, c = frame_points(f, camera, cfg.point_stride)
                 pts.append(p)
                 cols.append(c)
             bar.update()
@@ -190,17 +190,17 @@ def _write(
     points, colors = np.zeros((0, 3)), np.zeros((0, 3), np.uint8)
     if pts:
         points, colors = one_per_voxel(np.concatenate(pts), np.concatenate(cols), cfg.point_voxel_m)
-    written = [tmp / "images", tmp / "masks", tmp / "depth"]
+    written = ["images", "masks", "depth"]
     if cfg.format == "nerfstudio":
         if cfg.points:
             write_ply(tmp / PLY_NAME, points, colors)
-            written.append(tmp / PLY_NAME)
+            written.append(PLY_NAME)
         transforms = nerfstudio_transforms(camera, poses, PLY_NAME if cfg.points else None)
         write_nerfstudio(tmp / "transforms.json", transforms)
-        written.insert(0, tmp / "transforms.json")
+        written.insert(0, "transforms.json")
     else:
         write_colmap(tmp / "sparse" / "0", camera, poses, points, colors)
-        written.insert(0, tmp / "sparse" / "0")
+        written.insert(0, "sparse/0")
     provenance = {
         "format": "nidtools.export",
         "format_version": 1,
@@ -209,8 +209,5 @@ def _write(
         "config": yaml.safe_load(config_to_yaml(config))["export"],
     }
     (tmp / "export.yaml").write_text(yaml.safe_dump(provenance, sort_keys=False))
-    return ExportSummary(
-        tmp, cfg.format, len(chosen), 0, 0, cfg.frames, cfg.images, "",
-        (float(np.mean(shares)), float(np.min(shares)), float(np.max(shares))),
-        len(points), 0.0, written,
-    )  # fmt: skip
+    ignored = (float(np.mean(shares)), float(np.min(shares)), float(np.max(shares)))
+    return ignored, len(points), written

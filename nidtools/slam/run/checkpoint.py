@@ -191,11 +191,16 @@ def encode_state(s: SystemState) -> dict:
     }
 
 
+def _decode_mask(stored: torch.Tensor | None) -> np.ndarray | None:
+    """A keyframe's stored mask: bit-packed (version 3), the bool array itself (2), None."""
+    if stored is None:
+        return None
+    return unpack_mask(stored) if stored.dtype == torch.uint8 else stored.numpy()
+
+
 def _decode_keyframe(k: dict, pixels: KeyframePixels | None) -> Keyframe:
     """A stored keyframe; its pixels from ``pixels`` (version 3) or as stored (2)."""
-    dynamic = k["dynamic"]
-    if dynamic is not None:  # version 2: the (H, W) bool mask itself
-        dynamic = unpack_mask(dynamic) if dynamic.dtype == torch.uint8 else dynamic.numpy()
+    dynamic = _decode_mask(k["dynamic"])
     if "color_rgb" in k:
         color_rgb, depth_m = k["color_rgb"].numpy(), k["depth_m"].numpy()
     elif pixels is None:
@@ -445,10 +450,7 @@ class SlamCheckpoint:
         masks; None: nothing masked), without reading any pixels."""
         out: dict[int, np.ndarray | None] = {}
         for k in self._state["keyframes"]:
-            dynamic = k["dynamic"]
-            if dynamic is not None:
-                dynamic = unpack_mask(dynamic) if dynamic.dtype == torch.uint8 else dynamic.numpy()
-            out[int(k["frame"])] = dynamic
+            out[int(k["frame"])] = _decode_mask(k["dynamic"])
         return out
 
     def view_depths(self) -> tuple[dict[int, np.ndarray], int]:
