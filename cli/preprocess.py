@@ -86,12 +86,21 @@ def preprocess(
     # Imported here, not at the top, so that `nid --help` stays fast.
     from nidtools.datasets import detect_layout, preset_for
     from nidtools.preprocess import default_out_dir, run_preprocess
+    from nidtools.preprocess.choices import Sources
     from nidtools.preprocess.models import choose_model, model_segmenter
     from nidtools.preprocess.segmenter import backend
 
-    if not configs:
-        preset = preset_for(dataset_dir, detect_layout(dataset_dir))
+    if configs:
+        config_why = f"{', '.join(map(str, configs))} (--config)"
+    else:
+        found = detect_layout(dataset_dir)
+        preset = preset_for(dataset_dir, found)
         configs = (preset,) if preset else ()
+        config_why = (
+            f"preset {preset}, the one for a {found} folder (--config to choose)"
+            if preset
+            else "the defaults (--config to choose)"
+        )
     flags = {
         "preprocess.segmenter": segmenter,
         "preprocess.masks.dir": str(masks_dir) if masks_dir else None,
@@ -109,7 +118,14 @@ def preprocess(
         raise ConfigError(f"--segmenter {segmenter} takes no model; drop --model")
     # --model, NID_MODEL, the config, the per-user model folder; none: no segmentation.
     given = segmenter is not None and backend(segmenter).takes_model
-    choose_model(config, str(model) if model else None, segmenter_given=given)
+    model_why = choose_model(config, str(model) if model else None, segmenter_given=given)
     out_dir = out_dir or default_out_dir(dataset_dir)
-    summary = run_preprocess(dataset_dir, out_dir, config, progress=not quiet)
-    report([f"config: {', '.join(config.presets) or 'defaults'}", *summary.lines()], quiet)
+    summary = run_preprocess(
+        dataset_dir,
+        out_dir,
+        config,
+        progress=not quiet,
+        announce=lambda lines: report(lines, quiet),
+        sources=Sources(config=config_why, model=model_why),
+    )
+    report(summary.lines(), quiet)

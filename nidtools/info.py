@@ -52,7 +52,8 @@ def describe_frames(path: Path) -> list[str]:
             f"frames: {n} at {cam.width}x{cam.height}, "
             + (f"{ts[0]:.3f} .. {ts[-1]:.3f} s ({ts[-1] - ts[0]:.1f} s)" if n else "none"),
             f"camera: fx {cam.fx:g} fy {cam.fy:g} cx {cam.cx:g} cy {cam.cy:g}"
-            + (" (undistorted from the raw images)" if a.get("undistorted") else ""),
+            + (" (undistorted from the raw images)" if a.get("undistorted") else "")
+            + (f"; {a['camera_source']}" if a.get("camera_source") else ""),
             f"source: {a.get('layout', '?')} dataset {a.get('dataset_dir', '?')}"
             + (
                 f", {a['skipped_no_depth']} colour frames skipped for lack of depth"

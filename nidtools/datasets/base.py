@@ -68,6 +68,9 @@ class RGBDSequence:
         gt_max_span_s: the interpolation's largest span between two ground-truth samples.
         gt_path: the ground-truth trajectory file (TUM format) the poses were
             interpolated from, or None (none, or one pose per frame as in Replica).
+        camera_source: where the calibration came from, in words (``preset freiburg1:
+            rgb.txt names rgbd_dataset_freiburg1_xyz.bag``), for ``nid preprocess``'s
+            report and the artifact.
     """
 
     def __init__(
@@ -82,8 +85,10 @@ class RGBDSequence:
         gt_range_s: tuple[float, float] | None = None,
         gt_max_span_s: float | None = None,
         gt_path: Path | None = None,
+        camera_source: str = "",
     ):
         self.root = Path(root)
+        self.camera_source = camera_source
         self.gt_path = gt_path
         self.layout = layout
         self._records = records
@@ -130,7 +135,8 @@ class RGBDSequence:
         if color.shape[:2] != (H, W):
             raise DatasetError(
                 f"colour image {rec.color_path} is {color.shape[1]}x{color.shape[0]} but the "
-                f"camera is {W}x{H}; set dataset.intrinsics for this camera"
+                f"camera is {W}x{H} ({self.camera_source or 'as configured'}): give this "
+                "camera's calibration (dataset.intrinsics, or an intrinsics.yaml beside the data)"
             )
         if depth.shape != (H, W):
             raise DatasetError(

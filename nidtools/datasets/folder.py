@@ -66,7 +66,13 @@ def read_intrinsics_yaml(path: Path) -> tuple[PinholeCamera, float | None, float
 def open_folder(root: Path, cfg: DatasetConfig) -> RGBDSequence:
     root = Path(root)
     camera, scale, fps = read_intrinsics_yaml(root / "intrinsics.yaml")
-    camera = camera_from_config(cfg) or camera
+    explicit = camera_from_config(cfg)
+    source = str(root / "intrinsics.yaml")
+    if explicit is not None:
+        camera = explicit
+        source = (
+            "dataset.intrinsics" if cfg.intrinsics is not None else f"dataset.camera: {cfg.camera}"
+        )
     depth_scale = cfg.depth_scale or scale
     if depth_scale is None:
         raise DatasetError(
@@ -129,6 +135,7 @@ def open_folder(root: Path, cfg: DatasetConfig) -> RGBDSequence:
         gt_range,
         cfg.gt_tolerance_s,
         None if gt is None else root / "poses.txt",
+        camera_source=source,
     )
 
 

@@ -41,7 +41,7 @@ def open_replica(root: Path, cfg: DatasetConfig) -> RGBDSequence:
     if cfg.intrinsics is not None:
         explicit = camera_from_config(cfg)
         assert explicit is not None  # dataset.intrinsics is set: camera_from_config builds it
-        camera = explicit
+        camera, source = explicit, "dataset.intrinsics"
     elif params is not None and cfg.camera in ("auto", "replica"):
         camera = PinholeCamera(
             int(params["w"]),
@@ -51,8 +51,10 @@ def open_replica(root: Path, cfg: DatasetConfig) -> RGBDSequence:
             float(params["cx"]),
             float(params["cy"]),
         )
+        source = "cam_params.json"
     else:
         camera = camera_preset("replica" if cfg.camera == "auto" else cfg.camera)
+        source = "preset replica" if cfg.camera == "auto" else f"dataset.camera: {cfg.camera}"
     depth_scale = cfg.depth_scale or float((params or {}).get("scale", REPLICA_DEPTH_SCALE))
     poses = (
         read_matrix_trajectory(root / "traj.txt", "Replica traj.txt")
@@ -71,7 +73,9 @@ def open_replica(root: Path, cfg: DatasetConfig) -> RGBDSequence:
         pose = poses[number] if poses is not None and number < len(poses) else None
         records.append(FrameRecord(float(number), color, depth, pose, color.stem))
     records = select(records, cfg.start, cfg.end, cfg.stride)
-    return RGBDSequence(root, "replica", records, camera, depth_scale, cfg.undistort)
+    return RGBDSequence(
+        root, "replica", records, camera, depth_scale, cfg.undistort, camera_source=source
+    )
 
 
 LAYOUT = DatasetLayout(

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from nidtools.association import associate_greedy
-from nidtools.camera import CAMERA_PRESETS, PinholeCamera, camera_from_config
+from nidtools.camera import CAMERA_PRESETS, PinholeCamera, camera_from_config, camera_preset
 from nidtools.config import DatasetConfig
 from nidtools.datasets.base import (
     DatasetLayout,
@@ -72,35 +72,86 @@ def read_file_list(path: Path) -> tuple[np.ndarray, list[str]]:
     return np.array([r[0] for r in unique], dtype=np.float64), [r[1] for r in unique]
 
 
+def _camera_in(name: str) -> str | None:
+    """``freiburg1/2/3`` or ``bonn`` named in a folder or file name, or None."""
+    name = name.lower()
+    if m := re.search(r"freiburg([123])|(?:^|[^a-z0-9])fr([123])(?:[^0-9]|$)", name):
+        return f"freiburg{m.group(1) or m.group(2)}"
+    return "bonn" if "bonn" in name else None
+
+
 def camera_from_name(root: Path) -> str | None:
     """``freiburg1/2/3`` or ``bonn`` from the folder's name (or its parents')."""
     for part in (root.resolve().name, *[p.name for p in root.resolve().parents][:2]):
-        name = part.lower()
-        if m := re.search(r"freiburg([123])|(?:^|[^a-z0-9])fr([123])(?:[^0-9]|$)", name):
-            return f"freiburg{m.group(1) or m.group(2)}"
-        if "bonn" in name:
-            return "bonn"
+        if found := _camera_in(part):
+            return found
     return None
 
 
-def resolve_camera(root: Path, cfg: DatasetConfig) -> PinholeCamera:
-    """Intrinsics, first found of: ``dataset.intrinsics``; the preset ``dataset.camera``;
-    an ``intrinsics.yaml`` in the folder (as in the folder layout); the preset named by
-    the folder (``freiburg1/2/3``, ``bonn``)."""
-    explicit = camera_from_config(cfg)
-    if explicit is not None:
-        return explicit
+def camera_from_headers(root: Path) -> tuple[str, str] | None:
+    """(camera, what said so) from the recording's own files: TUM writes the bag it
+    came from into the header of ``rgb.txt``, ``depth.txt`` and ``groundtruth.txt``
+    (``# file: 'rgbd_dataset_freiburg1_xyz.bag'``); Bonn writes none."""
+    for list_name in ("rgb.txt", "depth.txt", "groundtruth.txt"):
+        try:
+            with open(root / list_name, errors="replace") as f:
+                head = [f.readline() for _ in range(4)]
+        except OSError:
+            continue
+        for line in head:
+            if m := re.match(r"#\s*file:\s*'?([^'\s]+)", line):
+                found = _camera_in(m.group(1))
+                if found:
+                    return found, f"{list_name} names {m.group(1)}"
+    return None
+
+
+def resolve_camera(root: Path, cfg: DatasetConfig) -> tuple[PinholeCamera, str]:
+    """(intrinsics, where they came from), first found of: ``dataset.intrinsics``; the
+    preset ``dataset.camera``; an ``intrinsics.yaml`` in the folder (as in the folder
+    layout); the camera the recording's own lists name (:func:`camera_from_headers`);
+    the preset named by the folder (``freiburg1/2/3``, ``bonn``).
+
+    The lists' header beats the folder's name: a user's folder name can be wrong (fr1
+    frames in a folder named ``fr3_walking_xyz`` were read with fr3 intrinsics and no
+    undistortion, ATE 1.75 -> 2.00 cm), the bag name TUM wrote cannot. When the two
+    disagree, a warning says so and which was used.
+    """
+    if cfg.intrinsics is not None:
+        return camera_from_config(cfg), "dataset.intrinsics"  # type: ignore[return-value]
+    if cfg.camera != "auto":
+        return camera_preset(cfg.camera), f"dataset.camera: {cfg.camera}"
     if (root / "intrinsics.yaml").is_file():
         from nidtools.datasets.folder import read_intrinsics_yaml
 
-        return read_intrinsics_yaml(root / "intrinsics.yaml")[0]
-    name = camera_from_name(root)
-    if name is None:
+        return read_intrinsics_yaml(root / "intrinsics.yaml")[0], str(root / "intrinsics.yaml")
+    by_name = camera_from_name(root)
+    by_header = camera_from_headers(root)
+    if by_header is not None:
+        camera, why = by_header
+        if by_name is not None and by_name != camera:
+            log.warning(
+                "the folder name %r says %s but %s: using %s (set dataset.camera to choose)",
+                root.resolve().name,
+                by_name,
+                why,
+                camera,
+            )
+        return CAMERA_PRESETS[camera], f"preset {camera}: {why}"
+    if by_name is None:
         raise DatasetError(
             f"cannot tell the camera from the folder name {root.name!r}: set dataset.camera "
             f"({', '.join(CAMERA_PRESETS)}), dataset.intrinsics, or add an intrinsics.yaml"
         )
-    return CAMERA_PRESETS[name]
+    return CAMERA_PRESETS[by_name], f"preset {by_name}: the folder name {_named(root, by_name)!r}"
+
+
+def _named(root: Path, camera: str) -> str:
+    """The folder (of ``root`` and its two parents) whose name gave ``camera``."""
+    for p in (root.resolve(), *list(root.resolve().parents)[:2]):
+        if _camera_in(p.name) == camera:
+            return p.name
+    return root.name
 
 
 def open_tum(root: Path, cfg: DatasetConfig) -> RGBDSequence:
@@ -152,22 +203,26 @@ def open_tum(root: Path, cfg: DatasetConfig) -> RGBDSequence:
         for k, (a, b) in enumerate(zip(ia, ib, strict=True))
     ]
     records = select(records, cfg.start, cfg.end, cfg.stride)
+    camera, camera_source = resolve_camera(root, cfg)
     return RGBDSequence(
         root,
         "tum",
         records,
-        resolve_camera(root, cfg),
+        camera,
         cfg.depth_scale or TUM_DEPTH_SCALE,
         cfg.undistort,
         skipped,
         None if gt is None else (float(gt.timestamps_s[0]), float(gt.timestamps_s[-1])),
         cfg.gt_tolerance_s,
         None if gt is None else gt_path,
+        camera_source=camera_source,
     )
 
 
 def _preset(root: Path) -> str:
-    return "bonn" if camera_from_name(Path(root)) == "bonn" else "tum"
+    header = camera_from_headers(Path(root))
+    camera = header[0] if header else camera_from_name(Path(root))
+    return "bonn" if camera == "bonn" else "tum"
 
 
 LAYOUT = DatasetLayout(

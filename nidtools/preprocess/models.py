@@ -76,8 +76,10 @@ def describe_models() -> list[str]:
     return lines
 
 
-def choose_model(config, flag: str | None, segmenter_given: bool) -> None:
-    """Settle ``config.preprocess``'s segmentation model before preprocessing.
+def choose_model(config, flag: str | None, segmenter_given: bool) -> str:
+    """Settle ``config.preprocess``'s segmentation model before preprocessing, and say
+    where it came from (``--model``, ``NID_MODEL``, the config key, the user folder;
+    empty when the segmenter takes no model or none was found).
 
     With a segmenter that takes a model (``yolo``; its backend says so), the model is
     looked up as the module says and written into its settings (so the artifact records
@@ -92,12 +94,12 @@ def choose_model(config, flag: str | None, segmenter_given: bool) -> None:
     pcfg = config.preprocess
     name = pcfg.segmenter
     if not backend(name).takes_model:
-        return
+        return ""
     key = f"preprocess.{name}.model"
-    path, _ = find_model(flag, segmenter_settings(pcfg, name).model, key)
+    path, source = find_model(flag, segmenter_settings(pcfg, name).model, key)
     if path is not None:
         set_backend_key(pcfg, name, "model", str(path))
-        return
+        return source
     if segmenter_given:
         raise ConfigError(
             f"segmenter {name!r} needs a model: pass --model FILE, set {ENV_VAR}, or copy an "
@@ -112,6 +114,7 @@ def choose_model(config, flag: str | None, segmenter_given: bool) -> None:
         key,
         user_model_dir(),
     )
+    return ""
 
 
 def model_segmenter(config) -> str:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -16,6 +17,7 @@ from nidtools.config import Config, config_to_yaml
 from nidtools.datasets import open_sequence
 from nidtools.datasets.base import ground_truth_rows
 from nidtools.prefetch import prefetch
+from nidtools.preprocess.choices import Sources, choices_block
 from nidtools.preprocess.depth_revision import revise_depth
 from nidtools.preprocess.refine import refine_mask
 from nidtools.preprocess.segmenter import build_segmenter, with_segmenter_configs
@@ -51,6 +53,8 @@ class PreprocessSummary:
     """Mean share of valid raw depth that depth revision removed."""
     detections: dict[str, int] = field(default_factory=dict)
     """Detections per class name, all classes."""
+    masked_classes: tuple[str, ...] = ()
+    """The classes whose detections were masked as dynamic."""
     stage_seconds: dict[str, float] = field(default_factory=dict)
     """Wall-clock seconds per stage; ``read`` is the time spent waiting for the
     background reader, so it is near zero when reading keeps up."""
@@ -77,15 +81,28 @@ class PreprocessSummary:
             )
             out.append(f"ms per frame: {per}")
         if self.detections:
-            top = ", ".join(f"{n} {c}" for n, c in Counter(self.detections).most_common(6))
-            out.append(f"detections: {top}")
+            top = Counter(self.detections).most_common(6)
+            masked = ", ".join(f"{n} {c}" for n, c in top if n in self.masked_classes)
+            kept = ", ".join(f"{n} {c}" for n, c in top if n not in self.masked_classes)
+            parts = [f"{masked} (masked)" if masked else "", f"{kept} (not masked)" if kept else ""]
+            out.append(f"detections: {'; '.join(p for p in parts if p)}")
         return out
 
 
 def run_preprocess(
-    dataset_dir: Path, out_dir: Path, config: Config, progress: bool = True
+    dataset_dir: Path,
+    out_dir: Path,
+    config: Config,
+    progress: bool = True,
+    announce: Callable[[list[str]], None] | None = None,
+    sources: Sources | None = None,
 ) -> PreprocessSummary:
     """Preprocess a dataset folder into ``out_dir/frames.h5``.
+
+    ``announce``, if given, gets what was chosen (:func:`choices_block`: camera and its
+    source, undistortion, segmenter, masked classes, output) once the dataset and the
+    segmenter are open, before the first frame; ``sources`` says why the caller chose
+    the config and the model.
 
     Everything that can be checked before the first frame is (layout, camera, depth
     scale, model, mask folder); the artifact is written atomically, so a failure at
@@ -96,12 +113,17 @@ def run_preprocess(
     """
     with output_lock(Path(out_dir), "nid preprocess"):
         return _run_preprocess(
-            dataset_dir=dataset_dir, out_dir=out_dir, config=config, progress=progress
+            Path(dataset_dir), Path(out_dir), config, progress, announce, sources or Sources()
         )
 
 
 def _run_preprocess(
-    dataset_dir: Path, out_dir: Path, config: Config, progress: bool = True
+    dataset_dir: Path,
+    out_dir: Path,
+    config: Config,
+    progress: bool,
+    announce: Callable[[list[str]], None] | None,
+    sources: Sources,
 ) -> PreprocessSummary:
 
     t0 = time.perf_counter()
@@ -114,10 +136,13 @@ def _run_preprocess(
     segmenter = build_segmenter(pcfg, seq.root, seq.undistorter, threads)
     rev = pcfg.depth_revision
     out_path = Path(out_dir) / FRAMES_FILENAME
+    if announce is not None:
+        announce(choices_block(seq, segmenter, out_path, config.dataset.undistort, sources))
     attrs = {
         "config_yaml": config_to_yaml(config),
         "dataset_dir": str(Path(dataset_dir).resolve()),
         "layout": seq.layout,
+        "camera_source": seq.camera_source,
         "segmenter": segmenter.name,
         "model_path": segmenter.model_path,
         "model_sha256": segmenter.model_sha256,
@@ -136,7 +161,12 @@ def _run_preprocess(
     timer = StageTimer()
     try:
         with FramesWriter(
-            out_path, seq.camera, attrs, pcfg.compression, len(seq), helper_threads(threads)
+            out_path,
+            seq.camera,
+            attrs,
+            pcfg.compression,
+            len(seq),
+            helper_threads(threads),
         ) as writer:
             if seq.gt_path is not None:
                 writer.set_ground_truth(ground_truth_rows(seq.gt_path, seq.timestamps_s))
@@ -196,5 +226,6 @@ def _run_preprocess(
         frames_with_dynamic=int(np.count_nonzero(dyn_share)),
         depth_removed_share=float(np.mean(removed_share)) if removed_share else 0.0,
         detections=dict(det_counts),
+        masked_classes=tuple(getattr(segmenter, "masked_classes", ())),
         stage_seconds=dict(timer.seconds),
     )

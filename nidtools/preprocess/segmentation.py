@@ -39,6 +39,8 @@ class Segmenter(Protocol):
     class_names: list[str] | tuple[str, ...]
     model_path: str
     model_sha256: str
+    masked_classes: tuple[str, ...]
+    """The class names whose pixels it marks dynamic (empty: it has no classes)."""
 
     def __call__(self, color_rgb: np.ndarray, name: str) -> Segmentation: ...
 

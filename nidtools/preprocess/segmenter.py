@@ -113,6 +113,7 @@ class NoSegmenter:
     class_names: tuple[str, ...] = ()
     model_path = ""
     model_sha256 = ""
+    masked_classes: tuple[str, ...] = ()
 
     def __call__(self, color_rgb: np.ndarray, name: str = "") -> Segmentation:
         return Segmentation(np.zeros(color_rgb.shape[:2], dtype=bool), np.zeros(0, DETECTION_DTYPE))
@@ -130,6 +131,7 @@ class MaskFileSegmenter:
     class_names: tuple[str, ...] = ()
     model_path = ""
     model_sha256 = ""
+    masked_classes: tuple[str, ...] = ()
 
     def __init__(
         self, mask_dir: Path, cfg: MaskFilesConfig, undistorter: Undistorter | None = None

@@ -335,6 +335,7 @@ class YoloSegmenter:
         self.dynamic_ids = np.array(
             [self.class_names.index(c) for c in cfg.dynamic_classes], dtype=np.int64
         )
+        self.masked_classes = tuple(cfg.dynamic_classes)
         self.cfg = cfg
         self.n_dequantized = 0
         if cfg.dequantize:

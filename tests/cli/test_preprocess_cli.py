@@ -93,11 +93,25 @@ def test_none_segmenter_and_selection(capsys, tiny_tum, tmp_path):
 
 
 def test_real_model_on_walking_xyz(capsys, fr3_walking_xyz, yolo_model, tmp_path):
-    code, _, err = run_nid(
+    code, stdout, err = run_nid(
         capsys, "preprocess", fr3_walking_xyz, "-o", tmp_path, "--model", yolo_model
     )
     assert code == 0, err
     assert "warning: skipped 1 of 3 colour frames" in err
+    # What was chosen and why, before the first frame.
+    block = dict(line.split(None, 1) for line in stdout.splitlines()[:6])
+    assert list(block) == ["dataset", "camera", "undistort", "config", "segmenter", "output"]
+    assert "fx 535.4" in block["camera"]
+    assert "groundtruth.txt names rgbd_dataset_freiburg3_walking_xyz.bag" in block["camera"]
+    assert block["undistort"].startswith("no: the camera has no distortion")
+    assert block["config"].startswith("preset tum, the one for a tum folder")
+    assert f"model {yolo_model.resolve()} (from --model)" in block["segmenter"]
+    assert "masks person, bicycle" in block["segmenter"]
+    assert "19 of 80 classes" in block["segmenter"]
+    assert block["output"] == str(tmp_path / "frames.h5")
+    # The closing line says which detections were masked and which were not.
+    detections = next(ln for ln in stdout.splitlines() if ln.startswith("detections:"))
+    assert "(masked)" in detections.split(";")[0] and "person" in detections.split(";")[0]
     with FramesReader(tmp_path / "frames.h5") as r:
         assert len(r) == 2
         assert r.attrs["model_sha256"] and len(r.attrs["model_sha256"]) == 64

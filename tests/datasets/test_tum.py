@@ -139,7 +139,8 @@ def test_colour_of_wrong_size(tiny_tum):
 
     rec = open_sequence(tiny_tum).records[0]
     cv2.imwrite(str(rec.color_path), np.zeros((100, 100, 3), np.uint8))
-    with pytest.raises(DatasetError, match="is 100x100 but the camera is 160x120"):
+    match = r"is 100x100 but the camera is 160x120 \(.*intrinsics.yaml\)"
+    with pytest.raises(DatasetError, match=match):
         open_sequence(tiny_tum)[0]
 
 
@@ -208,3 +209,31 @@ def test_frames_without_ground_truth_are_counted_by_cause(tiny_tum):
     outside, in_gaps = seq.ground_truth_gaps()
     have = sum(r.T_world_cam is not None for r in seq._records)
     assert have + outside + in_gaps == len(seq) and in_gaps > 0
+
+
+def test_the_bag_named_in_the_lists_beats_a_misleading_folder_name(fr1_xyz, tmp_path, caplog):
+    # fr1 frames in a folder named like an fr3 sequence: before, they were read with fr3
+    # intrinsics and no undistortion (ATE 1.75 -> 2.00 cm), with nothing said.
+    dst = tmp_path / "fr3_walking_xyz"
+    shutil.copytree(fr1_xyz, dst)
+    with caplog.at_level(logging.WARNING):
+        seq = open_sequence(dst)
+    assert seq.raw_camera.fx == 517.3 and seq.undistorter is not None
+    assert "rgb.txt names rgbd_dataset_freiburg1_xyz.bag" in seq.camera_source
+    assert "'fr3_walking_xyz' says freiburg3" in caplog.text and "using freiburg1" in caplog.text
+    # Without the header the folder's name is all there is, and the source says so.
+    for name in ("rgb.txt", "depth.txt", "groundtruth.txt"):
+        path = dst / name
+        lines = path.read_text().splitlines(True)
+        path.write_text("".join(ln for ln in lines if "file:" not in ln))
+    seq = open_sequence(dst)
+    assert seq.raw_camera.fx == 535.4
+    assert seq.camera_source == "preset freiburg3: the folder name 'fr3_walking_xyz'"
+    # A camera set in the config wins over both, and says it came from there.
+    seq = open_sequence(dst, DatasetConfig(camera="freiburg1"))
+    assert seq.raw_camera.fx == 517.3 and seq.camera_source == "dataset.camera: freiburg1"
+
+
+def test_camera_source_of_a_yaml_and_of_the_bonn_name(tiny_tum, bonn_crowd):
+    assert open_sequence(tiny_tum).camera_source == str(tiny_tum / "intrinsics.yaml")
+    assert open_sequence(bonn_crowd).camera_source.startswith("preset bonn: the folder name")
