@@ -6,9 +6,11 @@ compressed, so a reader streams frames without loading the file):
 ======================  ==================  ============================================
 dataset                 shape, dtype        meaning
 ======================  ==================  ============================================
-``color``               (N, H, W, 3) u8     RGB, undistorted when the camera had distortion
-``depth_raw``           (N, H, W) f32       depth in metres as read (0 = invalid)
-``depth``               (N, H, W) f32       revised depth (paper, Method A), metres
+``color``               (N, H, W, 3) u8     RGB, undistorted when the camera had distortion;
+                                            row-differenced (below)
+``depth_raw``           (N, H, W) u16/f32   depth as read (0 = invalid): units of
+                                            ``units_per_metre`` (below), else metres
+``depth``               (N, H, W) u16/f32   revised depth (paper, Method A), the same
 ``mask_raw``            (N, H, W) u8        1 where the segmenter marked a dynamic object
 ``mask``                (N, H, W) u8        the depth-refined dynamic mask
 ``timestamp_s``         (N,) f64            seconds
@@ -23,6 +25,22 @@ dataset                 shape, dtype        meaning
 ``gt_T_world_cam``      (G, 4, 4) f64       ``nid evaluate`` reads them) within 1 s of the
                                             frames; absent without one or in older files
 ======================  ==================  ============================================
+
+How images are stored (format 2; :class:`FramesReader` undoes both, and any HDF5 reader
+can with one line each):
+
+* ``color`` with the attribute ``predictor = "up"`` holds each row minus the row above
+  (mod 256, the first row as is: PNG's *Up* filter), so deflate finds what PNG finds:
+  ``rgb = numpy.cumsum(stored, axis=0, dtype=numpy.uint8)``. A TUM frame deflates to 56%
+  instead of 76%; undoing it costs 1.2 ms.
+* ``depth_raw`` and ``depth`` with the attribute ``units_per_metre`` (the dataset's own
+  depth scale, TUM 5000) are the sensor's uint16 values, exactly as its PNGs held them:
+  ``metres = stored.astype(float32) * float32(1 / units_per_metre)``, bit for bit what
+  the dataset reader made. Without the attribute (files of format 1, inpainted depth)
+  they are float32 metres.
+
+fr1/rpy first 200: 238 MB in format 1 (2.2x its PNGs), 147 MB in format 2 (1.37x);
+see ``docs/decisions/2026-12-25-frames-size.md`` for read times.
 
 Root attributes: ``format`` (= ``nidtools.frames``), ``format_version``,
 ``nidtools_version``, ``created_utc``, ``config_yaml`` (the resolved config),
@@ -59,7 +77,7 @@ from nidtools.threads import helper_pool
 from nidtools.trajectory import Trajectory
 
 FRAMES_FORMAT = "nidtools.frames"
-FRAMES_VERSION = 1
+FRAMES_VERSION = 2
 
 #: One row per detection; ``box_xyxy`` in pixels of the stored (undistorted) image.
 DETECTION_DTYPE = np.dtype(
@@ -112,10 +130,48 @@ def _utc_now() -> str:
 HASHED = ("color", "depth", "mask")
 """What a frame's content hash covers: what slam reads."""
 
-RAW_ABOVE = 0.5
-"""A chunk deflate keeps more than this share of is stored undeflated: reading such a
-chunk costs a memory copy instead of inflating it (a 640x480 colour image: 4.7 ms on
-this project's 2-core machine), for at most twice the bytes."""
+RAW_ABOVE = 0.9
+"""A chunk deflate keeps more than this share of is stored undeflated: it saves little
+and reading it costs a memory copy instead of an inflate (noise-like images; a
+camera's row-differenced colour deflates to 50-60%)."""
+
+COLOR_PREDICTOR = "up"
+"""The ``predictor`` attribute of a row-differenced ``color`` dataset (module docstring)."""
+
+
+def predict_rows(image: np.ndarray) -> np.ndarray:
+    """(H, ...) uint8: each row minus the row above, mod 256 (PNG's Up filter)."""
+    out = image.copy()
+    np.subtract(image[1:], image[:-1], out=out[1:])
+    return out
+
+
+def unpredict_rows(stored: np.ndarray) -> np.ndarray:
+    """The inverse of :func:`predict_rows`, in place (a running sum down the rows; one
+    vector add per row, 1.2 ms for 640x480x3 against 3.1 for ``numpy.cumsum``)."""
+    for y in range(1, stored.shape[0]):
+        np.add(stored[y - 1], stored[y], out=stored[y])
+    return stored
+
+
+def quantise_depth(depth_m: np.ndarray, units_per_m: float, what: str) -> np.ndarray:
+    """(H, W) uint16 sensor units of a depth in metres that came from them.
+
+    Raises:
+        ArtifactError: a value is not exactly ``k / units_per_m`` for a uint16 ``k``
+            (so the file would not give it back bit for bit).
+    """
+    units = np.rint(depth_m.astype(np.float64) * units_per_m)
+    ok = np.isfinite(units) & (units >= 0) & (units <= 65535)
+    q = np.where(ok, units, 0).astype(np.uint16)
+    if not ok.all() or not np.array_equal(metres_of(q, units_per_m), depth_m):
+        raise ArtifactError(f"{what} is not in whole units of 1/{units_per_m:g} m")
+    return q
+
+
+def metres_of(stored: np.ndarray, units_per_m: float) -> np.ndarray:
+    """float32 metres of uint16 depth units, as :func:`nidtools.imageio.read_depth`."""
+    return stored.astype(np.float32) * np.float32(1.0 / units_per_m)
 
 
 def content_hash(images: dict[str, np.ndarray]) -> np.ndarray:
@@ -155,9 +211,13 @@ class FramesWriter:
         compression: int = 1,
         expected_frames: int = 0,
         workers: int = 2,
+        depth_units_per_m: float | None = None,
     ):
         self.path = Path(path)
         self.camera = camera
+        self.depth_units_per_m = depth_units_per_m
+        """Store depth as uint16 units of this many per metre (the dataset's depth
+        scale: every value must be a whole unit), or as float32 metres (None)."""
         self.compression = int(compression)
         if not 0 <= self.compression <= 9:
             raise ArtifactError(f"compression level must be 0-9, got {compression}")
@@ -187,12 +247,13 @@ class FramesWriter:
             else {}
         )
         n0 = max(int(expected_frames), 0)
+        depth_dtype = np.float32 if self.depth_units_per_m is None else np.uint16
         for name, shape, dtype in (
             ("color", (H, W, 3), np.uint8),
             # No shuffle filter: on quantised sensor depth plain deflate is both
             # smaller (~10% of raw) and faster than shuffle + deflate (~20%).
-            ("depth_raw", (H, W), np.float32),
-            ("depth", (H, W), np.float32),
+            ("depth_raw", (H, W), depth_dtype),
+            ("depth", (H, W), depth_dtype),
             ("mask_raw", (H, W), np.uint8),
             ("mask", (H, W), np.uint8),
         ):
@@ -204,6 +265,11 @@ class FramesWriter:
                 chunks=(1, *shape),
                 **gz,
             )
+        if self.compression:
+            self._h5["color"].attrs["predictor"] = COLOR_PREDICTOR
+        if self.depth_units_per_m is not None:
+            for name in ("depth_raw", "depth"):
+                self._h5[name].attrs["units_per_metre"] = float(self.depth_units_per_m)
         self._h5.create_dataset(
             "timestamp_s", shape=(n0,), maxshape=(None,), dtype=np.float64, chunks=(1024,)
         )
@@ -275,13 +341,13 @@ class FramesWriter:
             level = self.compression
             submit = self._pool.submit
             jobs: dict[str, Future] = {
-                k: submit(_deflated_or_raw, v.tobytes(), level) for k, v in images.items()
+                k: submit(self._encoded, k, v, i, level) for k, v in images.items()
             }
             jobs["content_hash"] = self._pool.submit(content_hash, images)
             self._pending.append((i, jobs))
         else:
             for name, value in images.items():
-                h5[name][i] = value
+                h5[name][i] = self._stored(name, value, i)
             h5["content_hash"][i] = content_hash(images)
         h5["timestamp_s"][i] = frame.timestamp_s
         h5["T_world_cam"][i] = (
@@ -298,6 +364,17 @@ class FramesWriter:
         self._n += 1
         while len(self._pending) > self._MAX_PENDING:
             self._flush_one()
+
+    def _stored(self, name: str, image: np.ndarray, index: int) -> np.ndarray:
+        """An image as its dataset stores it (module docstring)."""
+        if name == "color" and self.compression:
+            return predict_rows(image)
+        if name.startswith("depth") and self.depth_units_per_m is not None:
+            return quantise_depth(image, self.depth_units_per_m, f"frame {index}'s {name}")
+        return image
+
+    def _encoded(self, name: str, image: np.ndarray, index: int, level: int) -> tuple[bytes, int]:
+        return _deflated_or_raw(self._stored(name, image, index).tobytes(), level)
 
     def _flush_one(self) -> None:
         i, jobs = self._pending.popleft()
@@ -431,6 +508,15 @@ class FramesReader:
             self._names = self._h5["name"]
             self._det = self._h5["detections"][:]
             self._det_frames = self._det["frame"]
+            self._predictor = _attr_str(self._h5["color"].attrs.get("predictor", ""))
+            if self._predictor not in ("", COLOR_PREDICTOR):
+                raise ArtifactError(
+                    f"{self.path}: colour predictor {self._predictor!r} is not one this "
+                    "nidtools reads"
+                )
+            self._depth_units = {
+                name: self._h5[name].attrs.get("units_per_metre") for name in ("depth_raw", "depth")
+            }
             self.content_hashes: np.ndarray | None = (
                 self._h5["content_hash"][:] if "content_hash" in self._h5 else None
             )
@@ -488,10 +574,9 @@ class FramesReader:
         if not -n <= index < n:
             raise IndexError(f"frame {index} out of range for {n} frames")
         i = index % n
-        h5 = self._h5
         pose = self.T_world_cam_gt[i]
         try:
-            images = {name: h5[name][i] for name in (_PER_FRAME if raw else HASHED)}
+            images = {name: self._image(name, i) for name in (_PER_FRAME if raw else HASHED)}
             name = _attr_str(self._names[i])
         except (OSError, RuntimeError) as exc:  # HDF5's own words: "Can't synchronously read"
             first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
@@ -512,11 +597,20 @@ class FramesReader:
             detections=self.detections(i),
         )
 
+    def _image(self, name: str, index: int) -> np.ndarray:
+        """One per-frame image as it was written (colour RGB, depth float32 metres)."""
+        stored = self._h5[name][index]
+        if name == "color" and self._predictor:
+            return unpredict_rows(stored)
+        units = self._depth_units.get(name)
+        return stored if units is None else metres_of(stored, float(units))
+
     def read_field(self, field: str, index: int) -> np.ndarray:
-        """One per-frame dataset (``color``, ``depth``, ``mask``, ...) of one frame."""
+        """One per-frame image (``color``, ``depth``, ``mask``, ...) of one frame, as
+        :meth:`read` gives it."""
         if field not in _PER_FRAME:
             raise KeyError(f"{field!r} is not a per-frame field ({', '.join(_PER_FRAME)})")
-        return self._h5[field][index]
+        return self._image(field, index)
 
     def __iter__(self) -> Iterator[PreprocessedFrame]:
         return self.iter_frames()

@@ -107,8 +107,9 @@ class PreprocessConfig:
     depth_revision: DepthRevisionConfig = field(default_factory=DepthRevisionConfig)
     refine: RefineConfig = field(default_factory=RefineConfig)
     compression: Annotated[int, In("[0, 9]")] = 1
-    """gzip level of the frames artifact (0-9); 1 is fast and already compact. A frame's
-    image that deflate does not halve (a camera's colour) is stored as it is
+    """gzip level of the frames artifact (0-9); 1 is fast and already compact (colour
+    with PNG's Up predictor, depth in the sensor's units: 0.7 MB a 640x480 frame, 1.3x
+    the dataset's PNGs). An image deflate saves under 10% of is stored as it is
     (:data:`nidtools.artifacts.frames.RAW_ABOVE`)."""
     threads: Count = 0
     """CPU threads (``--threads``); 0 = what this process may use (its CPU affinity,

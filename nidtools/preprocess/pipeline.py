@@ -167,6 +167,7 @@ def _run_preprocess(
             pcfg.compression,
             len(seq),
             helper_threads(threads),
+            depth_units_per_m=seq.depth_scale,
         ) as writer:
             if seq.gt_path is not None:
                 writer.set_ground_truth(ground_truth_rows(seq.gt_path, seq.timestamps_s))

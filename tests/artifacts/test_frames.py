@@ -86,8 +86,72 @@ def test_a_chunk_deflate_does_not_halve_is_stored_as_it_is(tmp_path):
         color, depth = h5["color"].id.get_chunk_info(0), h5["depth"].id.get_chunk_info(0)
         assert (color.filter_mask, color.size) == (1, frame.color_rgb.nbytes)
         assert depth.filter_mask == 0 and depth.size < frame.depth_m.nbytes / 10
-        np.testing.assert_array_equal(h5["color"][0], frame.color_rgb)
+        # The one line the module docstring gives undoes the colour's Up predictor.
+        assert h5["color"].attrs["predictor"] == "up"
+        rgb = np.cumsum(h5["color"][0], axis=0, dtype=np.uint8)
+        np.testing.assert_array_equal(rgb, frame.color_rgb)
         np.testing.assert_array_equal(h5["depth"][0], frame.depth_m)
+
+
+def _sensor_frame(i, rng, units=5000.0):
+    """A frame as a sensor gives it: smooth colour, depth in whole units."""
+    frame = _frame(i, rng)
+    yy, xx = np.mgrid[0:24, 0:32]
+    frame.color_rgb[:] = ((xx * 5 + yy * 3)[..., None] + [0, 40, 80]).astype(np.uint8)
+    for name in ("depth_raw_m", "depth_m"):
+        units_k = rng.integers(2500, 20000, (24, 32))
+        units_k[rng.random((24, 32)) < 0.1] = 0  # invalid pixels stay 0
+        setattr(frame, name, units_k.astype(np.float32) * np.float32(1 / units))
+    return frame
+
+
+def test_sensor_depth_is_stored_in_its_units_and_read_back_bit_for_bit(tmp_path):
+    path = tmp_path / "frames.h5"
+    rng = np.random.default_rng(5)
+    frames = [_sensor_frame(i, rng) for i in range(3)]
+    with FramesWriter(path, CAM, {}, compression=1, depth_units_per_m=5000.0) as w:
+        for f in frames:
+            w.append(f)
+    with h5py.File(path) as h5:
+        assert h5["depth"].dtype == np.uint16 and h5["depth"].attrs["units_per_metre"] == 5000
+        metres = h5["depth"][1].astype(np.float32) * np.float32(1 / 5000)  # the docstring's line
+        np.testing.assert_array_equal(metres, frames[1].depth_m)
+        # Up-predicted smooth colour deflates well below the raw bytes.
+        assert h5["color"].id.get_chunk_info(0).size < frames[0].color_rgb.nbytes / 4
+    with FramesReader(path) as r:
+        for a, b in zip(frames, r, strict=True):
+            for field in ("color_rgb", "depth_raw_m", "depth_m"):
+                np.testing.assert_array_equal(getattr(b, field), getattr(a, field))
+                assert getattr(b, field).dtype == getattr(a, field).dtype
+            np.testing.assert_array_equal(r.read_field("depth", a.index), a.depth_m)
+            np.testing.assert_array_equal(r.read_field("color", a.index), a.color_rgb)
+
+
+def test_depth_off_its_units_is_refused_not_rounded(tmp_path):
+    rng = np.random.default_rng(6)
+    frame = _sensor_frame(0, rng)
+    frame.depth_m[3, 4] += np.float32(1e-5)  # not a whole unit of 1/5000 m
+    with (
+        pytest.raises(ArtifactError, match="frame 0's depth is not in whole units of 1/5000 m"),
+        FramesWriter(tmp_path / "f.h5", CAM, {}, depth_units_per_m=5000.0) as w,
+    ):
+        w.append(frame)
+    assert not (tmp_path / "f.h5").exists()
+
+
+def test_a_format_1_file_is_still_read(tmp_path):
+    # Format 1: colour as is, depth float32 metres, no encoding attributes.
+    path = tmp_path / "frames.h5"
+    frames = _write(path)
+    with h5py.File(path, "a") as h5:
+        h5.attrs["format_version"] = 1
+        del h5["color"].attrs["predictor"]
+        for f in frames:
+            h5["color"][f.index] = f.color_rgb
+    with FramesReader(path) as r:
+        for a, b in zip(frames, r, strict=True):
+            np.testing.assert_array_equal(b.color_rgb, a.color_rgb)
+            np.testing.assert_array_equal(b.depth_m, a.depth_m)
 
 
 def test_newer_version_is_refused(tmp_path):

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import torch
 
+from nidtools.artifacts import FramesReader
 from nidtools.config import resolve_config
 from nidtools.errors import ArtifactError
 from nidtools.evaluate import evaluate_trajectory
@@ -187,7 +188,13 @@ def test_refuses_foreign_and_newer_frames_files(tmp_path, fast_config, synth_fra
 def test_a_frame_without_valid_depth_is_skipped_and_logged(synth_frames, fast_config, tmp_path):
     broken = tmp_path / "frames.h5"
     broken.write_bytes(synth_frames.read_bytes())
+    with FramesReader(synth_frames) as r:
+        depth = np.stack([r.read_field("depth", i) for i in range(len(r))])
     with h5py.File(broken, "a") as h5:
+        # Sensor depth is stored in its uint16 units, where NaN cannot be; float32
+        # metres (format 1, or no units) can hold one, which counts as invalid too.
+        del h5["depth"]
+        h5.create_dataset("depth", data=depth, chunks=(1, *depth.shape[1:]))
         h5["depth"][5] = 0.0
         h5["depth"][6] = np.nan
     summary = run_slam(broken, tmp_path / "o", fast_config, progress=False, end=9)
