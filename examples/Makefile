@@ -15,7 +15,7 @@
 # command), SET (extra `--set KEY=VALUE ...` for every stage). Ground truth: DATASET/groundtruth.txt, and DATASET/mesh_seen.ply for
 # the mesh metrics where it exists (`nid synth` sequences).
 #
-# Outputs: RUN/SEQ/{frames.h5,traj.txt,ckpt.pt,log.jsonl,mesh.ply,metrics.json},
+# Outputs: RUN/SEQ/{frames.h5,traj.txt,ckpt.pt,log.jsonl,mesh.ply,metrics.json,evaluated},
 # RUN/summary.{csv,md,png}. A failed stage leaves nothing Make would take as built
 # (every nid write is atomic, and .DELETE_ON_ERROR removes a target whose recipe failed).
 
@@ -60,13 +60,32 @@ $(RUN)/%/traj.txt $(RUN)/%/ckpt.pt $(RUN)/%/log.jsonl: $(RUN)/%/frames.h5
 $(RUN)/%/mesh.ply: $(RUN)/%/ckpt.pt
 	$(NID) extract-mesh $< -o $@ --threads $(THREADS) $(SETS) --quiet
 
-$(RUN)/%/metrics.json: $(RUN)/%/traj.txt $(RUN)/%/mesh.ply
-	$(NID) evaluate $< --gt $(DATA)/$*/groundtruth.txt \
-	  $(if $(GT_MESH),--mesh $(RUN)/$*/mesh.ply --gt-mesh $(GT_MESH)) -o $@ $(SETS) --quiet
+EVALUATE = $(NID) evaluate $(RUN)/$*/traj.txt --gt $(DATA)/$*/groundtruth.txt \
+  $(if $(GT_MESH),--mesh $(RUN)/$*/mesh.ply --gt-mesh $(GT_MESH)) -o $(RUN)/$*/metrics.json \
+  $(SETS) --quiet
 
-$(RUN)/summary.md: $(foreach s,$(SEQS),$(RUN)/$(s)/metrics.json $(RUN)/$(s)/log.jsonl)
-	$(NID) summarize $(addprefix $(RUN)/,$(SEQS)) --csv $(RUN)/summary.csv --md $@ \
-	  --plot $(RUN)/summary.png
+$(RUN)/%/metrics.json: $(RUN)/%/traj.txt $(RUN)/%/mesh.ply
+	$(EVALUATE)
+
+# What `all` evaluates through: a trajectory of fewer than 3 poses cannot be aligned to
+# its ground truth, so such a sequence (the 3-frame fr3/walking_xyz sample tracks 2)
+# gets a warning and no metrics.json and is left out of the summary, rather than
+# stopping every other sequence. The stamp says it was looked at, so a rerun skips it.
+$(RUN)/%/evaluated: $(RUN)/%/traj.txt $(RUN)/%/mesh.ply
+	@poses=$$(grep -cv '^#' $(RUN)/$*/traj.txt); \
+	if [ "$$poses" -lt 3 ]; then \
+	  echo "warning: $* has $$poses tracked frame(s), too few to evaluate (3 needed): left out of the summary" >&2; \
+	  rm -f $(RUN)/$*/metrics.json; \
+	else \
+	  echo '$(EVALUATE)' && $(EVALUATE); \
+	fi
+	@touch $@
+
+# The runs with metrics, once their recipes ran ($(wildcard) in a recipe is expanded
+# then, not when the Makefile is read).
+$(RUN)/summary.md: $(foreach s,$(SEQS),$(RUN)/$(s)/evaluated $(RUN)/$(s)/log.jsonl)
+	$(NID) summarize $(patsubst %/metrics.json,%,$(wildcard $(addsuffix /metrics.json,$(addprefix $(RUN)/,$(SEQS))))) \
+	  --csv $(RUN)/summary.csv --md $@ --plot $(RUN)/summary.png
 
 clean:
 	rm -rf $(RUN)

@@ -3,7 +3,8 @@
 Batch jobs (Make, Snakemake, SLURM) write stderr to a file, where a redrawn bar is
 noise and no bar is silence for hours. :class:`Progress` draws tqdm's bar when stderr
 is a terminal and otherwise prints one plain line every ``NID_PROGRESS_SECONDS``
-seconds (default 30; 0 prints every step), e.g.::
+seconds (default 10: the demo's 101 s of slam printed one line at 30 s; 0 prints every
+step), e.g.::
 
     slam: 120/200 frames (60%), 0.25 s/frame, about 20 s left; building the map 10/30
 
@@ -19,7 +20,7 @@ from typing import IO
 
 from tqdm import tqdm
 
-DEFAULT_INTERVAL_S = 30.0
+DEFAULT_INTERVAL_S = 10.0
 
 
 def _interval_s() -> float:

@@ -47,13 +47,17 @@ QUICK = "SET=mesh.voxel_m=0.05 evaluate.samples=20000"
 
 @pytest.mark.slow
 def test_the_chain_runs_per_sequence_in_parallel_and_reruns_nothing(tmp_path):
-    for name, seed in (("a", 0), ("b", 1)):
+    # "c" has 2 frames: too few to evaluate, it is warned about and left out, and the
+    # others go on (it used to stop the whole make at its evaluate).
+    for name, seed, frames in (("a", 0, 4), ("b", 1, 4), ("c", 2, 2)):
         subprocess.run(
-            [nid_command(), "synth", tmp_path / "data" / name, "--frames", "4", "--width",
-             "128", "--height", "96", "--actors", "0", "--seed", str(seed), "-q"],
+            [nid_command(), "synth", tmp_path / "data" / name, "--frames", str(frames),
+             "--width", "128", "--height", "96", "--actors", "0", "--seed", str(seed), "-q"],
             check=True,
         )  # fmt: skip
-    make(tmp_path, "DATA=data", QUICK, "END=3", "-j2")
+    res = make(tmp_path, "DATA=data", QUICK, "END=3", "-j2")
+    assert "warning: c has 2 tracked frame(s), too few to evaluate" in res.stderr
+    assert not (tmp_path / "run" / "c" / "metrics.json").exists()
     rows = read_csv(tmp_path / "run" / "summary.csv")
     assert [r["sequence"] for r in rows] == ["a", "b"]
     assert [r["frames"] for r in rows] == ["3", "3"]  # END: one past the last frame
