@@ -294,6 +294,14 @@ class ExportConfig:
     images: Literal["original", "inpainted"] = "original"
     """``inpainted``: inpainting's repairs (``nid slam --save-inpainted``), the trainer
     told to ignore only what it could not fill; ``original``: every masked pixel."""
+    min_filled_share: Annotated[float, In("[0, 1]")] = 0.99
+    """``inpainted``: a dynamic region (an 8-connected part of the mask: a person) is
+    shown repaired only when inpainting filled at least this share of it; otherwise
+    its original pixels are exported and all of it is ignored, since a half-removed
+    person's remnant makes a trainer (and the segmenter) see a person in the fill. On
+    the Bonn crowd part's keyframes, the YOLO model found people in 3.4% (worst image
+    9.9%) of the pixels a trainer learns from when every filled pixel was shown, 0.18%
+    (2.4%) at 0.95, 0.017% (0.15%) at 0.99 (``docs/export.md``)."""
     points: bool = True
     """Points from the exported frames' static depth, for splat initialisation."""
     point_stride: AtLeastOne = 8

@@ -7,6 +7,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from nidtools.artifacts.frames import FramesReader
@@ -138,8 +139,13 @@ class FrameSource:
             k = self._inpainted_at.get(round(f.timestamp_s, 6))
             if k is None:
                 raise ArtifactError(f"{self.inpainted.path} has no repair of frame {index}")
-            rep = self.inpainted.read(k, raw=False)
-            color, depth, ignore = rep.color_rgb, rep.depth_m, rep.mask  # mask: not filled
+            rep = self.inpainted.read(k, raw=False)  # rep.mask: what it could not fill
+            dynamic = self.inpainted.read_field("mask_raw", k).astype(bool)
+            kept = whole_repairs(dynamic, rep.mask, self.cfg.min_filled_share)
+            if kept.any():
+                color[kept] = rep.color_rgb[kept]  # f's own arrays, read for this call
+                depth[kept] = rep.depth_m[kept]
+            ignore = dynamic & ~kept
         depth = static_depth(depth, ignore)
         return ExportFrame(index, f"frame_{index:05d}", self.pose(index), color, depth, ignore)
 
@@ -154,6 +160,29 @@ class FrameSource:
     def close(self) -> None:
         if self.inpainted is not None:
             self.inpainted.close()
+
+
+def whole_repairs(dynamic: np.ndarray, unfilled: np.ndarray, min_filled_share: float) -> np.ndarray:
+    """(H, W) bool: the repaired pixels an export shows, those of the dynamic regions
+    (8-connected parts of ``dynamic``, (H, W) bool) that inpainting filled at least
+    ``min_filled_share`` of (``unfilled`` (H, W) bool: the pixels it could not).
+
+    A region filled only in part is left as it was: its remnant (a person's legs)
+    makes the segmenter, and a trainer, see a person in the filled part too.
+    """
+    if not dynamic.any():
+        return np.zeros_like(dynamic)
+    n, cv_labels, stats, _ = cv2.connectedComponentsWithStats(
+        dynamic.view(np.uint8), connectivity=8
+    )
+    labels = np.asarray(cv_labels, dtype=np.int32)
+    area = np.asarray(stats)[:, cv2.CC_STAT_AREA]
+    missing = np.bincount(labels[unfilled & dynamic], minlength=n)
+    whole = area - missing >= min_filled_share * area
+    whole[0] = False  # the static background
+    if not whole.any():
+        return np.zeros_like(dynamic)
+    return whole[labels] & ~unfilled
 
 
 def frame_points(
@@ -171,7 +200,11 @@ def one_per_voxel(
     """The first point (in order) of each ``voxel_m`` voxel, and its colour."""
     if len(points) == 0:
         return points.reshape(0, 3), colors.reshape(0, 3)
-    keys = np.floor(points / voxel_m).astype(np.int64)
-    _, first = np.unique(keys, axis=0, return_index=True)
+    cells = np.floor(points / voxel_m).astype(np.int64)
+    cells -= cells.min(axis=0)
+    span = cells.max(axis=0) + 1
+    # One int64 key per voxel: numpy's unique on rows sorts a void view, 10x slower.
+    keys = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+    _, first = np.unique(keys, return_index=True)  # first occurrences (a stable sort)
     first.sort()
     return points[first], colors[first]

@@ -9,11 +9,13 @@ import json
 import cv2
 import numpy as np
 import pytest
+from scipy import ndimage
 
 from nidtools.artifacts.frames import FramesReader
 from nidtools.config import resolve_config
 from nidtools.errors import ArtifactError
 from nidtools.export import export_run
+from nidtools.export.frames import whole_repairs
 from nidtools.slam import run_slam
 from nidtools.slam.run.checkpoint import SlamCheckpoint
 from nidtools.trajectory import read_tum_trajectory
@@ -105,22 +107,56 @@ def test_nerfstudio_transforms_read_as_its_parser_reads_them(crowd_run, tmp_path
     assert 0 < summary.ignored_share[0] < 0.5  # people in view, the masks say so
 
 
-def test_inpainted_images_mask_only_what_inpainting_could_not_fill(crowd_run, tmp_path):
+def test_inpainted_images_show_only_people_removed_whole(crowd_run, tmp_path):
+    # A dynamic region is shown repaired when inpainting filled it whole (at least
+    # min_filled_share of it), else exported as it was and ignored whole; recomputed
+    # here with scipy's labelling, not the export's.
     run, _ = crowd_run
     out = tmp_path / "inp"
-    summary = _export(run, out, "export.images=inpainted", "export.frames=all")
+    share = 0.9
+    summary = _export(
+        run, out, "export.images=inpainted", "export.frames=all",
+        f"export.min_filled_share={share}",
+    )  # fmt: skip
     original = _export(run, tmp_path / "orig", "export.frames=all")
+    shown_any = rejected_any = False
     with FramesReader(run / "inpainted.h5") as repaired:
         at = {round(float(t), 6): k for k, t in enumerate(repaired.timestamps_s)}
         with FramesReader(SlamCheckpoint(run / "ckpt.pt").frames_path()) as reader:
-            for index in (0, 5, 9):
+            for index in range(len(reader)):
                 rep = repaired[at[round(reader.timestamps_s[index], 6)]]
+                labels, n = ndimage.label(rep.mask_raw, structure=np.ones((3, 3)))
+                whole = np.zeros(n + 1, bool)
+                for r in range(1, n + 1):
+                    region = labels == r
+                    whole[r] = (region & ~rep.mask).sum() >= share * region.sum()
+                shown = whole[labels] & ~rep.mask  # rep.mask: what inpainting could not fill
+                shown_any |= bool(whole[1:].any())
+                rejected_any |= bool((~whole[1:]).any())
                 name = f"frame_{index:05d}.png"
                 rgb = cv2.imread(str(out / "images" / name))[..., ::-1]
-                np.testing.assert_array_equal(rgb, rep.color_rgb)
+                want = np.where(shown[..., None], rep.color_rgb, reader[index].color_rgb)
+                np.testing.assert_array_equal(rgb, want)
                 keep = cv2.imread(str(out / "masks" / name), cv2.IMREAD_UNCHANGED) > 0
-                np.testing.assert_array_equal(keep, ~rep.mask)  # rep.mask: not filled
-    assert summary.ignored_share[0] < original.ignored_share[0]  # inpainting filled some
+                np.testing.assert_array_equal(keep, ~(rep.mask_raw & ~shown))
+    assert shown_any and rejected_any  # both kinds of region were there to check
+    assert summary.ignored_share[0] < original.ignored_share[0]  # inpainting removed some
+
+
+def test_whole_repairs_keeps_a_region_filled_whole_and_drops_a_half_filled_one():
+    dynamic = np.zeros((20, 30), bool)
+    dynamic[2:8, 2:8] = True  # 36 pixels, 1 left unfilled: 97% filled
+    dynamic[10:18, 15:25] = True  # 80 pixels, half unfilled
+    unfilled = np.zeros_like(dynamic)
+    unfilled[2, 2] = True
+    unfilled[10:14, 15:25] = True
+    kept = whole_repairs(dynamic, unfilled, 0.95)
+    want = np.zeros_like(dynamic)
+    want[2:8, 2:8] = True
+    want[2, 2] = False
+    np.testing.assert_array_equal(kept, want)
+    assert not whole_repairs(dynamic, unfilled, 0.99).any()  # 35/36 < 0.99
+    assert whole_repairs(dynamic, unfilled, 0.5)[14:18, 15:25].all()
 
 
 def test_lost_frames_are_never_exported(crowd_run, tmp_path):
