@@ -19,6 +19,13 @@ def test_the_readme_fits_on_a_few_screens():
     assert len(lines) <= README_MAX_LINES, f"README.md has {len(lines)} lines"
 
 
+def test_the_readme_says_early_how_to_get_a_model_and_bring_a_camera():
+    # A user with a recording of their own reads the first screens only.
+    first = "\n".join((REPO / "README.md").read_text().splitlines()[:80])
+    for needed in ("yolo export model=", "quantize_dynamic", "--model", "intrinsics.yaml"):
+        assert needed in first, f"the README's first 80 lines do not say {needed!r}"
+
+
 def test_every_local_link_of_the_readme_and_docs_leads_to_a_file():
     pages = [REPO / "README.md", *sorted((REPO / "docs").rglob("*.md"))]
     broken = []
