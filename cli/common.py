@@ -13,6 +13,7 @@ from typing import Any, Literal
 import click
 
 from nidtools.config import field_info, preset_names, preset_values
+from nidtools.paths import special_kind
 
 configs_option = click.option(
     "--config",
@@ -87,6 +88,22 @@ def threads_option(*keys: str) -> Callable:
         "affinity, cgroup quota and OMP_NUM_THREADS. Give each of several parallel jobs its "
         "share.",
     )
+
+
+class InputPath(click.Path):
+    """A path the command reads (``pathlib.Path``): one that is a FIFO, a socket or a
+    device is refused at once, since reading it would block (``nid evaluate FIFO`` hung
+    until it was killed)."""
+
+    def __init__(self) -> None:
+        super().__init__(path_type=Path)
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        path = super().convert(value, param, ctx)
+        kind = special_kind(path)
+        if kind is not None:
+            self.fail(f"{path} is {kind}, not a regular file or folder", param, ctx)
+        return path
 
 
 def out_option(dest: str, help: str, default: str) -> Callable:

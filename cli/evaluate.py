@@ -10,17 +10,18 @@ import click
 from nidtools.config import resolve_config
 from nidtools.errors import EvaluationError
 
-from .common import common_options, config_option, report, with_logging
+from .common import InputPath, common_options, config_option, report, with_logging
 
 _path = click.Path(path_type=Path)
+_input = InputPath()
 log = logging.getLogger(__name__)
 
 
 @click.command()
-@click.argument("estimates", nargs=-1, type=_path)
+@click.argument("estimates", nargs=-1, type=_input)
 @click.option(
     "--gt",
-    type=_path,
+    type=_input,
     help="Ground truth of the estimates: a trajectory file (TUM, KITTI, Replica), a frames.h5 "
     "(the ground truth it carries) or a run folder (its groundtruth.txt).",
 )
@@ -63,19 +64,19 @@ log = logging.getLogger(__name__)
     key="evaluate.pairs",
     help="RPE pairs; auto: consecutive for f, all for s.",
 )
-@click.option("--mesh", type=_path, help="Reconstructed mesh.")
-@click.option("--gt-mesh", type=_path, help="Ground-truth mesh (same world frame).")
-@click.option("--gt-traj", type=_path, help="Ground-truth camera poses, for culling and Depth L1.")
+@click.option("--mesh", type=_input, help="Reconstructed mesh.")
+@click.option("--gt-mesh", type=_input, help="Ground-truth mesh (same world frame).")
+@click.option("--gt-traj", type=_input, help="Ground-truth camera poses, for culling and Depth L1.")
 @click.option(
     "--frames-file",
     "frames",
-    type=_path,
+    type=_input,
     help="frames.h5 whose intrinsics culling and Depth L1 use.",
 )
 @click.option(
     "--frames",
     "frames_old",
-    type=_path,
+    type=_input,
     hidden=True,
     help="Old name of --frames-file (--frames is a count in synth and demo).",
 )

@@ -8,11 +8,19 @@ import click
 
 from nidtools.config import resolve_config
 
-from .common import common_options, config_option, out_option, report, threads_option, with_logging
+from .common import (
+    InputPath,
+    common_options,
+    config_option,
+    out_option,
+    report,
+    threads_option,
+    with_logging,
+)
 
 
 @click.command("export")
-@click.argument("run_dir", type=click.Path(path_type=Path))
+@click.argument("run_dir", type=InputPath())
 @config_option("--format", "fmt", key="export.format", help="The trainer's format.")
 @out_option(
     "out_dir", "Folder to write (a new one; --overwrite replaces it).", "RUN_DIR/export-FORMAT"
@@ -40,7 +48,7 @@ from .common import common_options, config_option, out_option, report, threads_o
 )
 @click.option(
     "--frames-file",
-    type=click.Path(path_type=Path),
+    type=InputPath(),
     help="The frames.h5 the run was made from, when it is not where ckpt.pt says.",
 )
 @click.option("--overwrite", is_flag=True, help="Replace an existing OUT.")

@@ -9,6 +9,7 @@ import click
 from nidtools.config import resolve_config
 
 from .common import (
+    InputPath,
     common_options,
     config_option,
     out_option,
@@ -19,7 +20,7 @@ from .common import (
 
 
 @click.command("extract-mesh")
-@click.argument("ckpt", type=click.Path(path_type=Path))
+@click.argument("ckpt", type=InputPath())
 @out_option("out_path", "Mesh file; .ply, .obj or .glb.", "mesh.ply beside CKPT")
 @config_option("--voxel", key="mesh.voxel_m", type=float, help="Marching-cubes voxel size, metres.")
 @config_option("--cull", key="mesh.cull", help="Remove geometry no camera saw.")

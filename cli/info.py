@@ -6,11 +6,11 @@ from pathlib import Path
 
 import click
 
-from .common import setup_logging
+from .common import InputPath, setup_logging
 
 
 @click.command()
-@click.argument("path", type=click.Path(path_type=Path), required=False)
+@click.argument("path", type=InputPath(), required=False)
 @click.option(
     "--show-config",
     is_flag=True,

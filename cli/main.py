@@ -85,6 +85,20 @@ def console() -> None:
         gc.freeze()
 
 
+MAX_ERROR_CHARS = 1000
+"""An error line longer than this is cut in its middle: a message may quote what the user
+gave, and that may be a 10 MB string."""
+
+
+def _line(text: object) -> str:
+    """``text`` as one line of at most about :data:`MAX_ERROR_CHARS` characters."""
+    line = " ".join(str(text).splitlines())
+    if len(line) <= MAX_ERROR_CHARS:
+        return line
+    head, tail = line[: MAX_ERROR_CHARS - 250], line[-200:]
+    return f"{head} ... ({len(line) - len(head) - len(tail)} characters cut) ... {tail}"
+
+
 def main(argv: list[str] | None = None) -> None:
     """The command line's entry point (``argv``: its arguments, or ``sys.argv``'s); exits
     with 0, 1 (an error: bad input, a usage error such as a missing argument, a fault),
@@ -103,7 +117,7 @@ def main(argv: list[str] | None = None) -> None:
         message = exc.format_message().strip().rstrip(".")
         message = message[:1].lower() + message[1:]
         where = exc.ctx.command_path if exc.ctx is not None else "nid"
-        click.echo(f"error: {message} (see `{where} --help`)", err=True)
+        click.echo(f"error: {_line(message)} (see `{where} --help`)", err=True)
         sys.exit(1)
     except click.ClickException as exc:
         exc.show()
@@ -124,7 +138,7 @@ def main(argv: list[str] | None = None) -> None:
         click.echo(f"interrupted: {exc}", err=True)
         sys.exit(exc.exit_code)
     except NidError as exc:
-        click.echo(f"error: {exc}", err=True)
+        click.echo(f"error: {_line(exc)}", err=True)
         sys.exit(1)
     except MemoryError:  # this process itself (the mapping process reports its own)
         click.echo(
@@ -135,7 +149,7 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(1)
     except OSError as exc:  # what no stage foresaw: a lost mount, a full disk
         where = f"{exc.filename}: " if exc.filename else ""
-        click.echo(f"error: {where}{exc.strerror or exc}", err=True)
+        click.echo(f"error: {_line(f'{where}{exc.strerror or exc}')}", err=True)
         sys.exit(1)
 
 

@@ -10,6 +10,7 @@ from nidtools.config import resolve_config
 from nidtools.errors import ConfigError
 
 from .common import (
+    InputPath,
     common_options,
     config_option,
     out_option,
@@ -20,7 +21,7 @@ from .common import (
 
 
 @click.command()
-@click.argument("dataset_dir", type=click.Path(path_type=Path))
+@click.argument("dataset_dir", type=InputPath())
 @out_option(
     "out_dir",
     "Output folder; frames.h5 is written there.",
@@ -28,7 +29,7 @@ from .common import (
 )
 @click.option(
     "--model",
-    type=click.Path(path_type=Path),
+    type=InputPath(),
     help="Model file of the network segmenter (--segmenter, else the configured one "
     "if it takes a model, else yolo: an Ultralytics YOLO-seg ONNX export).",
 )
@@ -44,7 +45,7 @@ from .common import (
 )
 @click.option(
     "--masks-dir",
-    type=click.Path(path_type=Path),
+    type=InputPath(),
     help="Folder of per-frame mask PNGs for --segmenter masks.",
 )
 @config_option("--start", key="dataset.start", type=int, metavar="N", help="First frame.")

@@ -7,12 +7,21 @@ from pathlib import Path
 import click
 
 from nidtools.config import parse_override, resolve_config
+from nidtools.errors import DatasetError
 
-from .common import common_options, config_option, out_option, report, threads_option, with_logging
+from .common import (
+    InputPath,
+    common_options,
+    config_option,
+    out_option,
+    report,
+    threads_option,
+    with_logging,
+)
 
 
 @click.command()
-@click.argument("frames", type=click.Path(path_type=Path), required=False)
+@click.argument("frames", type=InputPath(), required=False)
 @out_option(
     "out_dir",
     "Output folder for traj.txt, ckpt.pt, log.jsonl and groundtruth.txt.",
@@ -20,7 +29,7 @@ from .common import common_options, config_option, out_option, report, threads_o
 )
 @click.option(
     "--resume",
-    type=click.Path(path_type=Path),
+    type=InputPath(),
     metavar="CKPT",
     help="Continue the run of this checkpoint, with the frames and config it was made "
     "with: `nid slam --resume run/x/ckpt.pt` alone goes on.",
@@ -161,6 +170,14 @@ def slam(
         observers=observers,
     )
     report(summary.lines(), quiet)
+    if summary.tracked == 0 and summary.frames > 0:
+        # Not a result: a trajectory of no pose (all-zero depth gave exit 0, with the
+        # reason hidden under -q).
+        why = ", ".join(f"{k}: {v}" for k, v in summary.skipped_reasons.items()) or "none"
+        raise DatasetError(
+            f"no frame of {plan.frames_path} could be tracked (skipped: {why}); see "
+            f"{plan.out_dir / 'log.jsonl'}"
+        )
 
 
 def _threads_set(override: str) -> int | None:

@@ -8,11 +8,11 @@ import click
 
 from nidtools.errors import ConfigError
 
-from .common import report, with_logging
+from .common import InputPath, report, with_logging
 
 
 @click.command()
-@click.argument("run_dirs", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.argument("run_dirs", nargs=-1, required=True, type=InputPath())
 @click.option("--csv", "csv_path", type=click.Path(path_type=Path), help="Write the table as CSV.")
 @click.option(
     "--md", "md_path", type=click.Path(path_type=Path), help="Write the table as Markdown."

@@ -8,11 +8,11 @@ import click
 
 from nidtools.config import resolve_config
 
-from .common import common_options, report, with_logging
+from .common import InputPath, common_options, report, with_logging
 
 
 @click.command()
-@click.argument("run_dir", type=click.Path(path_type=Path))
+@click.argument("run_dir", type=InputPath())
 @click.option(
     "-o",
     "--out",
@@ -23,7 +23,7 @@ from .common import common_options, report, with_logging
 )
 @click.option(
     "--frames-file",
-    type=click.Path(path_type=Path),
+    type=InputPath(),
     help="frames.h5 of the run, if it is neither in RUN_DIR nor where ckpt.pt says.",
 )
 @common_options("viz.image_scale=1.0")

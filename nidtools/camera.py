@@ -305,8 +305,15 @@ class PinholeCamera:
 
     @classmethod
     def from_dict(cls, d: dict) -> PinholeCamera:
+        """The camera of a mapping (an ``intrinsics.yaml``, a frames file's camera group,
+        a checkpoint's), checked: positive sizes and focal lengths, every value finite
+        (an ``fx: .nan`` was stored by preprocess and broke slam).
+
+        Raises:
+            ConfigError: a key missing, or a value malformed or out of range.
+        """
         try:
-            return cls(
+            cam = cls(
                 width=int(d["width"]),
                 height=int(d["height"]),
                 fx=float(d["fx"]),
@@ -317,8 +324,18 @@ class PinholeCamera:
             )
         except KeyError as exc:
             raise ConfigError(f"camera intrinsics lack {exc.args[0]!r}") from None
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise ConfigError(f"camera intrinsics are malformed: {exc}") from None
+        for name in ("width", "height", "fx", "fy"):
+            value = getattr(cam, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ConfigError(f"camera intrinsics: {name} {value} is not a positive number")
+        for name in ("cx", "cy"):
+            if not np.isfinite(getattr(cam, name)):
+                raise ConfigError(f"camera intrinsics: {name} {getattr(cam, name)} is not finite")
+        if not all(np.isfinite(cam.distortion)):
+            raise ConfigError(f"camera intrinsics: distortion {cam.distortion} is not finite")
+        return cam
 
 
 KINECT_FOCAL_PX = 525.0

@@ -17,6 +17,7 @@ import numpy as np
 from nidtools.atomic import atomic_output
 from nidtools.errors import DatasetError
 from nidtools.geometry import check_shape, pose_from_quat_xyzw, quat_xyzw_from_rotmat
+from nidtools.paths import refuse_special
 
 log = logging.getLogger(__name__)
 
@@ -44,6 +45,7 @@ class Trajectory:
 
 def _numeric_rows(path: Path, n_cols: int, what: str) -> np.ndarray:
     """(N, n_cols) float64 rows of a whitespace/comma table, ``#`` comments skipped."""
+    refuse_special(path, what, DatasetError)
     try:
         text = Path(path).read_text()
     except FileNotFoundError:

@@ -3,7 +3,7 @@
 
 Layers, bottom first (the README draws them):
 
-0. utilities: errors, atomic, geometry, threads, memory, progress, timing, prefetch,
+0. utilities: errors, paths, atomic, geometry, threads, memory, progress, timing, prefetch,
    imageio, association, registry (and the package root, which holds the version);
 1. conventions: config, camera, trajectory;
 2. artifacts (the versioned files between stages);
@@ -44,6 +44,7 @@ LAYERS: list[set[str]] = [
         "prefetch",
         "imageio",
         "association",
+        "paths",
     },
     {"config", "camera", "trajectory"},
     {"artifacts"},

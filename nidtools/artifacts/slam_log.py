@@ -16,6 +16,8 @@ import json
 from pathlib import Path
 
 from nidtools.artifacts.base import atomic_output
+from nidtools.errors import ArtifactError
+from nidtools.paths import refuse_special
 
 LOG_FILENAME = "log.jsonl"
 
@@ -34,7 +36,9 @@ def parse_records(text: str) -> list[dict]:
 
 
 def read_records(path: Path) -> list[dict]:
-    """:func:`parse_records` of the file (``OSError`` if it cannot be read)."""
+    """:func:`parse_records` of the file (``OSError`` if it cannot be read; ArtifactError
+    if it is a FIFO or device, which would block the read)."""
+    refuse_special(path, "slam log", ArtifactError)
     return parse_records(Path(path).read_text())
 
 

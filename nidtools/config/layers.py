@@ -45,10 +45,17 @@ class _StrictYamlError(yaml.YAMLError):
         self.message, self.line = message, line
 
 
+MAX_NESTING = 64
+"""Deepest nesting of lists and mappings a config may have (the schema needs 4): PyYAML
+composes nested nodes by recursion, and a 200k-deep list ended in a RecursionError."""
+
+
 class _StrictLoader(yaml.SafeLoader):
     """YAML for configs: no aliases (``*name`` repeats a node, and nested repeats grow
-    without bound: a "billion laughs" file) and no key given twice in a mapping (YAML
-    keeps the last, silently)."""
+    without bound: a "billion laughs" file), no key given twice in a mapping (YAML
+    keeps the last, silently), and at most :data:`MAX_NESTING` levels."""
+
+    _depth = 0
 
     def compose_node(self, parent, index):  # type: ignore[no-untyped-def]
         if self.check_event(yaml.AliasEvent):
@@ -57,7 +64,14 @@ class _StrictLoader(yaml.SafeLoader):
                 f"uses a YAML alias (*{event.anchor}); configs take plain values",
                 event.start_mark.line + 1,
             )
-        return super().compose_node(parent, index)
+        if self._depth >= MAX_NESTING:
+            mark = self.peek_event().start_mark
+            raise _StrictYamlError(f"nests more than {MAX_NESTING} levels deep", mark.line + 1)
+        self._depth += 1
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
 
     def construct_mapping(self, node, deep=False):  # type: ignore[no-untyped-def]
         seen = set()
@@ -72,7 +86,12 @@ class _StrictLoader(yaml.SafeLoader):
 
 
 def _load_yaml(text: str) -> Any:
-    return yaml.load(text, Loader=_StrictLoader)  # a SafeLoader: no arbitrary objects
+    try:
+        return yaml.load(text, Loader=_StrictLoader)  # a SafeLoader: no arbitrary objects
+    except ValueError as exc:  # int() of a number past Python's 4300-digit limit
+        if "digits" not in str(exc):
+            raise
+        raise _StrictYamlError("holds an integer of more than 4300 digits", 1) from None
 
 
 def _read_layer(spec: str) -> dict:
@@ -83,9 +102,14 @@ def _read_layer(spec: str) -> dict:
     # beside the dataset must not hide the tum preset).
     if path.is_file():
         try:
-            text = path.read_text()
+            text = path.read_text(encoding="utf-8")
         except OSError as exc:
             raise ConfigError(f"cannot read config file {spec}: {exc.strerror}") from None
+        except UnicodeDecodeError as exc:
+            raise ConfigError(
+                f"config file {spec} is not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at "
+                f"offset {exc.start}); save it as UTF-8"
+            ) from None
     elif path.suffix in (".yaml", ".yml"):
         raise ConfigError(f"config file {spec} does not exist")
     elif preset.is_file() and path.name == spec:

@@ -206,8 +206,16 @@ def config_to_yaml(config: Config) -> str:
 
 def config_from_yaml(text: str) -> Config:
     """Parse a stored resolved config (the inverse of :func:`config_to_yaml`)."""
-    data = yaml.safe_load(text) or {}
+    try:
+        data = yaml.safe_load(text) if isinstance(text, str) else text
+    except (yaml.YAMLError, RecursionError, ValueError):
+        raise ConfigError("the stored config is not valid YAML") from None
+    data = data or {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"the stored config is a {type(data).__name__}, not a mapping")
     version = data.get("schema_version", CONFIG_SCHEMA_VERSION)
+    if not isinstance(version, int):
+        raise ConfigError(f"the stored config's schema_version {version!r} is not a number")
     if version > CONFIG_SCHEMA_VERSION:
         raise ConfigError(
             f"config schema version {version} is newer than this nidtools supports "

@@ -144,6 +144,9 @@ def rpe_pairs(
     if n < 2:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     partner = _nearest_index(t, t + delta)
+    # Past the end the nearest pose is the last, whatever float64 makes of t + delta:
+    # with delta 1e15 s, stamps 0.03 s apart rounded to ties and kept 80 bogus pairs.
+    partner[t + delta >= t[-1]] = n - 1
     if pairs == "all":
         first = np.arange(n, dtype=np.int64)
         keep = partner != n - 1

@@ -270,3 +270,14 @@ def test_a_rotation_ate_made_by_the_fit_s_turn_is_called_so():
     noisy[:, :3, 3] += np.random.default_rng(0).normal(0, 0.005, (n, 3))
     plain = evaluate_trajectory(Trajectory(t, noisy), Trajectory(t, walk), EvaluateConfig())
     assert plain.rotation_turn_note == ""
+
+
+def test_a_delta_longer_than_the_trajectory_gives_no_pair_whatever_its_size():
+    # TUM stamps (1.3e9 s) 0.033 s apart: t + 1e15 rounds so that neighbours tie, and
+    # the nearest-stamp rule kept 80 pairs to the second-to-last pose.
+    stamps = 1305031102.175 + np.arange(80) * 0.033
+    for delta in (3.0, 1e6, 1e15):
+        for pairs in ("all", "consecutive"):
+            i, _ = rpe_pairs(stamps, delta, "s", pairs)
+            assert len(i) == 0, (delta, pairs)
+    assert len(rpe_pairs(stamps, 1.0, "s", "all")[0]) == 49  # poses 0-48: 30 on, not the last

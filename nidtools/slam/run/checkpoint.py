@@ -91,6 +91,7 @@ from nidtools.artifacts.frames import FramesReader
 from nidtools.camera import PinholeCamera
 from nidtools.config import Config, config_from_yaml, config_to_yaml, to_dict
 from nidtools.errors import ArtifactError, ConfigError
+from nidtools.paths import refuse_special
 from nidtools.slam.alignment.frame_depth import static_depth
 from nidtools.slam.graph.bundle import BundleState
 from nidtools.slam.graph.keyframes import Keyframe
@@ -345,6 +346,7 @@ def load_checkpoint(path: Path, mmap: bool = False) -> dict[str, Any]:
     ``mmap``: tensors are views of the file, read from disk only where used (what reads
     only the map, as ``extract-mesh`` does, leaves the optimiser's state on disk)."""
     path = Path(path)
+    refuse_special(path, "checkpoint", ArtifactError)
     if not path.is_file():
         raise ArtifactError(f"checkpoint {path} does not exist")
     _check_archive(path)

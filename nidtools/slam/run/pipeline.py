@@ -72,6 +72,7 @@ from nidtools.slam.run.pace import FrameChoice, SensorClock
 from nidtools.slam.run.plan import (
     SlamSequence,
     check_end,
+    check_run_folder,
     clear_earlier_run,
     resumable_checkpoint,
     resume_command,
@@ -403,6 +404,7 @@ def _open_run(
     ckpt = None
     if resume is not None:
         ckpt = resumable_checkpoint(resume, seq.fingerprint, seq.path, config)
+        check_run_folder(out, resume, ckpt, seq)
     stop = cleanup.enter_context(_StopRequest(out / CKPT_FILENAME))
     bar: Progress | None = None
 

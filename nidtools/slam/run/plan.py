@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nidtools.artifacts.base import frames_in
+from nidtools.artifacts.base import frames_in, resolve_reference
 from nidtools.artifacts.frames import FramesReader
 from nidtools.artifacts.masks import MASKS_FILENAME
 from nidtools.artifacts.slam_log import LOG_FILENAME
@@ -183,6 +183,88 @@ def resumable_checkpoint(resume: Path, fingerprint: str, frames_path: Path, conf
             "shows it) or start afresh"
         )
     return ckpt
+
+
+def check_run_folder(out: Path, resume: Path, ckpt: dict, seq: SlamSequence) -> None:
+    """Refuse a resume into a folder whose ``log.jsonl`` or ``traj.txt`` is of another
+    sequence than the checkpoint's frames (a ``ckpt.pt`` copied in from another run):
+    the run would go on writing one sequence's records after another's.
+
+    ``traj.txt``'s header names the frames file it was made from; when that file is
+    there, it must be the checkpoint's (the same fingerprint). Then the records of
+    ``log.jsonl`` and the rows of ``traj.txt`` must be at the frames' timestamps; only
+    frames before the checkpoint's ``next_frame`` are compared (later ones are redone).
+
+    Raises:
+        ArtifactError: another frames file named, or a record or row at a time no
+            frame of the checkpoint has.
+    """
+    from nidtools.artifacts.slam_log import frame_records, read_records
+    from nidtools.trajectory import read_tum_trajectory
+
+    timestamps_s = seq.reader.timestamps_s
+    done = min(int(ckpt["state"]["next_frame"]), len(timestamps_s))
+    why = (
+        f"{resume} is not the checkpoint of the run in {out} (copied from another run?): "
+        "put it back in its own folder, or resume a copy of that folder"
+    )
+    traj_path = out / TRAJ_FILENAME
+    named = _frames_named_by(traj_path)
+    if named is not None and not _same_frames(named, seq):
+        raise ArtifactError(
+            f"{traj_path} is of another sequence: it was made from {named}, the "
+            f"checkpoint from {seq.path}. {why}"
+        )
+    log_path = out / LOG_FILENAME
+    if log_path.is_file():
+        for record in frame_records(read_records(log_path)):
+            i, t = record.get("frame"), record.get("timestamp")
+            if not isinstance(i, int) or not isinstance(t, (int, float)) or not 0 <= i < done:
+                continue
+            if abs(float(t) - timestamps_s[i]) > 1e-5:
+                raise ArtifactError(
+                    f"{log_path} is of another sequence: its frame {i} is at {t:.6f} s, the "
+                    f"checkpoint's at {timestamps_s[i]:.6f} s. {why}"
+                )
+    if traj_path.is_file() and done:
+        try:
+            stamps = read_tum_trajectory(traj_path).timestamps_s
+        except NidError:
+            return  # a damaged trajectory is rewritten from the checkpoint
+        ours = np.sort(timestamps_s[:done])
+        stamps = stamps[stamps <= ours[-1] + 1e-5]  # rows after the checkpoint are redone
+        at = np.searchsorted(ours, stamps)
+        below, above = ours[np.maximum(at - 1, 0)], ours[np.minimum(at, len(ours) - 1)]
+        nearest = np.minimum(np.abs(stamps - below), np.abs(above - stamps))
+        if np.any(nearest > 1e-5):
+            bad = float(stamps[int(np.argmax(nearest > 1e-5))])
+            raise ArtifactError(
+                f"{traj_path} is of another sequence: it has a pose at {bad:.6f} s, where "
+                f"the checkpoint's frames have none. {why}"
+            )
+
+
+def _frames_named_by(traj_path: Path) -> Path | None:
+    """The frames file a slam ``traj.txt``'s header names, where it exists."""
+    try:
+        with open(traj_path, encoding="utf-8") as fh:
+            first = fh.readline()
+    except (OSError, UnicodeDecodeError):
+        return None
+    prefix = "# nid slam: camera-to-world poses of "
+    if not first.startswith(prefix):
+        return None
+    return resolve_reference(traj_path.parent, first[len(prefix) :].strip())
+
+
+def _same_frames(path: Path, seq: SlamSequence) -> bool:
+    if path.resolve() == Path(seq.path).resolve():
+        return True
+    try:
+        with FramesReader(path) as other:
+            return reader_fingerprint(other) == seq.fingerprint
+    except NidError:
+        return True  # it cannot say: the timestamps below still can
 
 
 RUN_FILES = (TRAJ_FILENAME, LOG_FILENAME, CKPT_FILENAME, MASKS_FILENAME, INPAINTED_FILENAME)
