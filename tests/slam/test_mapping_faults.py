@@ -143,6 +143,23 @@ def test_a_stopped_mapping_process_alone_ends_the_run(frames, tmp_path):
     _resumes(frames, out)
 
 
+def test_a_stopped_forkserver_ends_the_run_instead_of_hanging_it(frames, tmp_path):
+    # The mapping process's forkserver stopped mid-run: it could neither report the
+    # mapping process's end nor fork another, and nid slam hung at exit (117 s, only
+    # SIGKILL ended it). Now the run fails within the bar, its checkpoint resumable.
+    out = tmp_path / "run"
+    proc = _start(frames, out)
+    _mapping_child(proc, out)
+    server = next(int(k) for k in _children(proc.pid) if b"forkserver" in _cmdline(k))
+    subprocess.run(["kill", "-STOP", str(server)], check=True)
+    try:
+        line = _ends_with_one_line(proc, 1, f"forkserver (pid {server}) is stopped")
+    finally:
+        subprocess.run(["kill", "-KILL", str(server)], check=False)
+    assert "--resume" in line
+    _resumes(frames, out)
+
+
 def test_a_mapping_process_out_of_memory_ends_the_run(frames, tmp_path):
     out = tmp_path / "run"
     proc = _start(frames, out)

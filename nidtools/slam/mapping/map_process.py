@@ -69,6 +69,44 @@ def _start_server() -> None:
                 os.environ[key] = value
 
 
+def server_pid() -> int | None:
+    """The running forkserver's pid, or None (none started, or spawn). CPython keeps it in
+    a private attribute of :mod:`multiprocessing.forkserver`; read defensively."""
+    from multiprocessing import forkserver
+
+    pid = getattr(getattr(forkserver, "_forkserver", None), "_forkserver_pid", None)
+    return pid if isinstance(pid, int) else None
+
+
+def stopped_server() -> int | None:
+    """The forkserver's pid when it is stopped (SIGSTOP, SIGTSTP), else None.
+
+    A stopped server cannot fork the mapping process, nor report that it ended: the
+    tracking process then waited for it forever, at start or at exit (``nid slam``
+    with its forkserver stopped at frame 30 was alive 117 s after its last frame)."""
+    pid = server_pid()
+    if pid is None:
+        return None
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    state = stat.rpartition(")")[2].split()[:1]
+    return pid if state and state[0] in ("T", "t") else None
+
+
+def end_server() -> None:
+    """Kill the forkserver (the next mapping process starts a new one)."""
+    import signal
+
+    pid = server_pid()
+    if pid is not None:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
+
+
 def start_early(threads: int | None = None) -> None:
     """Start the server now, so that its imports overlap the caller's: call it while the
     process is still light (``nid slam`` before it imports torch).

@@ -122,6 +122,13 @@ def _proc_status(pid: int) -> dict[str, str]:
     return dict(line.split(":\t", 1) for line in text.splitlines() if ":\t" in line)
 
 
+def _server_stopped(pid: int) -> str:
+    return (
+        f"the mapping process's forkserver (pid {pid}) is stopped (SIGSTOP or SIGTSTP), "
+        f"so the run could not end; continue it (kill -CONT {pid}) or end it, and resume"
+    )
+
+
 def _describe_exit(exitcode: int | None, peak_mb: float) -> str:
     """Why a mapping process ended, in words, with the memory it was last seen at."""
     at = (
@@ -263,6 +270,9 @@ class RemoteMap:
         stop_requested: Callable[[], bool] | None = None,
     ):
         ctx = map_process.context()  # forked from a server with torch imported
+        stopped = map_process.stopped_server()
+        if stopped is not None:
+            raise MappingError(_server_stopped(stopped))
         self._requests = ctx.Queue()
         self._replies = ctx.Queue()
         self._process = ctx.Process(
@@ -369,6 +379,7 @@ class RemoteMap:
         if not self._process.is_alive():
             self._fail(_describe_exit(self._process.exitcode, self._seen_rss_mb))
         waited = time.monotonic() - since
+        self._watch_server()
         if status.get("State", "").startswith("T") and waited > STOPPED_GRACE_S:
             self._fail(
                 f"the mapping process (pid {self._process.pid}) is stopped (SIGSTOP or "
@@ -385,8 +396,24 @@ class RemoteMap:
 
     _stop_since: float | None = None
 
+    _server_checked = 0.0
+
+    def _watch_server(self) -> None:
+        """A stopped forkserver is a failure at once: nothing but a signal to it alone
+        stops it (Ctrl-Z stops and continues the whole process group), and the run could
+        not end, its exit waiting on the server to report the mapping process's end.
+        Read from /proc at most once a second."""
+        now = time.monotonic()
+        if now - self._server_checked < 1.0:
+            return
+        self._server_checked = now
+        stopped = map_process.stopped_server()
+        if stopped is not None:
+            self._fail(_server_stopped(stopped))
+
     def poll(self, block: bool = False) -> None:
         """Take the replies that have arrived (with ``block``, wait for at least one)."""
+        self._watch_server()
         since = time.monotonic()
         while self._waiting:
             if self.failed is not None:
@@ -474,6 +501,15 @@ class RemoteMap:
         if self._process.is_alive():
             self._process.kill()
             self._process.join(timeout=5.0)
+        if self._process.is_alive() and map_process.stopped_server() is not None:
+            # Killed, but only the stopped server could say so: end the server, and
+            # tell multiprocessing, whose exit handler would otherwise join forever.
+            if graceful:  # else the failure says so already
+                log.warning("%s; it was ended", _server_stopped(map_process.server_pid() or 0))
+            map_process.end_server()
+            popen = getattr(self._process, "_popen", None)
+            if popen is not None and getattr(popen, "returncode", 0) is None:
+                popen.returncode = -signal.SIGKILL
         if not self._peak_rss_mb:
             self._peak_rss_mb = self._seen_rss_mb
         self._requests.close()
