@@ -196,3 +196,60 @@ def test_intrinsics_with_a_nan_focal_length_are_refused_by_preprocess(capsys, ti
     code, _, err = run_nid(capsys, "preprocess", tiny_tum, "-o", tmp_path / "pre", "-q")
     assert_one_line_error(code, err, "fx nan is not a positive number")
     assert not (tmp_path / "pre" / "frames.h5").exists()
+
+
+# ------------------------------------------------------------------ malformed checkpoints
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory, synth_frames):
+    out = tmp_path_factory.mktemp("ckpt_run") / "run"
+    from nidtools.cli.main import main
+
+    try:
+        main(["slam", str(synth_frames), "-o", str(out), "--end", "5", *SETS, "-q"])
+    except SystemExit as exc:
+        assert exc.code in (0, None)
+    return out
+
+
+def _resaved(src, dst, edit):
+    import torch
+
+    payload = torch.load(src, map_location="cpu", weights_only=True)
+    edit(payload)
+    torch.save(payload, dst)
+    return dst
+
+
+def _first_map_tensor(payload):
+    state = payload["state"]["map"]
+    key = next(k for k, v in state.items() if hasattr(v, "shape") and v.ndim >= 2)
+    return state, key
+
+
+@pytest.mark.parametrize(
+    "edit, match",
+    [
+        (lambda p: p.update(config_yaml=["a", "b"]), "its config is not a YAML text"),
+        (lambda p: p.update(config_yaml="!!python/object:os.system {}\n"), "not valid YAML"),
+        (lambda p: p.pop("state"), "it holds no run state"),
+        (lambda p: p.update(T_out_world=p["T_out_world"][:3, :3]), "not a finite 4x4 matrix"),
+        (lambda p: p["camera"].update(fx=float("nan")), "fx nan is not a positive number"),
+    ],
+)
+def test_a_checkpoint_with_malformed_parts_is_one_line_everywhere(
+    capsys, small_run, tmp_path, edit, match
+):
+    ckpt = _resaved(small_run / "ckpt.pt", tmp_path / "ckpt.pt", edit)
+    for args in (("info", ckpt), ("extract-mesh", ckpt, "-o", tmp_path / "m.ply")):
+        code, _, err = run_nid(capsys, *args)
+        assert_one_line_error(code, err, match)
+
+
+def test_a_checkpoint_whose_map_has_another_shape_is_one_line(capsys, small_run, tmp_path):
+    def shrink(payload):
+        state, key = _first_map_tensor(payload)
+        state[key] = state[key][..., :1].clone()
+
+    ckpt = _resaved(small_run / "ckpt.pt", tmp_path / "ckpt.pt", shrink)
+    code, _, err = run_nid(capsys, "extract-mesh", ckpt, "-o", tmp_path / "m.ply")
+    assert_one_line_error(code, err, "its map does not fit its own config")

@@ -361,7 +361,42 @@ def load_checkpoint(path: Path, mmap: bool = False) -> dict[str, Any]:
     check_format(
         path, payload.get("format"), payload.get("format_version"), CKPT_FORMAT, CKPT_VERSION
     )
+    _check_payload(path, payload)
     return payload
+
+
+def _check_payload(path: Path, payload: dict[str, Any]) -> None:
+    """Refuse a checkpoint whose parts are not of the kinds :func:`save_checkpoint`
+    writes (a CRC-valid archive can still hold a list for the config, no state, a 3x3
+    ``T_out_world`` or a NaN focal length: each raised deep inside info, extract-mesh or
+    a resume)."""
+
+    def bad(what: str) -> ArtifactError:
+        return ArtifactError(f"{path} is not a usable nidtools checkpoint: {what}")
+
+    if not isinstance(payload.get("config_yaml"), str):
+        raise bad("its config is not a YAML text")
+    try:
+        config_from_yaml(payload["config_yaml"])
+    except ConfigError as exc:
+        raise bad(str(exc)) from None
+    state = payload.get("state")
+    if not isinstance(state, dict):
+        raise bad("it holds no run state")
+    missing = [k for k in ("next_frame", "poses", "keyframes", "map") if k not in state]
+    if missing:
+        raise bad(f"its state lacks {', '.join(missing)}")
+    if not isinstance(state["keyframes"], list):
+        raise bad("its keyframes are not a list")
+    T = payload.get("T_out_world")
+    if not isinstance(T, torch.Tensor) or tuple(T.shape) != (4, 4) or not torch.isfinite(T).all():
+        raise bad("T_out_world is not a finite 4x4 matrix")
+    try:
+        PinholeCamera.from_dict(payload.get("camera") or {})
+    except ConfigError as exc:
+        raise bad(str(exc)) from None
+    if not isinstance(payload.get("frames_fingerprint"), str):
+        raise bad("it names no frames fingerprint")
 
 
 class SlamCheckpoint:
@@ -480,7 +515,13 @@ class SlamCheckpoint:
         if not self.has_map:
             raise ArtifactError(f"{self.path} holds no map yet (no frame was tracked)")
         cfg = self.config().slam.map
-        return restore_map(cfg, self._state["map_geometry"], self._state["map"]).eval()
+        try:
+            return restore_map(cfg, self._state["map_geometry"], self._state["map"]).eval()
+        except (RuntimeError, KeyError, TypeError, ValueError) as exc:  # torch: "size mismatch"
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise ArtifactError(
+                f"{self.path}: its map does not fit its own config ({first[:300]})"
+            ) from None
 
 
 def checkpoint_frames(payload: dict[str, Any], path: Path) -> Path | None:

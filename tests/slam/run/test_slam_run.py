@@ -12,6 +12,7 @@ import pytest
 import torch
 
 from nidtools.artifacts import FramesReader
+from nidtools.artifacts.frames import content_hash
 from nidtools.config import resolve_config
 from nidtools.errors import ArtifactError
 from nidtools.evaluate import evaluate_trajectory
@@ -190,6 +191,7 @@ def test_a_frame_without_valid_depth_is_skipped_and_logged(synth_frames, fast_co
     broken.write_bytes(synth_frames.read_bytes())
     with FramesReader(synth_frames) as r:
         depth = np.stack([r.read_field("depth", i) for i in range(len(r))])
+        r_color = {i: r.read_field("color", i) for i in (5, 6)}
     with h5py.File(broken, "a") as h5:
         # Sensor depth is stored in its uint16 units, where NaN cannot be; float32
         # metres (format 1, or no units) can hold one, which counts as invalid too.
@@ -197,6 +199,10 @@ def test_a_frame_without_valid_depth_is_skipped_and_logged(synth_frames, fast_co
         h5.create_dataset("depth", data=depth, chunks=(1, *depth.shape[1:]))
         h5["depth"][5] = 0.0
         h5["depth"][6] = np.nan
+        # As a writer of such frames would have hashed them (edited ones are refused).
+        for i in (5, 6):
+            images = {"color": r_color[i], "depth": h5["depth"][i], "mask": h5["mask"][i]}
+            h5["content_hash"][i] = content_hash(images)
     summary = run_slam(broken, tmp_path / "o", fast_config, progress=False, end=9)
     assert summary.skipped == 2 and summary.tracked == 7
     traj = read_tum_trajectory(tmp_path / "o" / "traj.txt")
