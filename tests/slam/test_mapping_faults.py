@@ -160,6 +160,41 @@ def test_a_stopped_forkserver_ends_the_run_instead_of_hanging_it(frames, tmp_pat
     _resumes(frames, out)
 
 
+def _tracker(proc: subprocess.Popen) -> int:
+    return next(int(k) for k in _children(proc.pid) if b"resource_tracker" in _cmdline(k))
+
+
+def test_a_killed_resource_tracker_costs_one_warning_not_tracebacks(frames, tmp_path):
+    # Relaunched empty, the tracker printed a KeyError traceback for each semaphore the
+    # run unlinked (six); the run's own results were whole.
+    out = tmp_path / "run"
+    proc = _start(frames, out)
+    _mapping_child(proc, out)
+    subprocess.run(["kill", "-KILL", str(_tracker(proc))], check=True)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err and "KeyError" not in err, err
+    assert len(read_tum_trajectory(out / "traj.txt")) == FRAMES
+
+
+def test_a_stopped_resource_tracker_is_not_left_behind(frames, tmp_path):
+    out = tmp_path / "run"
+    proc = _start(frames, out)
+    _mapping_child(proc, out)
+    tracker = _tracker(proc)
+    subprocess.run(["kill", "-STOP", str(tracker)], check=True)
+    try:
+        _, err = proc.communicate(timeout=300)
+        assert proc.returncode == 0, err
+        assert f"the resource tracker (pid {tracker}) was stopped; it was continued" in err
+        deadline = time.time() + 10
+        while Path(f"/proc/{tracker}").exists() and time.time() < deadline:
+            time.sleep(0.1)
+        assert not Path(f"/proc/{tracker}").exists(), "the tracker was left behind"
+    finally:
+        subprocess.run(["kill", "-KILL", str(tracker)], check=False, capture_output=True)
+
+
 def test_a_mapping_process_out_of_memory_ends_the_run(frames, tmp_path):
     out = tmp_path / "run"
     proc = _start(frames, out)

@@ -122,6 +122,42 @@ def _proc_status(pid: int) -> dict[str, str]:
     return dict(line.split(":\t", 1) for line in text.splitlines() if ":\t" in line)
 
 
+def _register_again(*queues: Any) -> None:
+    """Tell the resource tracker (again) of the queues' semaphores before they are
+    unlinked. One killed mid-run is relaunched empty, and each unlink then printed
+    the new tracker's traceback (``KeyError: '/mp-...'``, six of them); registering
+    a name twice is harmless, a set keeps it once."""
+    from multiprocessing import resource_tracker
+
+    for q in queues:
+        for lock in (
+            getattr(q, "_rlock", None),
+            getattr(q, "_wlock", None),
+            getattr(q, "_sem", None),
+        ):
+            name = getattr(getattr(lock, "_semlock", None), "name", None)
+            if isinstance(name, str):
+                try:
+                    resource_tracker.register(name, "semaphore")
+                except (OSError, ValueError):  # no tracker to tell: nothing to tidy either
+                    pass
+
+
+def _continue_tracker() -> None:
+    """Continue the resource tracker if it is stopped: it ends when this process does
+    (its pipe closes), tidying what it tracks, only if it runs; a stopped one was left
+    behind as an orphan."""
+    from multiprocessing import resource_tracker
+
+    pid = getattr(getattr(resource_tracker, "_resource_tracker", None), "_pid", None)
+    if isinstance(pid, int) and _proc_status(pid).get("State", "").startswith("T"):
+        log.warning("the resource tracker (pid %d) was stopped; it was continued", pid)
+        try:
+            os.kill(pid, signal.SIGCONT)
+        except OSError:
+            pass
+
+
 def _server_stopped(pid: int) -> str:
     return (
         f"the mapping process's forkserver (pid {pid}) is stopped (SIGSTOP or SIGTSTP), "
@@ -512,6 +548,8 @@ class RemoteMap:
                 popen.returncode = -signal.SIGKILL
         if not self._peak_rss_mb:
             self._peak_rss_mb = self._seen_rss_mb
+        _register_again(self._requests, self._replies)
+        _continue_tracker()
         self._requests.close()
         self._replies.close()
 
