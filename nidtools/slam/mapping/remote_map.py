@@ -159,9 +159,10 @@ def _continue_tracker() -> None:
 
 
 def _server_stopped(pid: int) -> str:
+    """Why the run fails; the caller says what was kept and how to go on."""
     return (
         f"the mapping process's forkserver (pid {pid}) is stopped (SIGSTOP or SIGTSTP), "
-        f"so the run could not end; continue it (kill -CONT {pid}) or end it, and resume"
+        f"so the run could not end; continue it (kill -CONT {pid}) or end it"
     )
 
 
@@ -308,7 +309,7 @@ class RemoteMap:
         ctx = map_process.context()  # forked from a server with torch imported
         stopped = map_process.stopped_server()
         if stopped is not None:
-            raise MappingError(_server_stopped(stopped))
+            raise MappingError(f"{_server_stopped(stopped)}, and run again")
         self._requests = ctx.Queue()
         self._replies = ctx.Queue()
         self._process = ctx.Process(
