@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from nidtools.artifacts.slam_log import LOG_FILENAME
 from nidtools.config import parse_override, resolve_config
 from nidtools.errors import DatasetError
 
@@ -173,10 +174,9 @@ def slam(
     if summary.tracked == 0 and summary.frames > 0:
         # Not a result: a trajectory of no pose (all-zero depth gave exit 0, with the
         # reason hidden under -q).
-        why = ", ".join(f"{k}: {v}" for k, v in summary.skipped_reasons.items()) or "none"
         raise DatasetError(
-            f"no frame of {plan.frames_path} could be tracked (skipped: {why}); see "
-            f"{plan.out_dir / 'log.jsonl'}"
+            f"no frame of {plan.frames_path} could be tracked (skipped: "
+            f"{summary.skip_counts}); see {plan.out_dir / LOG_FILENAME}"
         )
 
 

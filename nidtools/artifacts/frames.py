@@ -39,7 +39,7 @@ can with one line each):
   the dataset reader made. Without the attribute (files of format 1, inpainted depth)
   they are float32 metres.
 
-fr1/rpy first 200: 238 MB in format 1 (2.2x its PNGs), 147 MB in format 2 (1.37x);
+fr1/rpy first 200: 238 MB in format 1 (2.2x its PNGs), 139 MB in format 2 (1.29x);
 see ``docs/decisions/2026-12-25-frames-size.md`` for read times.
 
 Root attributes: ``format`` (= ``nidtools.frames``), ``format_version``,
@@ -504,7 +504,7 @@ class FramesReader:
         depth and mask): a flipped byte in a stored chunk, or depth edited to NaN, is
         refused instead of tracked. It costs 5 ms a 640x480 frame, on the thread that
         reads it (slam's prefetch thread: fr1/rpy first 200 took 38.4 s without, 38.3 s
-        with it)."""
+        with it; the Bonn part 42.7 and 43.7 s)."""
         self._h5 = open_h5(self.path, "frames artifact")
         try:
             attrs = self._h5.attrs

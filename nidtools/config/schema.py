@@ -207,7 +207,7 @@ def config_to_yaml(config: Config) -> str:
 def config_from_yaml(text: str) -> Config:
     """Parse a stored resolved config (the inverse of :func:`config_to_yaml`)."""
     try:
-        data = yaml.safe_load(text) if isinstance(text, str) else text
+        data = yaml.safe_load(text)
     except (yaml.YAMLError, RecursionError, ValueError):
         raise ConfigError("the stored config is not valid YAML") from None
     data = data or {}

@@ -108,8 +108,8 @@ class PreprocessConfig:
     refine: RefineConfig = field(default_factory=RefineConfig)
     compression: Annotated[int, In("[0, 9]")] = 1
     """gzip level of the frames artifact (0-9); 1 is fast and already compact (colour
-    with PNG's Up predictor, depth in the sensor's units: 0.7 MB a 640x480 frame, 1.3x
-    the dataset's PNGs). An image deflate saves under 10% of is stored as it is
+    with PNG's Up predictor, depth in the sensor's units: 0.7 MB a 640x480 frame, 1.1-1.3x
+    a real recording's PNGs). An image deflate saves under 10% of is stored as it is
     (:data:`nidtools.artifacts.frames.RAW_ABOVE`)."""
     threads: Count = 0
     """CPU threads (``--threads``); 0 = what this process may use (its CPU affinity,

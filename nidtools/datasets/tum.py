@@ -80,11 +80,12 @@ def _camera_in(name: str) -> str | None:
     return "bonn" if "bonn" in name else None
 
 
-def camera_from_name(root: Path) -> str | None:
-    """``freiburg1/2/3`` or ``bonn`` from the folder's name (or its parents')."""
+def camera_from_name(root: Path) -> tuple[str, str] | None:
+    """(``freiburg1/2/3`` or ``bonn``, the folder name that said so) from the folder's
+    name or its two parents'."""
     for part in (root.resolve().name, *[p.name for p in root.resolve().parents][:2]):
         if found := _camera_in(part):
-            return found
+            return found, part
     return None
 
 
@@ -129,11 +130,11 @@ def resolve_camera(root: Path, cfg: DatasetConfig) -> tuple[PinholeCamera, str]:
     by_header = camera_from_headers(root)
     if by_header is not None:
         camera, why = by_header
-        if by_name is not None and by_name != camera:
+        if by_name is not None and by_name[0] != camera:
             log.warning(
                 "the folder name %r says %s but %s: using %s (set dataset.camera to choose)",
-                root.resolve().name,
-                by_name,
+                by_name[1],
+                by_name[0],
                 why,
                 camera,
             )
@@ -143,15 +144,8 @@ def resolve_camera(root: Path, cfg: DatasetConfig) -> tuple[PinholeCamera, str]:
             f"cannot tell the camera from the folder name {root.name!r}: set dataset.camera "
             f"({', '.join(CAMERA_PRESETS)}), dataset.intrinsics, or add an intrinsics.yaml"
         )
-    return CAMERA_PRESETS[by_name], f"preset {by_name}: the folder name {_named(root, by_name)!r}"
-
-
-def _named(root: Path, camera: str) -> str:
-    """The folder (of ``root`` and its two parents) whose name gave ``camera``."""
-    for p in (root.resolve(), *list(root.resolve().parents)[:2]):
-        if _camera_in(p.name) == camera:
-            return p.name
-    return root.name
+    camera, folder = by_name
+    return CAMERA_PRESETS[camera], f"preset {camera}: the folder name {folder!r}"
 
 
 def open_tum(root: Path, cfg: DatasetConfig) -> RGBDSequence:
@@ -220,9 +214,8 @@ def open_tum(root: Path, cfg: DatasetConfig) -> RGBDSequence:
 
 
 def _preset(root: Path) -> str:
-    header = camera_from_headers(Path(root))
-    camera = header[0] if header else camera_from_name(Path(root))
-    return "bonn" if camera == "bonn" else "tum"
+    found = camera_from_headers(Path(root)) or camera_from_name(Path(root))
+    return "bonn" if found is not None and found[0] == "bonn" else "tum"
 
 
 LAYOUT = DatasetLayout(

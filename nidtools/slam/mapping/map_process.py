@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
 from pathlib import Path
 from typing import TYPE_CHECKING, cast
 
@@ -85,20 +86,21 @@ def stopped_server() -> int | None:
     tracking process then waited for it forever, at start or at exit (``nid slam``
     with its forkserver stopped at frame 30 was alive 117 s after its last frame)."""
     pid = server_pid()
-    if pid is None:
-        return None
+    return pid if pid is not None and is_stopped(pid) else None
+
+
+def is_stopped(pid: int) -> bool:
+    """Whether process ``pid`` is stopped (state T or t in /proc; False where unknown)."""
     try:
         stat = Path(f"/proc/{pid}/stat").read_text()
     except OSError:
-        return None
+        return False
     state = stat.rpartition(")")[2].split()[:1]
-    return pid if state and state[0] in ("T", "t") else None
+    return bool(state) and state[0] in ("T", "t")
 
 
 def end_server() -> None:
     """Kill the forkserver (the next mapping process starts a new one)."""
-    import signal
-
     pid = server_pid()
     if pid is not None:
         try:

@@ -150,7 +150,7 @@ def _continue_tracker() -> None:
     from multiprocessing import resource_tracker
 
     pid = getattr(getattr(resource_tracker, "_resource_tracker", None), "_pid", None)
-    if isinstance(pid, int) and _proc_status(pid).get("State", "").startswith("T"):
+    if isinstance(pid, int) and map_process.is_stopped(pid):
         log.warning("the resource tracker (pid %d) was stopped; it was continued", pid)
         try:
             os.kill(pid, signal.SIGCONT)

@@ -12,7 +12,7 @@ import numpy as np
 from nidtools.artifacts.base import frames_in, resolve_reference
 from nidtools.artifacts.frames import FramesReader
 from nidtools.artifacts.masks import MASKS_FILENAME
-from nidtools.artifacts.slam_log import LOG_FILENAME
+from nidtools.artifacts.slam_log import LOG_FILENAME, frame_records, read_records
 from nidtools.camera import PinholeCamera
 from nidtools.config import Config, preset_names
 from nidtools.errors import ArtifactError, NidError
@@ -30,6 +30,7 @@ from nidtools.slam.run.outputs import (
     TRAJ_FILENAME,
     written_by_slam,
 )
+from nidtools.trajectory import read_tum_trajectory
 
 log = logging.getLogger(__name__)
 
@@ -199,9 +200,6 @@ def check_run_folder(out: Path, resume: Path, ckpt: dict, seq: SlamSequence) -> 
         ArtifactError: another frames file named, or a record or row at a time no
             frame of the checkpoint has.
     """
-    from nidtools.artifacts.slam_log import frame_records, read_records
-    from nidtools.trajectory import read_tum_trajectory
-
     timestamps_s = seq.reader.timestamps_s
     done = min(int(ckpt["state"]["next_frame"]), len(timestamps_s))
     why = (

@@ -63,6 +63,11 @@ class SlamSummary:
     """Mapping rounds the realtime pace dropped."""
 
     @property
+    def skip_counts(self) -> str:
+        """``reason: count, ...`` of the skipped frames ("none" without any)."""
+        return ", ".join(f"{k}: {v}" for k, v in self.skipped_reasons.items()) or "none"
+
+    @property
     def dropped(self) -> int:
         """Frames the realtime pace dropped (counted among ``skipped``)."""
         return self.skipped_reasons.get(DROPPED, 0)
@@ -129,8 +134,7 @@ class SlamSummary:
         if self.resumed_from is not None:
             out.append(f"resumed at frame {self.resumed_from}")
         if self.skipped:
-            why = ", ".join(f"{k}: {v}" for k, v in self.skipped_reasons.items())
-            out.append(f"skipped {self.skipped} frames ({why}); see {LOG_FILENAME}")
+            out.append(f"skipped {self.skipped} frames ({self.skip_counts}); see {LOG_FILENAME}")
         written = self.written or [self.out_dir / n for n in (TRAJ_FILENAME, CKPT_FILENAME)]
         out.append("wrote " + ", ".join(str(p) for p in written))
         return out
